@@ -1,0 +1,36 @@
+# Parameters of the transformation controller node (ros2 run wheelarm_control controller
+#   --ros-args --params-file config/controller.yaml).
+# The paper's design (Section V): lambda1=4, lambda2=2, lambda3=1, K=diag(2,2), c=1,
+# P = R diag(40,1) R^T with R = rot(pi/100); LQR (27)-(28) with Qlq, Rlq below.
+controller:
+  ros__parameters:
+    robot_params_file: ""        # robot YAML; empty = config/robot.yaml installed with the package
+    rate_hz: 100.0               # control rate [Hz] (read-only at run time)
+    autostart: true              # configure and activate on start-up
+    # sliding surface, Eq. (7)
+    lambda1: 4.0                 # [1/s]
+    lambda2: 2.0                 # [-], Proposition 1 needs >= 2
+    lambda3: 1.0                 # [1/s]
+    # reaching law, Eq. (11) with tanh(c s) for sgn(s)
+    k1: 2.0                      # [rad/s^2]
+    k2: 2.0                      # [rad/s^2]
+    c: 1.0                       # tanh slope [s/rad]; 0 means sgn
+    # Lyapunov matrix of Theorem 1: P = R diag(p_diag) R^T, R = rot(p_rotation_rad)
+    p_diag: [40.0, 1.0]
+    p_rotation_rad: 0.031415926535897934
+    # SMC -> LQR switch, Section V
+    switch_enabled: true
+    switch_theta_g_deg: 10.0     # |theta_g| below [deg]
+    switch_q3_deg: 10.0          # |q3| below [deg]
+    switch_dq2_deg_s: 10.0       # |dq2| below [deg/s]
+    q_lq: [5.0, 8.0, 3.0, 5.0, 1.0, 1.0]   # Qlq diagonal, Eq. (28)
+    r_lq: [20.0, 10.0]                     # Rlq diagonal, Eq. (28)
+    # motor current limits [A] (each motor); commands are clipped and flagged
+    i_max_arm_a: 10.0
+    i_max_wheel_a: 10.0
+    # estimator and safety
+    velocity_filter_tau_s: 0.0   # first-order filter on the encoder difference quotients [s]; 0 = off
+    sensor_timeout_periods: 3.0  # a sensor older than this many control periods faults the controller
+    q1_limit_deg: 100.0          # |q1| beyond this faults the controller
+    wheel_joints: ["wheel_left", "wheel_right"]
+    arm_joints: ["arm_left", "arm_right"]
