@@ -10,6 +10,11 @@ lock="$root/requirements/constraints.txt"
 
 log() { printf 'setup: %s\n' "$*" >&2; }
 
+# One set-up at a time (tests and people may run it concurrently).
+mkdir -p "$root/log"
+exec 9>"$root/log/.setup.lock"
+flock 9
+
 if [ ! -x "$venv/bin/python" ]; then
   log "creating $venv"
   python3 -m venv "$venv"
