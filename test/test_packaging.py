@@ -1,0 +1,127 @@
+"""The workspace as ROS 2 sees it: packages in the ament index, executables where
+`ros2 run` looks, and the stack's own interfaces over real Fast DDS."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import math
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO_ROOT
+
+PACKAGES = sorted(p.parent.name for p in (REPO_ROOT / "src").glob("*/package.xml"))
+PYTHON_PACKAGES = sorted(p.parent.name for p in (REPO_ROOT / "src").glob("*/setup.py"))
+
+
+def console_scripts() -> list[tuple[str, str]]:
+    """(package, executable) for every console script the Python packages declare."""
+    found = []
+    for pkg in PYTHON_PACKAGES:
+        dist = importlib.metadata.distribution(pkg)
+        found += [(pkg, ep.name) for ep in dist.entry_points if ep.group == "console_scripts"]
+    return found
+
+
+def test_every_package_is_format_3_with_a_build_type() -> None:
+    assert {"wheelarm_msgs", "wheelarm_control", "wheelarm_sim"} <= set(PACKAGES)
+    for pkg in PACKAGES:
+        root = ET.parse(REPO_ROOT / "src" / pkg / "package.xml").getroot()
+        assert root.get("format") == "3", pkg
+        assert root.findtext("name") == pkg
+        assert root.findtext("export/build_type") in {"ament_cmake", "ament_python"}
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_package_is_in_the_ament_index(pkg: str) -> None:
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+
+    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    prefix = Path(get_package_prefix(pkg))
+    assert (prefix / "share/ament_index/resource_index/packages" / pkg).is_file()
+    assert (Path(get_package_share_directory(pkg)) / "package.xml").is_file()
+
+
+def test_python_packages_declare_console_scripts() -> None:
+    names = {exe for _, exe in console_scripts()}
+    assert {"wheelarm", "simulator"} <= names
+
+
+@pytest.mark.parametrize(("pkg", "exe"), console_scripts())
+def test_ros2_run_finds_the_executable(pkg: str, exe: str) -> None:
+    # `ros2 run PKG EXE` resolves get_package_prefix(PKG)/lib/PKG/EXE and runs it.
+    from ament_index_python.packages import get_package_prefix
+
+    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+    assert path.is_file(), path
+    assert os.access(path, os.X_OK), path
+    shebang = path.read_text().splitlines()[0]
+    assert shebang.startswith("#!") and "python" in shebang
+
+
+def test_wheelarm_command_runs_from_lib_dir() -> None:
+    from ament_index_python.packages import get_package_prefix
+
+    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    exe = Path(get_package_prefix("wheelarm_control")) / "lib/wheelarm_control/wheelarm"
+    done = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "usage" in done.stdout.lower()
+
+
+def test_message_definitions_carry_units_and_modes() -> None:
+    from wheelarm_msgs.msg import ControllerState, MotorCommand
+
+    assert [MotorCommand.MODE_IDLE, MotorCommand.MODE_SMC, MotorCommand.MODE_LQR] == [0, 1, 2]
+    assert MotorCommand.MODE_FAULT == ControllerState.MODE_FAULT == 3
+    fields = ControllerState.get_fields_and_field_types()
+    for name in (
+        "q_rad",
+        "dq_rad_s",
+        "theta_g_rad",
+        "s1",
+        "s2",
+        "det_b",
+        "saturated",
+        "compute_time_s",
+        "fault_reason",
+    ):
+        assert name in fields
+
+
+def test_motor_command_crosses_fast_dds_intact(ros) -> None:
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from wheelarm_msgs.msg import MotorCommand
+
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    talker = ros.add(Node("talker", context=ros.context))
+    listener = ros.add(Node("listener", context=ros.context))
+    received: list[MotorCommand] = []
+    listener.create_subscription(MotorCommand, "motor_command", received.append, qos)
+    pub = talker.create_publisher(MotorCommand, "motor_command", qos)
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+
+    sent = MotorCommand()
+    sent.header.stamp.sec = 1234
+    sent.header.stamp.nanosec = 567_890_123
+    sent.header.frame_id = "base_link"
+    sent.arm_current_a = -3.25
+    sent.wheel_current_a = math.pi
+    sent.mode = MotorCommand.MODE_LQR
+    pub.publish(sent)
+    assert ros.spin_until(lambda: len(received) == 1, 10.0)
+    got = received[0]
+    assert got is not sent
+    assert got == sent  # rosidl messages compare field by field
+    assert (got.header.stamp.sec, got.header.stamp.nanosec) == (1234, 567_890_123)
+    assert got.header.frame_id == "base_link"
+    assert got.arm_current_a == -3.25 and got.wheel_current_a == math.pi
+    assert got.mode == MotorCommand.MODE_LQR
