@@ -1,0 +1,450 @@
+"""Robot and controller parameters: mappings (YAML) in, validated frozen dataclasses out.
+
+Every rule failure raises a :class:`~wheelarm_control.errors.ParamError` whose message
+names the key, the value and the rule, e.g.
+``"controller.lambda2 = 1.5: must be >= 2 (Proposition 1)"``.
+
+Only the rules that need nothing but the values themselves are checked here; rules that
+need the robot and the controller together (Proposition 1's inertia condition) are
+checked by :func:`wheelarm_control.supervisor.make_config`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Self
+
+import yaml
+
+from .errors import ParamError
+
+__all__ = [
+    "CONTROLLER_KEYS",
+    "NODE_ONLY_KEYS",
+    "ROBOT_KEYS",
+    "ControllerParams",
+    "RobotParams",
+    "load_controller_params",
+    "load_robot_params",
+]
+
+ROBOT_KEYS: tuple[str, ...] = (
+    "m1", "m2", "m3", "m4", "J1", "J2", "J3", "J4",
+    "r", "l1", "l2", "L", "n1", "n2", "Kt1", "Kt2", "g",
+)  # fmt: skip
+
+#: Keys of ``config/controller.yaml`` that only the ROS node uses.
+NODE_ONLY_KEYS: frozenset[str] = frozenset(
+    {"robot_params_file", "autostart", "wheel_joints", "arm_joints"}
+)
+
+#: The math keys of ``config/controller.yaml`` (the YAML form of ControllerParams).
+CONTROLLER_KEYS: tuple[str, ...] = (
+    "rate_hz",
+    "lambda1",
+    "lambda2",
+    "lambda3",
+    "k1",
+    "k2",
+    "c",
+    "p_diag",
+    "p_rotation_rad",
+    "switch_enabled",
+    "switch_theta_g_deg",
+    "switch_q3_deg",
+    "switch_dq2_deg_s",
+    "q_lq",
+    "r_lq",
+    "i_max_arm_a",
+    "i_max_wheel_a",
+    "velocity_filter_tau_s",
+    "sensor_timeout_periods",
+    "q1_limit_deg",
+)
+
+# The paper's design (Section V) = config/controller.yaml.
+_CONTROLLER_DEFAULTS: dict[str, Any] = {
+    "rate_hz": 100.0,
+    "lambda1": 4.0,
+    "lambda2": 2.0,
+    "lambda3": 1.0,
+    "k1": 2.0,
+    "k2": 2.0,
+    "c": 1.0,
+    "p_diag": [40.0, 1.0],
+    "p_rotation_rad": math.pi / 100.0,
+    "switch_enabled": True,
+    "switch_theta_g_deg": 10.0,
+    "switch_q3_deg": 10.0,
+    "switch_dq2_deg_s": 10.0,
+    "q_lq": [5.0, 8.0, 3.0, 5.0, 1.0, 1.0],
+    "r_lq": [20.0, 10.0],
+    "i_max_arm_a": 10.0,
+    "i_max_wheel_a": 10.0,
+    "velocity_filter_tau_s": 0.0,
+    "sensor_timeout_periods": 3.0,
+    "q1_limit_deg": 100.0,
+}
+
+
+def _check_keys(section: str, values: Mapping[str, Any], keys: tuple[str, ...]) -> None:
+    """Reject unknown and missing keys, naming them."""
+    if not isinstance(values, Mapping):
+        kind = type(values).__name__
+        raise ParamError(f"{section}: expected a mapping of parameters, got {kind}")
+    unknown = sorted(set(values) - set(keys))
+    if unknown:
+        raise ParamError(f"{section}: unknown key(s) {', '.join(map(str, unknown))}")
+    missing = [k for k in keys if k not in values]
+    if missing:
+        raise ParamError(f"{section}: missing key(s) {', '.join(missing)}")
+
+
+def _float(section: str, key: str, value: Any) -> float:
+    """Return value as a finite float, or raise ParamError naming the key."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParamError(f"{section}.{key} = {value!r}: must be a number")
+    out = float(value)
+    if not math.isfinite(out):
+        raise ParamError(f"{section}.{key} = {value!r}: must be finite")
+    return out
+
+
+def _floats(section: str, key: str, value: Any, size: int) -> tuple[float, ...]:
+    """Return value as a tuple of `size` finite floats, or raise ParamError."""
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__"):
+        raise ParamError(f"{section}.{key} = {value!r}: must be a list of {size} numbers")
+    if len(value) != size:
+        raise ParamError(
+            f"{section}.{key} = {list(value)!r}: must have {size} elements, got {len(value)}"
+        )
+    return tuple(_float(section, f"{key}[{i}]", v) for i, v in enumerate(value))
+
+
+def _rule(ok: bool, section: str, key: str, value: Any, rule: str) -> None:
+    """Raise ParamError '<section>.<key> = <value>: <rule>' unless ok."""
+    if not ok:
+        raise ParamError(f"{section}.{key} = {value!r}: {rule}")
+
+
+@dataclass(frozen=True, slots=True)
+class RobotParams:
+    """Physical parameters of the wheel-arm robot (Table I), SI units.
+
+    Build with :meth:`from_mapping` or :func:`load_robot_params`. All values are > 0.
+    "Each" means one of the left/right pair; the model uses the factor 2.
+    """
+
+    m1: float
+    """Main body mass [kg]."""
+    m2: float
+    """Rear wheel mass, each [kg]."""
+    m3: float
+    """Arm mass, each [kg]."""
+    m4: float
+    """Front wheel mass, each [kg]."""
+    J1: float
+    """Main body moment of inertia [kg m^2]."""
+    J2: float
+    """Rear wheel moment of inertia, each [kg m^2]."""
+    J3: float
+    """Arm moment of inertia, each [kg m^2]."""
+    J4: float
+    """Front wheel moment of inertia, each [kg m^2]."""
+    r: float
+    """Wheel radius [m]."""
+    l1: float
+    """Rear axle to main body COG [m]."""
+    l2: float
+    """Rear axle to arm COG [m]."""
+    L: float
+    """Arm length, rear axle to front axle [m]."""
+    n1: float
+    """Arm motor gear ratio [-]."""
+    n2: float
+    """Wheel motor gear ratio [-]."""
+    Kt1: float
+    """Arm motor torque constant [N m/A]."""
+    Kt2: float
+    """Wheel motor torque constant [N m/A]."""
+    g: float
+    """Gravitational acceleration [m/s^2]."""
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> Self:
+        """Build validated robot parameters from a mapping of the 17 keys.
+
+        Parameters
+        ----------
+        values : Mapping[str, Any]
+            Exactly the keys of :data:`ROBOT_KEYS`, numbers in SI units.
+
+        Returns
+        -------
+        RobotParams
+
+        Raises
+        ------
+        ParamError
+            On an unknown or missing key, a non-number, or a value that is not > 0.
+        """
+        _check_keys("robot", values, ROBOT_KEYS)
+        out: dict[str, float] = {}
+        for key in ROBOT_KEYS:
+            v = _float("robot", key, values[key])
+            _rule(v > 0.0, "robot", key, values[key], "must be > 0")
+            out[key] = v
+        return cls(**out)
+
+    def to_mapping(self) -> dict[str, float]:
+        """Return the YAML form (the 17 keys, SI units)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def scaled(self, factors: Mapping[str, float]) -> RobotParams:
+        """Return a copy with some parameters multiplied by factors (model mismatch).
+
+        Parameters
+        ----------
+        factors : Mapping[str, float]
+            Key of :data:`ROBOT_KEYS` -> multiplier (> 0), e.g. ``{"m1": 1.1}``.
+
+        Returns
+        -------
+        RobotParams
+            Validated like :meth:`from_mapping`.
+        """
+        unknown = sorted(set(factors) - set(ROBOT_KEYS))
+        if unknown:
+            raise ParamError(f"robot: unknown key(s) to scale {', '.join(map(str, unknown))}")
+        values = self.to_mapping()
+        for key, factor in factors.items():
+            values[key] = values[key] * _float("robot.scale", key, factor)
+        return RobotParams.from_mapping(values)
+
+    @property
+    def beta1(self) -> float:
+        """beta1 = m1 l1 [kg m]."""
+        return self.m1 * self.l1
+
+    @property
+    def beta2(self) -> float:
+        """beta2 = m3 l2 + m4 L [kg m]."""
+        return self.m3 * self.l2 + self.m4 * self.L
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerParams:
+    """Design parameters of the transformation controller, SI units and radians.
+
+    Build with :meth:`from_mapping` (the YAML form, :data:`CONTROLLER_KEYS`, with
+    degree keys) or :meth:`defaults` (the paper's design, Section V).
+    """
+
+    rate_hz: float
+    """Control rate [Hz], > 0."""
+    lambda1: float
+    """Sliding surface weight on theta_g, Eq. (7) [1/s], > 0."""
+    lambda2: float
+    """Sliding surface weight on dtheta_g, Eq. (7) [-], >= 2 (Proposition 1)."""
+    lambda3: float
+    """Sliding surface weight on q3, Eq. (7) [1/s], > 0."""
+    k1: float
+    """Reaching gain of s1, Eq. (11) [rad/s^2], > 0."""
+    k2: float
+    """Reaching gain of s2, Eq. (11) [rad/s^2], > 0."""
+    c: float
+    """Slope of tanh(c s) in place of sgn(s) [s/rad], >= 0; 0 means sgn."""
+    p_diag: tuple[float, float]
+    """Eigenvalues of the Lyapunov matrix P = R diag(p_diag) R^T (Theorem 1) [-], > 0."""
+    p_rotation_rad: float
+    """Rotation angle of R in P = R diag(p_diag) R^T [rad]."""
+    switch_enabled: bool
+    """Whether the SMC -> LQR switch (Section VI) is used."""
+    switch_theta_g_rad: float
+    """Switch when |theta_g| is below this [rad], > 0 (YAML: switch_theta_g_deg)."""
+    switch_q3_rad: float
+    """Switch when |q3| is below this [rad], > 0 (YAML: switch_q3_deg)."""
+    switch_dq2_rad_s: float
+    """Switch when |dq2| is below this [rad/s], > 0 (YAML: switch_dq2_deg_s)."""
+    q_lq: tuple[float, float, float, float, float, float]
+    """Diagonal of the LQR state weight Qlq, Eq. (28), >= 0."""
+    r_lq: tuple[float, float]
+    """Diagonal of the LQR input weight Rlq, Eq. (28), > 0."""
+    i_max_arm_a: float
+    """Arm motor current limit [A], > 0; commands are clipped and flagged."""
+    i_max_wheel_a: float
+    """Wheel motor current limit [A], > 0; commands are clipped and flagged."""
+    velocity_filter_tau_s: float
+    """Time constant of the encoder velocity filter [s], >= 0; 0 = off."""
+    sensor_timeout_periods: float
+    """A sensor older than this many control periods is a fault [-], > 0."""
+    q1_limit_rad: float
+    """|q1| beyond this is a fault [rad], in (0, pi] (YAML: q1_limit_deg)."""
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> Self:
+        """Build validated controller parameters from the YAML form.
+
+        Parameters
+        ----------
+        values : Mapping[str, Any]
+            Exactly the keys of :data:`CONTROLLER_KEYS`; ``*_deg`` and ``*_deg_s``
+            keys are in degrees and deg/s and become ``*_rad`` / ``*_rad_s`` fields.
+
+        Returns
+        -------
+        ControllerParams
+
+        Raises
+        ------
+        ParamError
+            On an unknown or missing key, a wrong type or size, or a value out of range.
+        """
+        sec = "controller"
+        _check_keys(sec, values, CONTROLLER_KEYS)
+        v = values
+        f = {k: _float(sec, k, v[k]) for k in CONTROLLER_KEYS if k not in _NON_SCALAR}
+
+        def positive(key: str) -> None:
+            _rule(f[key] > 0.0, sec, key, v[key], "must be > 0")
+
+        def non_negative(key: str) -> None:
+            _rule(f[key] >= 0.0, sec, key, v[key], "must be >= 0")
+
+        for key in ("rate_hz", "lambda1", "lambda3", "k1", "k2", "i_max_arm_a", "i_max_wheel_a"):
+            positive(key)
+        _rule(f["lambda2"] >= 2.0, sec, "lambda2", v["lambda2"], "must be >= 2 (Proposition 1)")
+        non_negative("c")
+        for key in ("switch_theta_g_deg", "switch_q3_deg", "switch_dq2_deg_s"):
+            positive(key)
+        non_negative("velocity_filter_tau_s")
+        positive("sensor_timeout_periods")
+        _rule(
+            0.0 < f["q1_limit_deg"] <= 180.0,
+            sec,
+            "q1_limit_deg",
+            v["q1_limit_deg"],
+            "must be in (0, 180]",
+        )
+
+        p_diag = _floats(sec, "p_diag", v["p_diag"], 2)
+        _rule(min(p_diag) > 0.0, sec, "p_diag", v["p_diag"], "must be > 0 (P positive definite)")
+        q_lq = _floats(sec, "q_lq", v["q_lq"], 6)
+        _rule(min(q_lq) >= 0.0, sec, "q_lq", v["q_lq"], "must be >= 0 (Qlq >= 0)")
+        r_lq = _floats(sec, "r_lq", v["r_lq"], 2)
+        _rule(min(r_lq) > 0.0, sec, "r_lq", v["r_lq"], "must be > 0 (Rlq positive definite)")
+        if not isinstance(v["switch_enabled"], bool):
+            raise ParamError(f"{sec}.switch_enabled = {v['switch_enabled']!r}: must be a bool")
+
+        return cls(
+            rate_hz=f["rate_hz"],
+            lambda1=f["lambda1"],
+            lambda2=f["lambda2"],
+            lambda3=f["lambda3"],
+            k1=f["k1"],
+            k2=f["k2"],
+            c=f["c"],
+            p_diag=p_diag,  # type: ignore[arg-type]
+            p_rotation_rad=f["p_rotation_rad"],
+            switch_enabled=v["switch_enabled"],
+            switch_theta_g_rad=math.radians(f["switch_theta_g_deg"]),
+            switch_q3_rad=math.radians(f["switch_q3_deg"]),
+            switch_dq2_rad_s=math.radians(f["switch_dq2_deg_s"]),
+            q_lq=q_lq,  # type: ignore[arg-type]
+            r_lq=r_lq,  # type: ignore[arg-type]
+            i_max_arm_a=f["i_max_arm_a"],
+            i_max_wheel_a=f["i_max_wheel_a"],
+            velocity_filter_tau_s=f["velocity_filter_tau_s"],
+            sensor_timeout_periods=f["sensor_timeout_periods"],
+            q1_limit_rad=math.radians(f["q1_limit_deg"]),
+        )
+
+    @classmethod
+    def defaults(cls) -> Self:
+        """Return the paper's design (Section V), the values of config/controller.yaml."""
+        return cls.from_mapping(_CONTROLLER_DEFAULTS)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Return the YAML form (:data:`CONTROLLER_KEYS`, angles in degrees)."""
+        out: dict[str, Any] = {}
+        for key in CONTROLLER_KEYS:
+            if key.endswith("_deg"):
+                out[key] = math.degrees(getattr(self, key[: -len("_deg")] + "_rad"))
+            elif key.endswith("_deg_s"):
+                out[key] = math.degrees(getattr(self, key[: -len("_deg_s")] + "_rad_s"))
+            elif key in _NON_SCALAR and key != "switch_enabled":
+                out[key] = list(getattr(self, key))
+            else:
+                out[key] = getattr(self, key)
+        return out
+
+    def replace(self, **changes: Any) -> ControllerParams:
+        """Return a validated copy with some YAML-form keys changed (e.g. ``c=50.0``)."""
+        values = self.to_mapping()
+        values.update(changes)
+        return ControllerParams.from_mapping(values)
+
+
+_NON_SCALAR = frozenset({"p_diag", "q_lq", "r_lq", "switch_enabled"})
+
+
+def _read_yaml(path: str | Path) -> Any:
+    """Read a YAML file, turning I/O and syntax errors into ParamError."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return yaml.safe_load(fh)
+    except OSError as err:
+        raise ParamError(f"{path}: cannot read: {err.strerror}") from err
+    except yaml.YAMLError as err:
+        raise ParamError(f"{path}: invalid YAML: {err}") from err
+
+
+def load_robot_params(path: str | Path) -> RobotParams:
+    """Load robot parameters from a YAML file with the 17 keys at the top level.
+
+    Parameters
+    ----------
+    path : str or Path
+        E.g. ``config/robot.yaml``.
+
+    Returns
+    -------
+    RobotParams
+
+    Raises
+    ------
+    ParamError
+        If the file cannot be read or parsed, or a value breaks a rule.
+    """
+    return RobotParams.from_mapping(_read_yaml(path))
+
+
+def load_controller_params(path: str | Path) -> ControllerParams:
+    """Load controller parameters from a ROS params file or a flat YAML mapping.
+
+    Parameters
+    ----------
+    path : str or Path
+        Either ``{<node>: {ros__parameters: {...}}}`` (as ``config/controller.yaml``)
+        or a flat mapping. The node-only keys (:data:`NODE_ONLY_KEYS`) are ignored.
+
+    Returns
+    -------
+    ControllerParams
+
+    Raises
+    ------
+    ParamError
+        If the file cannot be read or parsed, or a value breaks a rule.
+    """
+    data = _read_yaml(path)
+    if isinstance(data, Mapping) and len(data) == 1:
+        (inner,) = data.values()
+        if isinstance(inner, Mapping) and "ros__parameters" in inner:
+            data = inner["ros__parameters"]
+    if not isinstance(data, Mapping):
+        raise ParamError(f"{path}: expected a mapping of controller parameters")
+    return ControllerParams.from_mapping({k: v for k, v in data.items() if k not in NODE_ONLY_KEYS})
