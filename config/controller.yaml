@@ -26,8 +26,8 @@ controller:
     q_lq: [5.0, 8.0, 3.0, 5.0, 1.0, 1.0]   # Qlq diagonal, Eq. (28)
     r_lq: [20.0, 10.0]                     # Rlq diagonal, Eq. (28)
     # motor current limits [A] (each motor); commands are clipped and flagged
-    i_max_arm_a: 10.0
-    i_max_wheel_a: 10.0
+    i_max_arm_a: 4.0             # nominal run (-120 deg, c=1, 100 Hz) peaks at 2.58 A (t=0): not hit
+    i_max_wheel_a: 12.0          # nominal run peaks at 8.57 A (t=0): not hit; q3(0) = -100 deg needs 14 A
     # estimator and safety
     velocity_filter_tau_s: 0.0   # first-order filter on the encoder difference quotients [s]; 0 = off
     sensor_timeout_periods: 3.0  # a sensor older than this many control periods faults the controller
