@@ -1,0 +1,247 @@
+"""The supervisor of :mod:`wheelarm_control.supervisor`, vectorised over a batch of states.
+
+:func:`wheelarm_control.supervisor.step` is the single-state tick of the robot; the
+simulation and the sweep need the same decisions for N states at once. This module
+makes them with the batched SMC (:func:`wheelarm_control.smc.smc_control`) and one
+numpy expression per rule, in the same order as ``supervisor.step``:
+
+1. FAULT is latched: zero current.
+2. A non-finite state or ``|q1| > q1_limit`` gives FAULT.
+3. IDLE: zero current.
+4. SMC: ``|det B| <= det_B_min`` gives FAULT; otherwise, if the switch is enabled and
+   ``|theta_g|``, ``|q3|``, ``|dq2|`` are below their thresholds, switch to LQR with
+   ``q2_ref = q2``, ``ts = t`` and command the LQR at once; else the SMC law (11).
+5. LQR: ``u = -Klq (x - xr)``, ``xr = [0, q2_ref, 0, 0, 0, 0]``.
+6. Clip to the current limits and flag it.
+
+A test checks it against ``supervisor.step`` state by state.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wheelarm_control import smc
+from wheelarm_control.model import ModelConstants, _alpha, _zeta
+from wheelarm_control.supervisor import ControllerConfig, Mode
+
+__all__ = [
+    "BatchConfig",
+    "BatchOutput",
+    "BatchState",
+    "initial_state",
+    "law",
+    "prepare",
+    "step",
+    "surface",
+    "theta_rows",
+]
+
+Array = NDArray[np.float64]
+
+_SMC = np.int8(Mode.SMC)
+_LQR = np.int8(Mode.LQR)
+_FAULT = np.int8(Mode.FAULT)
+_IDLE = np.int8(Mode.IDLE)
+
+
+class BatchConfig(NamedTuple):
+    """What the batched steps read, prepared once from a ControllerConfig."""
+
+    cfg: ControllerConfig
+    k: ModelConstants
+    K_lq: Array  # (2, 6)
+    i_max: Array  # (2,) A
+
+
+class BatchState(NamedTuple):
+    """Supervisor state of N runs.
+
+    Attributes
+    ----------
+    mode : ndarray (N,), int8
+        Mode values (IDLE=0, SMC=1, LQR=2, FAULT=3).
+    q2_ref_rad : ndarray (N,), rad
+        q2(ts); nan before the switch.
+    switch_time_s : ndarray (N,), s
+        ts; nan before the switch.
+    """
+
+    mode: NDArray[np.int8]
+    q2_ref_rad: Array
+    switch_time_s: Array
+
+
+class BatchOutput(NamedTuple):
+    """Result of :func:`step` for N states.
+
+    Attributes
+    ----------
+    u : ndarray (N, 2), A
+        Currents after saturation; 0 in FAULT and IDLE.
+    saturated : ndarray (N,), bool
+    state : BatchState
+    """
+
+    u: Array
+    saturated: NDArray[np.bool_]
+    state: BatchState
+
+
+def prepare(cfg: ControllerConfig) -> BatchConfig:
+    """Collect the constants of the batched steps (once per simulation).
+
+    Parameters
+    ----------
+    cfg : ControllerConfig
+        From :func:`wheelarm_control.supervisor.make_config`.
+
+    Returns
+    -------
+    BatchConfig
+    """
+    return BatchConfig(
+        cfg=cfg,
+        k=cfg.consts,
+        K_lq=np.asarray(cfg.K_lq, dtype=np.float64),
+        i_max=np.array([cfg.ctrl.i_max_arm_a, cfg.ctrl.i_max_wheel_a]),
+    )
+
+
+def initial_state(n: int) -> BatchState:
+    """N runs at activation: SMC, no switch, no fault."""
+    nan = np.full(n, math.nan)
+    return BatchState(np.full(n, _SMC, dtype=np.int8), nan, nan.copy())
+
+
+def _theta(k: ModelConstants, q1: Array, q3: Array, dq1: Array, dq3: Array) -> tuple:
+    """theta_g, dtheta_g of Eq. (3)-(5), unchecked."""
+    return q1 + _alpha(k, q3), dq1 + _zeta(k, q3) * dq3
+
+
+def surface(bc: BatchConfig, q: Array, dq: Array) -> tuple[Array, Array, Array]:
+    """theta_g, dtheta_g and s = [s1, s2] (Eq. 3-7) of time series, unchecked.
+
+    Parameters
+    ----------
+    bc : BatchConfig
+    q : ndarray (..., 3), rad
+    dq : ndarray (..., 3), rad/s
+
+    Returns
+    -------
+    theta_g : ndarray (...,), rad
+    dtheta_g : ndarray (...,), rad/s
+    s : ndarray (..., 2), rad/s
+    """
+    ctrl = bc.cfg.ctrl
+    th, dth = _theta(bc.k, q[..., 0], q[..., 2], dq[..., 0], dq[..., 2])
+    s = np.empty((*th.shape, 2))
+    s[..., 0] = ctrl.lambda1 * th + ctrl.lambda2 * dth + dq[..., 1]
+    s[..., 1] = ctrl.lambda3 * q[..., 2] + dq[..., 2]
+    return th, dth, s
+
+
+def theta_rows(bc: BatchConfig, X: list[Array]) -> tuple[Array, Array]:
+    """theta_g, dtheta_g of states given as rows [q1, q2, q3, dq1, dq2, dq3], unchecked."""
+    return _theta(bc.k, X[0], X[2], X[3], X[5])
+
+
+def _lqr(bc: BatchConfig, x: Array, q2_ref: Array) -> Array:
+    """u = -Klq (x - xr), (N, 2)."""
+    e = x.copy()
+    e[:, 1] -= q2_ref
+    return -(e @ bc.K_lq.T)
+
+
+def _clip(bc: BatchConfig, u: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """Saturate at the current limits; flag where it clipped."""
+    c = np.clip(u, -bc.i_max, bc.i_max)
+    return c, np.any(c != u, axis=-1)
+
+
+def law(bc: BatchConfig, state: BatchState, x: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """The control law of each state's current mode, no mode change (continuous control).
+
+    Parameters
+    ----------
+    bc : BatchConfig
+    state : BatchState
+    x : ndarray (N, 6), finite
+
+    Returns
+    -------
+    u : ndarray (N, 2), A
+        SMC law (11) in SMC (0 where B is near singular), LQR in LQR, 0 otherwise.
+    saturated : ndarray (N,), bool
+    """
+    cfg = bc.cfg
+    mode = state.mode
+    u = np.zeros((x.shape[0], 2))
+    is_smc = mode == _SMC
+    if np.any(is_smc):
+        u[is_smc] = smc.smc_control(cfg.robot, cfg.ctrl, x[is_smc], cfg.det_B_min).u
+    is_lqr = mode == _LQR
+    if np.any(is_lqr):
+        u[is_lqr] = _lqr(bc, x[is_lqr], state.q2_ref_rad[is_lqr])
+    return _clip(bc, u)
+
+
+def step(bc: BatchConfig, state: BatchState, x: Array, t_s: float) -> BatchOutput:
+    """One control period for N states: modes, switch, command (see the module doc).
+
+    Parameters
+    ----------
+    bc : BatchConfig
+    state : BatchState
+    x : ndarray (N, 6)
+        [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s; non-finite rows fault.
+    t_s : float, s
+
+    Returns
+    -------
+    BatchOutput
+    """
+    cfg = bc.cfg
+    ctrl = cfg.ctrl
+    mode = state.mode.copy()
+    q2_ref = state.q2_ref_rad.copy()
+    ts = state.switch_time_s.copy()
+    finite = np.all(np.isfinite(x), axis=-1)
+    xs = np.where(finite[:, None], x, 0.0)
+    bad = (mode != _FAULT) & (~finite | (np.abs(xs[:, 0]) > ctrl.q1_limit_rad))
+    mode[bad] = _FAULT
+
+    u = np.zeros((x.shape[0], 2))
+    is_smc = mode == _SMC
+    if np.any(is_smc):
+        xi = xs[is_smc]
+        cmd = smc.smc_control(cfg.robot, ctrl, xi, cfg.det_B_min)
+        th = xi[:, 0] + _alpha(bc.k, xi[:, 2])
+        sw = (
+            cmd.valid
+            & ctrl.switch_enabled
+            & (np.abs(th) < ctrl.switch_theta_g_rad)
+            & (np.abs(xi[:, 2]) < ctrl.switch_q3_rad)
+            & (np.abs(xi[:, 4]) < ctrl.switch_dq2_rad_s)
+        )
+        ui = cmd.u
+        if np.any(sw):
+            ui[sw] = _lqr(bc, xi[sw], xi[sw, 1])
+        idx = np.flatnonzero(is_smc)
+        u[idx] = ui
+        mode[idx[~cmd.valid]] = _FAULT
+        u[idx[~cmd.valid]] = 0.0
+        swi = idx[sw]
+        mode[swi] = _LQR
+        q2_ref[swi] = xs[swi, 1]
+        ts[swi] = float(t_s)
+    is_lqr = (mode == _LQR) & (state.mode == _LQR)
+    if np.any(is_lqr):
+        u[is_lqr] = _lqr(bc, xs[is_lqr], q2_ref[is_lqr])
+    uc, sat = _clip(bc, u)
+    return BatchOutput(uc, sat, BatchState(mode, q2_ref, ts))

@@ -1,0 +1,232 @@
+"""The plant integrator, the batched supervisor, the closed loop and the Section V sweep."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from conftest import CONFIG_DIR
+from wheelarm_control import model, supervisor
+from wheelarm_control.errors import ParamError, ShapeError
+from wheelarm_control.params import ControllerParams, RobotParams, load_robot_params
+from wheelarm_control.supervisor import Mode
+from wheelarm_sim import batch_control, plant
+from wheelarm_sim.plant import PlantOptions
+
+HALF_DEG = math.radians(0.5)
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotParams:
+    return load_robot_params(CONFIG_DIR / "robot.yaml")
+
+
+@pytest.fixture(scope="module")
+def cfg(robot: RobotParams) -> supervisor.ControllerConfig:
+    return supervisor.make_config(robot, ControllerParams.defaults())
+
+
+@pytest.fixture(scope="module")
+def cfg_smc(robot: RobotParams) -> supervisor.ControllerConfig:
+    return supervisor.make_config(robot, ControllerParams.defaults().replace(switch_enabled=False))
+
+
+def random_states(n: int, seed: int = 1) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1.0, 1.0, (n, 6))
+    x[:, 0] *= 1.4
+    x[:, 2] *= 3.0
+    x[:, 3:] *= 3.0
+    return x
+
+
+# ------------------------------------------------------------------ dynamics kernel
+
+
+def test_accelerations_match_model_batched_and_lean(robot: RobotParams) -> None:
+    x = random_states(200)
+    u = np.random.default_rng(2).uniform(-10.0, 10.0, (200, 2))
+    ref = model.forward_dynamics(robot, x[:, :3], x[:, 3:], u)
+    K = plant._kern(model.model_constants(robot))
+    f = plant._forces(K, u[:, 0], u[:, 1], 0.0)
+    got = np.stack(plant._accel(K, x[:, 0], x[:, 2], x[:, 3], x[:, 5], *f), axis=-1)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    for i in range(0, 200, 17):
+        fi = plant._forces(K, u[i, 0], u[i, 1], 0.0)
+        lean = plant._accel_lean(K, x[i, 0], x[i, 2], x[i, 3], x[i, 5], *fi)
+        np.testing.assert_allclose(lean, ref[i], rtol=1e-12, atol=1e-11)
+
+
+def test_push_torque_is_a_generalised_force_on_q1(robot: RobotParams) -> None:
+    x = random_states(20, seed=3)
+    u = np.full((20, 2), 1.5)
+    tau = 7.0
+    q, dq = x[:, :3], x[:, 3:]
+    rhs = u @ model.E(robot).T - model.C(robot, q, dq) - model.G(robot, q)
+    rhs[:, 0] += tau
+    ref = np.linalg.solve(model.M(robot, q), rhs[..., None])[..., 0]
+    K = plant._kern(model.model_constants(robot))
+    got = plant._accel(K, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *plant._forces(K, 1.5, 1.5, tau))
+    np.testing.assert_allclose(np.stack(got, axis=-1), ref, rtol=1e-12, atol=1e-11)
+
+
+def test_lean_rk4_matches_batched(robot: RobotParams) -> None:
+    k = model.model_constants(robot)
+    x = random_states(5, seed=4)
+    u = np.array([[2.0, -3.0]] * 5)
+    batched = plant.integrate(robot, x, u, 0.05, tau_body_nm=0.3)
+    for i in range(5):
+        lean = plant.rk4_steps(k, tuple(x[i]), (2.0, -3.0), 1e-3, 50, 0.3)
+        np.testing.assert_allclose(lean, batched[i], rtol=1e-12, atol=1e-12)
+    one = plant.rk4_step(k, tuple(x[0]), (2.0, -3.0), 1e-3)
+    np.testing.assert_allclose(one, plant.integrate(robot, x[0], u[0], 1e-3), atol=1e-14)
+
+
+def test_rk4_fourth_order_against_solve_ivp(robot: RobotParams) -> None:
+    x0 = plant.initial_state(math.radians(-120.0))
+    u = np.array([1.0, 2.0])
+
+    def rhs(_t: float, y: np.ndarray) -> np.ndarray:
+        ddq = model.forward_dynamics(robot, y[:3], y[3:], u)
+        return np.concatenate([y[3:], ddq])
+
+    ref = solve_ivp(rhs, (0.0, 0.4), x0, method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
+    errs = [
+        np.max(np.abs(plant.integrate(robot, x0, u, 0.4, dt_s=dt) - ref)) for dt in (4e-3, 2e-3)
+    ]
+    assert errs[1] < 1e-7
+    assert 12.0 < errs[0] / errs[1] < 20.0  # 2^4 = 16
+    assert np.max(np.abs(plant.integrate(robot, x0, u, 0.4) - ref)) < 1e-9
+
+
+# ------------------------------------------------------------------ batched supervisor
+
+
+def test_batch_step_matches_supervisor_step(cfg: supervisor.ControllerConfig) -> None:
+    rng = np.random.default_rng(5)
+    x = random_states(60, seed=6)
+    x[:10] *= 0.02  # near upright: these switch
+    x[10, 0] = 1.9  # beyond q1_limit
+    x[11, 3] = np.nan
+    modes = rng.choice([Mode.SMC, Mode.LQR, Mode.FAULT, Mode.IDLE], size=60, p=[0.6, 0.2, 0.1, 0.1])
+    modes[:12] = Mode.SMC
+    q2_ref = np.where(modes == Mode.LQR, rng.uniform(-1, 1, 60), np.nan)
+    state = batch_control.BatchState(modes.astype(np.int8), q2_ref, np.full(60, np.nan))
+    out = batch_control.step(batch_control.prepare(cfg), state, x, 1.25)
+    for i in range(60):
+        si = supervisor.SupervisorState(Mode(int(modes[i])), q2_ref[i])
+        ref = supervisor.step(cfg, si, tuple(x[i]), 1.25)
+        assert out.state.mode[i] == ref.state.mode, i
+        np.testing.assert_allclose(out.u[i], ref.u_a, rtol=1e-12, atol=1e-12)
+        assert out.saturated[i] == ref.saturated
+        np.testing.assert_equal(out.state.q2_ref_rad[i], ref.state.q2_ref_rad)
+        np.testing.assert_equal(out.state.switch_time_s[i], ref.state.switch_time_s)
+    assert np.count_nonzero(out.state.mode[:10] == Mode.LQR) == 10
+    assert out.state.mode[10] == Mode.FAULT and out.state.mode[11] == Mode.FAULT
+
+
+# ------------------------------------------------------------------ closed loop
+
+
+@pytest.fixture(scope="module")
+def nominal(cfg, cfg_smc) -> dict[str, plant.SimResult]:
+    x0 = plant.initial_state(math.radians(-120.0))
+    return {"switch": plant.simulate(cfg, x0), "smc": plant.simulate(cfg_smc, x0)}
+
+
+@pytest.mark.parametrize("which", ["switch", "smc"])
+def test_transformation_ends_upright_and_at_rest(nominal, which: str) -> None:
+    r = nominal[which]
+    assert r.t[-1] == pytest.approx(10.0)
+    assert abs(r.q[-1, 0]) < HALF_DEG
+    assert abs(r.q[-1, 2]) < HALF_DEG
+    assert abs(r.dq[-1, 1]) < HALF_DEG
+    assert not np.any(r.mode == Mode.FAULT)
+    if which == "switch":
+        assert np.any(r.mode == Mode.LQR) and math.isfinite(r.switch_time_s)
+        ts = r.switch_time_s
+        assert ts == pytest.approx(round(ts * 100) / 100)  # at a 100 Hz tick
+    else:
+        assert np.all(r.mode == Mode.SMC) and math.isnan(r.switch_time_s)
+
+
+def test_u_is_held_between_controller_ticks(nominal) -> None:
+    u = nominal["smc"].u
+    ticks = u[::10]
+    np.testing.assert_array_equal(u[:-1], np.repeat(ticks, 10, axis=0)[: len(u) - 1])
+
+
+def test_sdot_follows_the_reaching_law_with_continuous_control(
+    cfg_smc: supervisor.ControllerConfig,
+) -> None:
+    ctrl = cfg_smc.ctrl
+    r = plant.simulate(cfg_smc, plant.initial_state(math.radians(-120.0)), 2.0, rate_hz=None)
+    assert not np.any(r.saturated)
+    dt = r.t[1] - r.t[0]
+    sdot = (r.s[2:] - r.s[:-2]) / (2.0 * dt)
+    law = -np.array([ctrl.k1, ctrl.k2]) * np.tanh(ctrl.c * r.s[1:-1])
+    np.testing.assert_allclose(sdot, law, atol=1e-5)
+    assert np.max(np.abs(law)) > 0.5  # the test is not trivial
+
+
+def test_simulate_batched_equals_single(cfg: supervisor.ControllerConfig) -> None:
+    q30 = np.radians([-150.0, -120.0, -60.0])
+    batch = plant.simulate(cfg, plant.initial_state(q30), 2.0)
+    assert batch.q.shape == (3, 2001, 3) and batch.mode.shape == (3, 2001)
+    for i in range(3):
+        one = plant.simulate(cfg, plant.initial_state(q30[i]), 2.0)
+        np.testing.assert_allclose(batch.q[i], one.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.u[i], one.u, rtol=0, atol=1e-10)
+        np.testing.assert_array_equal(batch.mode[i], one.mode)
+
+
+def test_plant_options_mismatch_saturation_push(cfg, robot) -> None:
+    x0 = plant.initial_state(math.radians(-120.0))
+    base = plant.simulate(cfg, x0, 1.0)
+    heavy = plant.simulate(cfg, x0, 1.0, plant=PlantOptions(robot=robot.scaled({"m1": 1.2})))
+    assert np.max(np.abs(heavy.q - base.q)) > 1e-3
+    clipped = plant.simulate(cfg, x0, 1.0, plant=PlantOptions(i_max_wheel_a=1.0))
+    assert np.max(np.abs(clipped.q - base.q)) > 1e-3
+    push = PlantOptions(push_torque_nm=20.0, push_start_s=0.5, push_duration_s=0.1)
+    pushed = plant.simulate(cfg, x0, 1.0, plant=push)
+    np.testing.assert_array_equal(pushed.q[:501], base.q[:501])
+    assert np.max(np.abs(pushed.q[600:] - base.q[600:])) > 1e-3
+
+
+def test_entry_checks_name_the_argument(cfg) -> None:
+    x0 = plant.initial_state(-2.0)
+    with pytest.raises(ShapeError, match="x0"):
+        plant.simulate(cfg, np.zeros(4), 1.0)
+    with pytest.raises(ParamError, match="rate_hz"):
+        plant.simulate(cfg, x0, 1.0, rate_hz=300.0)
+    with pytest.raises(ParamError, match="duration_s"):
+        plant.simulate(cfg, x0, 0.0005)
+    with pytest.raises(ParamError, match="i_max_arm_a"):
+        PlantOptions(i_max_arm_a=0.0)
+
+
+# ------------------------------------------------------------------ Section V
+
+
+def test_sweep_grid() -> None:
+    g = plant.sweep_q3_grid()
+    assert g.size == 1801
+    assert math.degrees(g[0]) == pytest.approx(-180.0) and g[-1] == 0.0
+    assert math.degrees(g[1] - g[0]) == pytest.approx(0.1)
+
+
+def test_sweep_no_run_leaves_e_after_entering(robot) -> None:
+    """The paper's claim (Section V), on the full 1801-run grid."""
+    res = plant.sweep(plant.section5_config(robot, ControllerParams.defaults()), workers=2)
+    c = res.counts()
+    assert c["runs"] == 1801
+    assert c["left_e_after_entry"] == 0
+    assert 0 < c["start_in_e"] < c["entered_e"] <= 1801
+    # E's boundary at q3(0) = -76.7 deg (Fig. 4): the starts just below are in E
+    q3 = np.degrees(res.q3_0_rad)
+    assert np.all(res.start_in_e[(q3 > -100.0) & (q3 < -76.8)])
+    assert not np.any(res.start_in_e[q3 > -76.6])
+    assert np.all(np.abs(res.final_x[:, [0, 2]]) < HALF_DEG)
