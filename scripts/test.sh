@@ -7,5 +7,5 @@ bash "$root/scripts/setup.sh"
 venv="$root/.venv"
 export AMENT_PREFIX_PATH="$venv" ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 cd "$root"
-"$venv/bin/ruff" check src test bench scripts
+"$venv/bin/ruff" check .
 "$venv/bin/python" -m pytest "$@"
