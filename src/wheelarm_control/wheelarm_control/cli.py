@@ -1,9 +1,376 @@
-"""The `wheelarm` command."""
-import sys
+"""The ``wheelarm`` command: the paper's analysis, simulation, sweep and figures.
 
-def main(argv=None) -> int:
-    print("wheelarm")
+Subcommands (``wheelarm <name> --help``)::
+
+    wheelarm stability [--json]
+    wheelarm simulate [--q3-0 DEG] [--c C] [--rate HZ] [--duration S] [--no-switch]
+                      [--out DIR] [--json]
+    wheelarm sweep [--json]
+    wheelarm plot [--out DIR]
+
+Every subcommand takes ``--robot PATH`` and ``--controller PATH`` (default: the
+installed ``config/robot.yaml`` and ``config/controller.yaml``). ``--json`` prints
+exactly one JSON object on stdout; logs and the progress bar go to stderr. A
+:class:`~wheelarm_control.errors.WheelarmError` prints ``error: <message>`` and exits
+1; usage errors exit 2.
+
+To add a subcommand, write ``_add_<name>(parser)`` and ``cmd_<name>(args) -> int``
+and append a :class:`Command` to :data:`COMMANDS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import WheelarmError
+from .params import ControllerParams, RobotParams, load_controller_params, load_robot_params
+
+__all__ = ["COMMANDS", "Command", "build_parser", "config_dir", "main"]
+
+
+# ------------------------------------------------------------------ shared helpers
+
+
+def config_dir() -> Path:
+    """The directory of robot.yaml and controller.yaml: the installed share dir, else the
+    source tree."""
+    try:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+
+        try:
+            share = Path(get_package_share_directory("wheelarm_control")) / "config"
+            if (share / "robot.yaml").is_file():
+                return share
+        except (PackageNotFoundError, OSError, ValueError, KeyError):  # no ament index
+            pass
+    except ImportError:
+        pass
+    return Path(__file__).resolve().parents[1] / "config"
+
+
+def _load(args: argparse.Namespace) -> tuple[RobotParams, ControllerParams]:
+    """Robot and controller parameters from --robot and --controller."""
+    cdir = config_dir()
+    robot = load_robot_params(args.robot or cdir / "robot.yaml")
+    ctrl = load_controller_params(args.controller or cdir / "controller.yaml")
+    return robot, ctrl
+
+
+def _print_json(obj: dict[str, Any]) -> None:
+    """Exactly one JSON object on stdout."""
+    print(json.dumps(obj, allow_nan=False))
+
+
+def _log(msg: str) -> None:
+    """A line for the person at the terminal (stderr)."""
+    print(msg, file=sys.stderr)
+
+
+def _write_atomic_npz(path: Path, **arrays: np.ndarray) -> Path:
+    """Write an npz via a temporary file in the same directory, then rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+class _Progress:
+    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
+
+    def __init__(self, label: str, width: int = 40) -> None:
+        self.label = label
+        self.width = width
+        self.enabled = sys.stderr.isatty()
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        n = round(self.width * fraction)
+        bar = "#" * n + "-" * (self.width - n)
+        sys.stderr.write(f"\r{self.label} [{bar}] {100.0 * fraction:5.1f}%")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+# ------------------------------------------------------------------ stability
+
+
+def _add_stability(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def cmd_stability(args: argparse.Namespace) -> int:
+    """Proposition 1, Assumption 1, gamma and the boundary of E on the q3(0) axis."""
+    from . import smc, stability
+
+    robot, ctrl = _load(args)
+    sec = stability.section4(robot, ctrl)
+    margins = stability.assumption1_margins(sec)
+    boundary = [math.degrees(v) for v in stability.boundary_q3(robot, ctrl)]
+    prop1 = smc.proposition1_margin(robot, ctrl.lambda2)
+    if args.json:
+        _print_json(
+            {
+                "proposition1_margin": prop1,
+                "assumption1": margins,
+                "gamma": sec.gamma,
+                "boundary_q3_deg": boundary,
+            }
+        )
+        return 0
+    ok = "holds" if prop1 > 0 and ctrl.lambda2 >= 2 else "FAILS"
+    print(f"Proposition 1 (lambda2 = {ctrl.lambda2:g} >= 2, 2 lambda2 M22 - M11 - M13 > 0): {ok}")
+    print(f"  margin 2 lambda2 M22 - M11 - M13 = {prop1:.6g} kg m^2")
+    print("Assumption 1:")
+    for name, margin in margins.items():
+        flag = "ok  " if margin > 0 else "FAIL"
+        print(f"  {flag} {stability.ASSUMPTION1[name]:<45} margin {margin:.6g}")
+    print(f"gamma (Theorem 1) = {sec.gamma:.6g}")
+    where = ", ".join(f"{b:.2f}" for b in boundary) or "none"
+    print(f"initial state on the boundary of E at q3(0) [deg]: {where}")
     return 0
+
+
+# ------------------------------------------------------------------ simulate
+
+
+def _add_simulate(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--q3-0",
+        type=float,
+        default=-120.0,
+        metavar="DEG",
+        help="initial arm angle [deg] (default -120)",
+    )
+    p.add_argument("--c", type=float, default=1.0, help="tanh slope c [s/rad] (default 1)")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=100.0,
+        metavar="HZ",
+        help="controller rate [Hz], held between ticks; 0 = continuous (default 100)",
+    )
+    p.add_argument(
+        "--duration", type=float, default=10.0, metavar="S", help="simulated time [s] (default 10)"
+    )
+    p.add_argument("--no-switch", action="store_true", help="SMC only, no switch to LQR")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs"),
+        metavar="DIR",
+        help="directory for the time series npz (default ./runs)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """One transformation from (pi/2, 0, q3(0)); writes the time series, prints metrics."""
+    from wheelarm_sim import plant
+
+    from . import metrics, supervisor
+
+    robot, ctrl = _load(args)
+    ctrl = ctrl.replace(c=args.c, switch_enabled=not args.no_switch)
+    cfg = supervisor.make_config(robot, ctrl)
+    rate = None if args.rate == 0 else args.rate
+    x0 = plant.initial_state(math.radians(args.q3_0))
+    res = plant.simulate(cfg, x0, args.duration, rate_hz=rate)
+    m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=robot.r)
+    name = f"simulate_q3_{args.q3_0:g}_c{args.c:g}_{args.rate:g}hz"
+    name += "_smc" if args.no_switch else ""
+    out = _write_atomic_npz(args.out / f"{name}.npz", **res._asdict())
+    _log(f"wrote {out}")
+    if args.json:
+        _print_json(m.to_json())
+        return 0
+    j = m.to_json()
+    switch = "none" if j["switch_time_s"] is None else f"{j['switch_time_s']:.2f} s"
+    settle = "not settled" if math.isnan(m.settle_time_s) else f"{m.settle_time_s:.2f} s"
+    print(
+        f"transformation from q3(0) = {args.q3_0:g} deg, c = {args.c:g}, "
+        f"{'continuous' if rate is None else f'{args.rate:g} Hz'}, {args.duration:g} s"
+    )
+    print(f"  largest wheel angle  {j['max_wheel_angle_deg']:.1f} deg ({m.max_travel_m:.3f} m)")
+    print(
+        f"  peak currents        arm {m.peak_arm_current_a:.2f} A, "
+        f"wheel {m.peak_wheel_current_a:.2f} A"
+    )
+    print(f"  switch to LQR        {switch}")
+    print(f"  settled (0.5 deg, 0.5 deg/s)  {settle}")
+    print(
+        f"  final q1 {j['final_q1_deg']:.4f} deg, q3 {j['final_q3_deg']:.4f} deg, "
+        f"dq2 {j['final_dq2_deg_s']:.4f} deg/s"
+    )
+    return 0
+
+
+# ------------------------------------------------------------------ sweep
+
+
+def _add_sweep(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Section V: 1801 runs, q3(0) from -180 to 0 deg; does (theta_g, dtheta_g) leave E?"""
+    from wheelarm_sim import plant
+
+    robot, ctrl = _load(args)
+    cfg = plant.section5_config(robot, ctrl)
+    workers = max(1, min(2, os.cpu_count() or 1))
+    res = plant.sweep(cfg, workers=workers, progress=_Progress("sweep"))
+    c = res.counts()
+    if args.json:
+        _print_json(c)
+        return 0
+    print(
+        "Section V sweep: q3(0) = -180 ... 0 deg in 0.1 deg, 10 s each, SMC alone, "
+        "ideal drives, 1 kHz RK4, 100 Hz controller"
+    )
+    print(f"  runs                       {c['runs']}")
+    print(f"  start in E                 {c['start_in_e']}")
+    print(f"  in E at some time          {c['entered_e']}")
+    print(f"  left E after entering it   {c['left_e_after_entry']}")
+    print(f"  wall time                  {c['wall_s']:.2f} s")
+    return 0
+
+
+# ------------------------------------------------------------------ plot
+
+
+def _add_plot(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/figures"),
+        metavar="DIR",
+        help="directory for the PNG figures (default ./runs/figures)",
+    )
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """Fig. 4 (E and two trajectories), Fig. 5 (c = 1 and 50), and the LQR-switch run."""
+    from wheelarm_sim import plant
+
+    from . import plots, stability, supervisor
+
+    robot, ctrl = _load(args)
+    sec = stability.section4(robot, ctrl)
+    ideal = plant.section5_config(robot, ctrl)
+    q30 = np.radians([-76.7, 0.0])
+    r4 = plant.simulate(ideal, plant.initial_state(q30), 10.0)
+    fig4 = plots.plot_region_e(
+        sec,
+        [(f"q3(0) = {d:g} deg", r4.theta_g[i], r4.dtheta_g[i]) for i, d in enumerate([-76.7, 0])],
+        args.out / "fig4_region_e.png",
+    )
+    x0 = plant.initial_state(math.radians(-120.0))
+    runs = []
+    for c in (1.0, 50.0):
+        cfg = plant.section5_config(robot, ctrl.replace(c=c))
+        runs.append((f"c = {c:g}", plant.simulate(cfg, x0, 10.0)))
+    fig5 = plots.plot_transformation(
+        runs,
+        args.out / "fig5_transformation.png",
+        title="Fig. 5: SMC alone from q3(0) = -120 deg (simulation, 100 Hz controller)",
+    )
+    cfg = supervisor.make_config(robot, ctrl.replace(c=1.0, switch_enabled=True))
+    fig6 = plots.plot_transformation(
+        [("c = 1, switch to LQR", plant.simulate(cfg, x0, 10.0))],
+        args.out / "fig6_switch.png",
+        title="As on the robot (Fig. 6): SMC then LQR, current limits, from q3(0) = -120 deg",
+    )
+    for f in (fig4, fig5, fig6):
+        _log(f"wrote {f}")
+    return 0
+
+
+# ------------------------------------------------------------------ parser, main
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand: its name, one-line help, argument adder and handler."""
+
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    handler: Callable[[argparse.Namespace], int]
+
+
+COMMANDS: list[Command] = [
+    Command(
+        "stability", "Proposition 1, Assumption 1, gamma, E on q3(0)", _add_stability, cmd_stability
+    ),
+    Command("simulate", "one transformation; time series and metrics", _add_simulate, cmd_simulate),
+    Command("sweep", "Section V: 1801 runs, does any leave E?", _add_sweep, cmd_sweep),
+    Command("plot", "Fig. 4 and Fig. 5 as PNG", _add_plot, cmd_plot),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser with one subparser per entry of :data:`COMMANDS`."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--robot",
+        type=Path,
+        metavar="PATH",
+        help="robot parameters YAML (default: config/robot.yaml)",
+    )
+    common.add_argument(
+        "--controller",
+        type=Path,
+        metavar="PATH",
+        help="controller parameters YAML (default: config/controller.yaml)",
+    )
+    parser = argparse.ArgumentParser(
+        prog="wheelarm",
+        description="Transformation of a wheel-arm robot to the inverted pendulum mode: "
+        "analysis, simulation and figures (Fukushima, Muro, Matsuno 2015).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="<command>")
+    for c in COMMANDS:
+        p = sub.add_parser(c.name, help=c.help, description=c.help, parents=[common])
+        c.add_arguments(p)
+        p.set_defaults(handler=c.handler)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``wheelarm``; return the exit code (0 ok, 1 error, 2 usage)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    try:
+        return args.handler(args)
+    except WheelarmError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -82,7 +82,6 @@ class TransformationMetrics(NamedTuple):
             "peak_arm_current_a": self.peak_arm_current_a,
             "peak_wheel_current_a": self.peak_wheel_current_a,
             "switch_time_s": num(self.switch_time_s),
-            "settle_time_s": num(self.settle_time_s),
             "final_q1_deg": math.degrees(self.final_q1_rad),
             "final_q3_deg": math.degrees(self.final_q3_rad),
             "final_dq2_deg_s": math.degrees(self.final_dq2_rad_s),

@@ -1,0 +1,211 @@
+"""Figures in the style of the paper (matplotlib, Agg backend, PNG).
+
+* :func:`plot_transformation`: Fig. 5/6, theta_g, q1, q2, q3, u1, u2, s1, s2 against
+  time for several runs overlaid (e.g. c = 1 and c = 50), mode switches marked;
+* :func:`plot_region_e`: Fig. 4, the region E of Theorem 1 in the
+  (theta_g, dtheta_g) plane with trajectories.
+
+Inputs are arrays in SI units and radians; the axes show degrees. Each figure is
+written to a temporary file beside the target and then renamed, so a failed plot
+never leaves a half-written PNG.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Protocol
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.typing import ArrayLike, NDArray
+
+from .stability import SectionIV
+
+__all__ = ["TransformationSeries", "plot_region_e", "plot_transformation", "region_e_boundary"]
+
+_MODE_NAMES = {0: "IDLE", 1: "SMC", 2: "LQR", 3: "FAULT"}
+
+
+class TransformationSeries(Protocol):
+    """What :func:`plot_transformation` reads from a run (e.g. a ``SimResult``).
+
+    ``t (T,)`` s, ``q (T, 3)`` rad, ``u (T, 2)`` A, ``s (T, 2)`` rad/s,
+    ``theta_g (T,)`` rad, ``mode (T,)`` int.
+    """
+
+    @property
+    def t(self) -> NDArray[np.float64]: ...
+    @property
+    def q(self) -> NDArray[np.float64]: ...
+    @property
+    def u(self) -> NDArray[np.float64]: ...
+    @property
+    def s(self) -> NDArray[np.float64]: ...
+    @property
+    def theta_g(self) -> NDArray[np.float64]: ...
+    @property
+    def mode(self) -> NDArray[np.integer]: ...
+
+
+def _save(fig: Figure, out_path: str | Path) -> Path:
+    """Write fig as PNG via a temporary file in the target directory, then rename."""
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=120)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+    return out
+
+
+def plot_transformation(
+    runs: Sequence[tuple[str, TransformationSeries]],
+    out_path: str | Path,
+    *,
+    title: str | None = None,
+) -> Path:
+    """Time responses of a transformation, Fig. 5 (simulation) / Fig. 6 (experiment).
+
+    Eight panels: theta_g, q1, q2, q3 [deg], u1, u2 [A], s1, s2 [deg/s]. Each run is
+    one colour; a dotted vertical line of that colour marks each change of its
+    supervisor mode (e.g. SMC -> LQR), annotated with the new mode.
+
+    Parameters
+    ----------
+    runs : sequence of (label, series)
+        E.g. ``[("c = 1", r1), ("c = 50", r50)]``; series as :class:`TransformationSeries`.
+    out_path : str or Path
+        PNG to write (parents are created).
+    title : str or None
+
+    Returns
+    -------
+    Path
+        out_path.
+    """
+    panels = [
+        ("theta_g [deg]", lambda r: np.degrees(r.theta_g)),
+        ("q1 [deg]", lambda r: np.degrees(r.q[:, 0])),
+        ("q2 [deg]", lambda r: np.degrees(r.q[:, 1])),
+        ("q3 [deg]", lambda r: np.degrees(r.q[:, 2])),
+        ("u1 (arm) [A]", lambda r: r.u[:, 0]),
+        ("u2 (wheel) [A]", lambda r: r.u[:, 1]),
+        ("s1 [deg/s]", lambda r: np.degrees(r.s[:, 0])),
+        ("s2 [deg/s]", lambda r: np.degrees(r.s[:, 1])),
+    ]
+    fig, axes = plt.subplots(4, 2, figsize=(12, 11), sharex=True, layout="constrained")
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, (ylabel, get) in zip(axes.T.ravel(), panels, strict=True):
+        for i, (label, run) in enumerate(runs):
+            colour = colours[i % len(colours)]
+            ax.plot(run.t, get(run), color=colour, lw=1.3, label=label)
+            mode = np.asarray(run.mode)
+            for k in np.flatnonzero(mode[1:] != mode[:-1]) + 1:
+                ax.axvline(run.t[k], color=colour, ls=":", lw=1.0)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.4)
+        ax.axhline(0.0, color="0.3", lw=0.6)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    # annotate the mode switches once, on the theta_g panel
+    top = axes[0, 0]
+    for i, (_label, run) in enumerate(runs):
+        mode = np.asarray(run.mode)
+        for k in np.flatnonzero(mode[1:] != mode[:-1]) + 1:
+            top.annotate(
+                f"{_MODE_NAMES.get(int(mode[k]), mode[k])} at {run.t[k]:.2f} s",
+                xy=(run.t[k], 1.0),
+                xycoords=("data", "axes fraction"),
+                xytext=(3, -12 - 11 * i),
+                textcoords="offset points",
+                fontsize=8,
+                color=colours[i % len(colours)],
+            )
+    axes[0, 0].legend(loc="upper right")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, out_path)
+
+
+def region_e_boundary(sec: SectionIV, n: int = 400) -> tuple[NDArray, NDArray]:
+    """Points of the boundary V = gamma of E, Eq. (21).
+
+    Parameters
+    ----------
+    sec : SectionIV
+    n : int
+        Number of points.
+
+    Returns
+    -------
+    theta_g : ndarray (n,), rad
+    dtheta_g : ndarray (n,), rad/s
+    """
+    chol = np.linalg.cholesky(sec.P)  # P = chol chol^T; x = sqrt(gamma) chol^-T (cos, sin)
+    phi = np.linspace(0.0, 2.0 * math.pi, n)
+    circle = np.stack([np.cos(phi), np.sin(phi)])
+    x = math.sqrt(sec.gamma) * np.linalg.solve(chol.T, circle)
+    return x[0], x[1]
+
+
+def plot_region_e(
+    sec: SectionIV,
+    trajectories: Sequence[tuple[str, ArrayLike, ArrayLike]],
+    out_path: str | Path,
+    *,
+    title: str | None = None,
+) -> Path:
+    """The region E of Theorem 1 with trajectories of (theta_g, dtheta_g), Fig. 4.
+
+    Parameters
+    ----------
+    sec : SectionIV
+        From :func:`wheelarm_control.stability.section4` (P, gamma).
+    trajectories : sequence of (label, theta_g (T,) rad, dtheta_g (T,) rad/s)
+        Drawn dashed, dash-dotted, ...; the start is marked with a cross.
+    out_path : str or Path
+        PNG to write.
+    title : str or None
+
+    Returns
+    -------
+    Path
+        out_path.
+    """
+    fig, ax = plt.subplots(figsize=(8, 6), layout="constrained")
+    bt, bdt = region_e_boundary(sec)
+    ax.fill(np.degrees(bt), np.degrees(bdt), color="tab:blue", alpha=0.12)
+    ax.plot(
+        np.degrees(bt), np.degrees(bdt), color="tab:blue", lw=1.5,
+        label=f"boundary of E (V = γ = {sec.gamma:.3g})",
+    )  # fmt: skip
+    styles = ["--", "-.", ":", (0, (5, 1, 1, 1, 1, 1))]
+    colours = ["tab:red", "tab:green", "tab:purple", "tab:orange"]
+    for i, (label, th, dth) in enumerate(trajectories):
+        th_d = np.degrees(np.asarray(th, dtype=float))
+        dth_d = np.degrees(np.asarray(dth, dtype=float))
+        c = colours[i % len(colours)]
+        ax.plot(th_d, dth_d, ls=styles[i % len(styles)], color=c, lw=1.5, label=label)
+        ax.plot(th_d[:1], dth_d[:1], "x", color=c, ms=10, mew=2)
+    ax.plot([0.0], [0.0], "k+", ms=10)
+    ax.set_xlabel("θg [deg]")
+    ax.set_ylabel("dθg/dt [deg/s]")
+    ax.grid(True, alpha=0.4)
+    ax.legend(loc="lower left")
+    ax.set_title(title or "Region E of Theorem 1 (s1 = 0, q3 = 0); × = initial state")
+    return _save(fig, out_path)

@@ -1,0 +1,80 @@
+"""The `wheelarm` command: main([...]) and its JSON output."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wheelarm_control.cli import COMMANDS, main
+
+
+def run_json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1  # exactly one JSON object on stdout
+    return json.loads(out)
+
+
+def test_subcommands_are_listed() -> None:
+    assert [c.name for c in COMMANDS][:4] == ["stability", "simulate", "sweep", "plot"]
+
+
+def test_stability_json(capsys) -> None:
+    j = run_json(capsys, ["stability", "--json"])
+    assert set(j) == {"proposition1_margin", "assumption1", "gamma", "boundary_q3_deg"}
+    assert j["proposition1_margin"] > 0 and j["gamma"] > 0
+    assert len(j["assumption1"]) == 8 and all(m > 0 for m in j["assumption1"].values())
+    assert any(abs(b + 76.7) <= 0.1 for b in j["boundary_q3_deg"])
+
+
+def test_simulate_json_and_time_series(capsys, tmp_path: Path) -> None:
+    j = run_json(capsys, ["simulate", "--duration", "5", "--out", str(tmp_path), "--json"])
+    assert set(j) == {
+        "max_wheel_angle_deg", "max_travel_m", "peak_arm_current_a", "peak_wheel_current_a",
+        "switch_time_s", "final_q1_deg", "final_q3_deg", "final_dq2_deg_s",
+    }  # fmt: skip
+    assert j["max_travel_m"] == pytest.approx(0.2 * math.radians(j["max_wheel_angle_deg"]))
+    assert 0.0 < j["switch_time_s"] < 5.0
+    assert abs(j["final_q1_deg"]) < 0.5 and abs(j["final_q3_deg"]) < 0.5
+    (npz,) = tmp_path.glob("*.npz")
+    with np.load(npz) as data:
+        assert data["q"].shape == (5001, 3) and data["t"][-1] == pytest.approx(5.0)
+
+
+def test_simulate_no_switch_has_no_switch_time(capsys, tmp_path: Path) -> None:
+    argv = ["simulate", "--no-switch", "--duration", "1", "--c", "50", "--out", str(tmp_path)]
+    j = run_json(capsys, [*argv, "--json"])
+    assert j["switch_time_s"] is None
+
+
+def test_sweep_json(capsys) -> None:
+    j = run_json(capsys, ["sweep", "--json"])
+    assert set(j) == {"runs", "start_in_e", "entered_e", "left_e_after_entry", "wall_s"}
+    assert j["runs"] == 1801 and j["left_e_after_entry"] == 0
+    assert capsys.readouterr().err == ""  # no progress bar off a terminal
+
+
+def test_plot_writes_pngs(capsys, tmp_path: Path) -> None:
+    assert main(["plot", "--out", str(tmp_path)]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["fig4_region_e.png", "fig5_transformation.png", "fig6_switch.png"]
+    for p in tmp_path.iterdir():
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_errors_exit_1_with_message(capsys, tmp_path: Path) -> None:
+    bad = tmp_path / "robot.yaml"
+    bad.write_text("m1: 18.0\n")
+    assert main(["stability", "--robot", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "missing key" in err
+    assert main(["stability", "--robot", str(tmp_path / "none.yaml")]) == 1
+
+
+def test_usage_errors_exit_2(capsys) -> None:
+    assert main(["simulate", "--bogus"]) == 2
+    assert main([]) == 2
