@@ -1,0 +1,870 @@
+"""Monte Carlo robustness of the transformation: model mismatch, sensor noise, q3(0).
+
+Each run draws, from its own generator ``default_rng([seed, i])`` (so a run's
+result depends only on the seed and its index, never on how runs are split over
+processes or machines):
+
+1. a factor ``U(1 - m, 1 + m)`` for every physical parameter of
+   :data:`MISMATCH_KEYS`, applied to the **plant only**: the controller keeps the
+   nominal model (its :class:`ControllerConfig` is built once from the nominal
+   robot and never changes);
+2. ``q3(0) ~ U(q3_lo, q3_hi)``, the start ``x0 = (pi/2, 0, q3(0), 0, 0, 0)``;
+3. the sensor noise of the whole run (IMU pitch and gyro rate noise, message drops).
+
+The controller sees the state through the sensor chain of the robot (Section VI,
+the models of :mod:`wheelarm_sim.sensors`): q1 from the IMU, dq1 from the gyro
+(bias and noise), q2, q3 from quantised encoders, dq2, dq3 as their difference
+quotients (the estimator of :mod:`wheelarm_control.estimator`), each message
+delayed by its latency and dropped with a probability (the last value is held).
+
+**Success** (:class:`SuccessCriterion`, evaluated by :func:`evaluate` on the true
+plant state): at the deadline ``|q1| < 1 deg``, ``|q3| < 1 deg`` and
+``|dq1|, |dq2|, |dq3| < 1 deg/s``; the state stayed finite; no fault; and the
+current limits were never exceeded, meaning the controller's command never had to
+be clipped at ``i_max_arm_a`` / ``i_max_wheel_a`` (the plant's drives have the
+same limits, so "clipped" and "plant saturation active" are the same event).
+
+The success rate comes with a 95 % Wilson (or Clopper-Pearson) interval
+(:func:`confidence_interval`, scipy.stats.binomtest). The runs are simulated in
+vectorised chunks (the RK4 kernel of :mod:`wheelarm_sim.plant` with one set of
+plant constants per run) in parallel with :class:`ProcessPoolExecutor`, or on a
+``dask.distributed`` cluster (an existing scheduler or a LocalCluster).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any, NamedTuple
+
+import numpy as np
+import scipy.stats
+from numpy.typing import ArrayLike, NDArray
+
+from wheelarm_control import baseline, model
+from wheelarm_control.errors import ParamError, WheelarmError
+from wheelarm_control.params import ROBOT_KEYS, ControllerParams, RobotParams
+from wheelarm_control.supervisor import ControllerConfig, Mode, make_config
+
+from . import batch_control, plant
+from .sensors import SensorParams
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_SENSORS",
+    "MISMATCH_KEYS",
+    "LoopResult",
+    "Outcome",
+    "StudyResult",
+    "StudySpec",
+    "SuccessCriterion",
+    "closed_loop",
+    "confidence_interval",
+    "draw_run",
+    "evaluate",
+    "evaluate_trajectory",
+    "run_chunk",
+    "run_study",
+]
+
+Array = NDArray[np.float64]
+
+#: The physical parameters that are mismatched (all of Table I but gravity).
+MISMATCH_KEYS: tuple[str, ...] = tuple(k for k in ROBOT_KEYS if k != "g")
+
+#: Controllers the closed loop can run: the paper's SMC + LQR, and the baseline.
+CONTROLLERS: tuple[str, ...] = ("smc", "baseline")
+
+#: Sensor chain of the study: InertiaCube3-like pitch noise, CRS03-like rate noise
+#: and bias, 14-bit joint encoders, 1 % message loss, 2 ms IMU latency.
+DEFAULT_SENSORS = SensorParams(
+    imu_noise_std_rad=math.radians(0.1),
+    gyro_noise_std_rad_s=math.radians(0.3),
+    gyro_bias_rad_s=math.radians(0.1),
+    encoder_counts_per_rev=16384,
+    imu_latency_s=0.002,
+    gyro_latency_s=0.0,
+    joint_latency_s=0.0,
+    drop_probability=0.01,
+)
+
+
+# ------------------------------------------------------------------ success criterion
+
+
+class Outcome(IntEnum):
+    """How a run ended; the first failing rule in this order is reported."""
+
+    SUCCESS = 0
+    NONFINITE = 1
+    FAULT = 2
+    OVERCURRENT = 3
+    NOT_UPRIGHT = 4
+    MOVING = 5
+
+
+@dataclass(frozen=True, slots=True)
+class SuccessCriterion:
+    """When a transformation counts as a success (true plant state at the deadline).
+
+    Attributes
+    ----------
+    q1_tol_rad, q3_tol_rad : float, rad
+        |q1| and |q3| must be below these (upright).
+    rate_tol_rad_s : float, rad/s
+        |dq1|, |dq2|, |dq3| must be below this (at rest).
+    allow_clipping : bool
+        If False (the study's rule), a run whose command was clipped at a current
+        limit at any tick fails (OVERCURRENT).
+    """
+
+    q1_tol_rad: float = math.radians(1.0)
+    q3_tol_rad: float = math.radians(1.0)
+    rate_tol_rad_s: float = math.radians(1.0)
+    allow_clipping: bool = False
+
+    def score(self, final_x: Array) -> Array:
+        """Largest final error relative to its tolerance (< 1 = within), (N,); inf if NaN."""
+        x = np.asarray(final_x, dtype=np.float64)
+        rel = np.stack(
+            [
+                np.abs(x[..., 0]) / self.q1_tol_rad,
+                np.abs(x[..., 2]) / self.q3_tol_rad,
+                np.abs(x[..., 3]) / self.rate_tol_rad_s,
+                np.abs(x[..., 4]) / self.rate_tol_rad_s,
+                np.abs(x[..., 5]) / self.rate_tol_rad_s,
+            ],
+            axis=-1,
+        )
+        return np.where(np.all(np.isfinite(x), axis=-1), np.max(rel, axis=-1), np.inf)
+
+
+def evaluate(
+    final_x: ArrayLike,
+    clipped_ticks: ArrayLike,
+    faulted: ArrayLike,
+    crit: SuccessCriterion,
+    nonfinite: ArrayLike | None = None,
+) -> NDArray[np.int8]:
+    """The outcome of each run from its final state and its history flags.
+
+    Parameters
+    ----------
+    final_x : array_like (N, 6)
+        True state at the deadline [rad, rad/s] (may hold NaN).
+    clipped_ticks : array_like (N,), int
+        Number of ticks at which the command was clipped at a current limit.
+    faulted : array_like (N,), bool
+        The controller ended in FAULT.
+    crit : SuccessCriterion
+    nonfinite : array_like (N,), bool, optional
+        The state was non-finite at some time (default: only final_x is tested).
+
+    Returns
+    -------
+    outcome : ndarray (N,), int8
+        :class:`Outcome` values.
+    """
+    x = np.asarray(final_x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != 6:
+        raise ParamError(f"final_x: expected (N, 6), got {x.shape}")
+    n = x.shape[0]
+    bad = ~np.all(np.isfinite(x), axis=-1)
+    if nonfinite is not None:
+        bad |= np.asarray(nonfinite, dtype=bool).reshape(n)
+    xs = np.where(bad[:, None], 0.0, x)
+    upright = (np.abs(xs[:, 0]) < crit.q1_tol_rad) & (np.abs(xs[:, 2]) < crit.q3_tol_rad)
+    at_rest = np.all(np.abs(xs[:, 3:]) < crit.rate_tol_rad_s, axis=-1)
+    over = np.asarray(clipped_ticks).reshape(n) > 0
+    if crit.allow_clipping:
+        over = np.zeros(n, dtype=bool)
+    out = np.full(n, Outcome.SUCCESS, dtype=np.int8)
+    # assign in reverse precedence so that the first failing rule wins
+    out[~at_rest] = Outcome.MOVING
+    out[~upright] = Outcome.NOT_UPRIGHT
+    out[over] = Outcome.OVERCURRENT
+    out[np.asarray(faulted, dtype=bool).reshape(n)] = Outcome.FAULT
+    out[bad] = Outcome.NONFINITE
+    return out
+
+
+def evaluate_trajectory(
+    q: ArrayLike,
+    dq: ArrayLike,
+    saturated: ArrayLike,
+    crit: SuccessCriterion,
+    mode: ArrayLike | None = None,
+) -> NDArray[np.int8]:
+    """The outcome of recorded trajectories (e.g. a :class:`plant.SimResult`).
+
+    Parameters
+    ----------
+    q, dq : array_like (N, T, 3)
+        True angles [rad] and rates [rad/s]; the last sample is the deadline.
+    saturated : array_like (N, T), bool
+        The command was clipped at a current limit at that sample.
+    crit : SuccessCriterion
+    mode : array_like (N, T), int, optional
+        Controller mode; FAULT (3) at the last sample is a fault.
+
+    Returns
+    -------
+    outcome : ndarray (N,), int8
+    """
+    qa = np.asarray(q, dtype=np.float64)
+    dqa = np.asarray(dq, dtype=np.float64)
+    if qa.ndim != 3 or qa.shape[-1] != 3 or dqa.shape != qa.shape:
+        raise ParamError(f"q, dq: expected (N, T, 3) each, got {qa.shape} and {dqa.shape}")
+    x = np.concatenate([qa, dqa], axis=-1)
+    nonfinite = ~np.all(np.isfinite(x), axis=(1, 2))
+    clipped = np.count_nonzero(np.asarray(saturated, dtype=bool), axis=1)
+    faulted = (
+        np.zeros(qa.shape[0], dtype=bool)
+        if mode is None
+        else np.asarray(mode)[:, -1] == int(Mode.FAULT)
+    )
+    return evaluate(x[:, -1], clipped, faulted, crit, nonfinite)
+
+
+def confidence_interval(
+    k: int, n: int, level: float = 0.95, method: str = "wilson"
+) -> tuple[float, float]:
+    """Confidence interval of a success probability from k successes in n runs.
+
+    Parameters
+    ----------
+    k, n : int
+        0 <= k <= n, n >= 1.
+    level : float
+        Confidence level in (0, 1).
+    method : {"wilson", "exact"}
+        Wilson score interval, or Clopper-Pearson ("exact").
+
+    Returns
+    -------
+    (low, high) : tuple of float
+    """
+    if not (isinstance(n, int | np.integer) and n >= 1 and 0 <= k <= n):
+        raise ParamError(f"k, n = {k!r}, {n!r}: need integers 0 <= k <= n, n >= 1")
+    if method not in ("wilson", "exact"):
+        raise ParamError(f"method = {method!r}: must be 'wilson' or 'exact'")
+    ci = scipy.stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method=method)
+    return float(ci.low), float(ci.high)
+
+
+# ------------------------------------------------------------------ the closed loop
+
+
+class LoopResult(NamedTuple):
+    """What :func:`closed_loop` keeps of N runs (the true plant state).
+
+    Attributes
+    ----------
+    final_x : ndarray (N, 6)
+        State at the deadline [rad, rad/s].
+    nonfinite : ndarray (N,), bool
+        The state became non-finite (the run is frozen from then on).
+    faulted : ndarray (N,), bool
+        The controller ended in FAULT.
+    clipped_ticks : ndarray (N,), int
+        Ticks at which the command was clipped at a current limit.
+    peak_u_a : ndarray (N, 2), A
+        Largest |command| (arm, wheel) after the controller's clipping.
+    max_abs_q2_rad : ndarray (N,), rad
+        Wheel travel max |q2(t) - q2(0)|.
+    switch_time_s : ndarray (N,), s
+        Time of the switch to the LQR (level 2); NaN if none.
+    t : ndarray (T,), s
+        Recorded times (empty unless record_every is given).
+    x : ndarray (N, T, 6)
+        Recorded true states.
+    u : ndarray (N, T, 2), A
+        Recorded commands.
+    mode : ndarray (N, T), int8
+    """
+
+    final_x: Array
+    nonfinite: NDArray[np.bool_]
+    faulted: NDArray[np.bool_]
+    clipped_ticks: NDArray[np.int64]
+    peak_u_a: Array
+    max_abs_q2_rad: Array
+    switch_time_s: Array
+    t: Array
+    x: Array
+    u: Array
+    mode: NDArray[np.int8]
+
+
+class _Ctl(NamedTuple):
+    """A batched controller: init(n) -> state; step(state, x, t) -> (u, sat, state)."""
+
+    init: Callable[[int], Any]
+    step: Callable[[Any, Array, float], tuple[Array, NDArray[np.bool_], Any]]
+
+
+def _controller(cfg: ControllerConfig, kind: str) -> _Ctl:
+    """The batched SMC supervisor or the batched baseline behind one interface."""
+    if kind == "smc":
+        bc = batch_control.prepare(cfg)
+
+        def step(state: Any, x: Array, t: float) -> tuple:
+            out = batch_control.step(bc, state, x, t)
+            return out.u, out.saturated, out.state
+
+        return _Ctl(batch_control.initial_state, step)
+    if kind == "baseline":
+
+        def bstep(state: Any, x: Array, t: float) -> tuple:
+            out = baseline.step_batch(cfg, state, x, t)
+            return out.u, out.saturated, out.state
+
+        return _Ctl(lambda n: baseline.initial_batch_state(cfg, n), bstep)
+    raise ParamError(f"controller = {kind!r}: must be one of {', '.join(CONTROLLERS)}")
+
+
+def _plant_constants(cfg: ControllerConfig, robots: Sequence[RobotParams] | None) -> Any:
+    """RK4 kernel constants: floats (nominal) or one value per run (mismatch)."""
+    if robots is None:
+        return plant._kern(model.model_constants(cfg.robot))
+    ks = [model.model_constants(r) for r in robots]
+    stacked = model.ModelConstants(*(np.array(v) for v in zip(*ks, strict=True)))
+    return plant._kern(stacked)  # arithmetic only: works elementwise on arrays
+
+
+class _Sensors:
+    """The sensor chain of N runs with pre-drawn noise (one generator per run)."""
+
+    def __init__(
+        self,
+        p: SensorParams,
+        rngs: Sequence[np.random.Generator],
+        n_ticks: int,
+        dt_s: float,
+        tau_s: float,
+    ) -> None:
+        n = len(rngs)
+        self.p = p
+        self.tau_s = tau_s
+        shape = (n, n_ticks)
+        imu = np.zeros(shape)
+        gyro = np.zeros(shape)
+        drops = np.zeros((n, n_ticks, 3), dtype=bool)
+        for i, g in enumerate(rngs):  # fixed draw order per run
+            if p.imu_noise_std_rad > 0.0:
+                imu[i] = p.imu_noise_std_rad * g.standard_normal(n_ticks)
+            if p.gyro_noise_std_rad_s > 0.0:
+                gyro[i] = p.gyro_noise_std_rad_s * g.standard_normal(n_ticks)
+            if p.drop_probability > 0.0:
+                drops[i] = g.random((n_ticks, 3)) < p.drop_probability
+        drops[:, 0] = False  # the first messages arrive
+        self.imu, self.gyro, self.drops = imu, gyro, drops
+        self.lat = tuple(
+            round(v / dt_s) for v in (p.imu_latency_s, p.gyro_latency_s, p.joint_latency_s)
+        )
+        self.depth = max(self.lat) + 1
+        self.res = 2.0 * math.pi / p.encoder_counts_per_rev if p.encoder_counts_per_rev else 0.0
+        self.held = np.zeros((n, 4))  # q1, dq1, q2, q3 last delivered
+        self.vel = np.zeros((n, 2))
+        self.t_joint = np.full(n, math.nan)
+
+    def measure(self, k: int, t_s: float, hist: Array, i_step: int) -> Array:
+        """The controller's estimate x (N, 6) at tick k (time t_s), from the history."""
+        p = self.p
+        d = self.drops[:, k]
+        src = [hist[max(i_step - lat, 0) % self.depth] for lat in self.lat]
+        q1 = src[0][:, 0] + self.imu[:, k]
+        dq1 = src[1][:, 3] + p.gyro_bias_rad_s + self.gyro[:, k]
+        q23 = src[2][:, [1, 2]]
+        if self.res > 0.0:
+            q23 = np.floor(q23 / self.res) * self.res
+        h = self.held
+        h[~d[:, 0], 0] = q1[~d[:, 0]]
+        h[~d[:, 1], 1] = dq1[~d[:, 1]]
+        new = ~d[:, 2]
+        first = new & np.isnan(self.t_joint)
+        upd = new & ~first
+        if np.any(upd):
+            dt = t_s - self.t_joint[upd]
+            raw = (q23[upd] - h[upd, 2:]) / dt[:, None]
+            if self.tau_s > 0.0:
+                a = (dt / (self.tau_s + dt))[:, None]
+                raw = self.vel[upd] + a * (raw - self.vel[upd])
+            self.vel[upd] = raw
+        h[new, 2:] = q23[new]
+        self.t_joint[new] = t_s
+        return np.stack([h[:, 0], h[:, 2], h[:, 3], h[:, 1], self.vel[:, 0], self.vel[:, 1]], -1)
+
+
+def closed_loop(
+    cfg: ControllerConfig,
+    x0: ArrayLike,
+    duration_s: float,
+    *,
+    controller: str = "smc",
+    plant_robots: Sequence[RobotParams] | None = None,
+    sensors: SensorParams | None = None,
+    rngs: Sequence[np.random.Generator] | None = None,
+    plant_i_max_a: tuple[float, float] | None = None,
+    push: plant.PlantOptions | None = None,
+    dt_s: float = 1e-3,
+    record_every: int | None = None,
+) -> LoopResult:
+    """Closed loop of N runs: sampled controller (held), sensor chain, RK4 plant.
+
+    Parameters
+    ----------
+    cfg : ControllerConfig
+        The controller's configuration (nominal model); it is never modified.
+    x0 : array_like (N, 6)
+        Initial true states [rad, rad/s].
+    duration_s : float
+        Deadline [s], a multiple of the control period.
+    controller : {"smc", "baseline"}
+        The supervisor (SMC -> LQR) or the velocity-blind two-level baseline.
+    plant_robots : sequence of N RobotParams, optional
+        The plant's parameters per run (mismatch); None = the controller's robot.
+    sensors : SensorParams, optional
+        None = the controller sees the true state (as :func:`plant.simulate`).
+    rngs : sequence of N numpy Generators
+        Required with ``sensors``: the noise of run i comes from ``rngs[i]`` only.
+    plant_i_max_a : (float, float), optional
+        Plant drive limits (arm, wheel) [A]; None = the controller's limits.
+    push : PlantOptions, optional
+        Only its push torque fields are used (an external pitch torque).
+    dt_s : float
+        RK4 step [s].
+    record_every : int, optional
+        Record every this many control ticks (None = no time series).
+
+    Returns
+    -------
+    LoopResult
+    """
+    xa = model.check_array("x0", x0, 6)
+    if xa.ndim != 2:
+        raise ParamError(f"x0: expected (N, 6), got {xa.shape}")
+    n = xa.shape[0]
+    if plant_robots is not None and len(plant_robots) != n:
+        raise ParamError(f"plant_robots: expected {n} robots, got {len(plant_robots)}")
+    sub = plant._steps_per_period(cfg.ctrl.rate_hz, dt_s)
+    n_steps = plant._n_of("duration_s", duration_s, dt_s)
+    if n_steps % sub:
+        raise ParamError(f"duration_s = {duration_s!r}: must be a multiple of the control period")
+    n_ticks = n_steps // sub + 1
+    kern = _plant_constants(cfg, plant_robots)
+    ctl = _controller(cfg, controller)
+    i_max = plant_i_max_a or (cfg.ctrl.i_max_arm_a, cfg.ctrl.i_max_wheel_a)
+    sens = None
+    if sensors is not None:
+        if rngs is None or len(rngs) != n:
+            raise ParamError(f"rngs: expected {n} generators with sensors")
+        sens = _Sensors(sensors, rngs, n_ticks, dt_s, cfg.ctrl.velocity_filter_tau_s)
+    depth = sens.depth if sens is not None else 1
+    hist = np.empty((depth, n, 6))
+    rows = [xa[:, i].copy() for i in range(6)]
+    q2_0 = xa[:, 1].copy()
+    state = ctl.init(n)
+    nonfinite = np.zeros(n, dtype=bool)
+    clipped = np.zeros(n, dtype=np.int64)
+    peak = np.zeros((n, 2))
+    max_q2 = np.zeros(n)
+    rec_t: list[float] = []
+    rec_x: list[Array] = []
+    rec_u: list[Array] = []
+    rec_m: list[NDArray[np.int8]] = []
+    u = np.zeros((n, 2))
+    f = None
+    for i in range(n_steps + 1):
+        xt = np.stack(rows, axis=-1)
+        bad = ~np.all(np.isfinite(xt), axis=-1)
+        if np.any(bad):  # a diverged run is marked and parked at 0 (its result is NaN)
+            nonfinite |= bad
+            xt[bad] = 0.0
+            for j in range(6):
+                rows[j][bad] = 0.0
+        hist[i % depth] = xt
+        max_q2 = np.maximum(max_q2, np.abs(np.nan_to_num(xt[:, 1]) - q2_0))
+        if i % sub == 0:
+            k = i // sub
+            t = i * dt_s
+            meas = xt if sens is None else sens.measure(k, t, hist, i)
+            u, sat, state = ctl.step(state, meas, t)
+            clipped += sat
+            peak = np.maximum(peak, np.abs(u))
+            f = None
+            if record_every is not None and k % record_every == 0:
+                rec_t.append(t)
+                rec_x.append(xt.copy())
+                rec_u.append(u.copy())
+                rec_m.append(np.asarray(state.mode).copy())
+        if i == n_steps:
+            break
+        tau = push.push_at(i * dt_s) if push is not None else 0.0
+        if f is None or tau != f[0]:
+            u1 = np.clip(u[:, 0], -i_max[0], i_max[0])
+            u2 = np.clip(u[:, 1], -i_max[1], i_max[1])
+            f = (tau, plant._forces(kern, u1, u2, tau))
+        rows = plant._rk4(kern, rows, f[1], dt_s)
+    final = np.stack(rows, axis=-1)
+    final[nonfinite] = np.nan
+    mode = np.asarray(state.mode)
+
+    def stack(a: list, shape: tuple, dtype: Any = np.float64) -> np.ndarray:
+        return np.moveaxis(np.array(a, dtype=dtype), 0, 1) if a else np.empty(shape, dtype)
+
+    return LoopResult(
+        final_x=final,
+        nonfinite=nonfinite,
+        faulted=mode == int(Mode.FAULT),
+        clipped_ticks=clipped,
+        peak_u_a=peak,
+        max_abs_q2_rad=max_q2,
+        switch_time_s=np.asarray(state.switch_time_s, dtype=np.float64).copy(),
+        t=np.array(rec_t),
+        x=stack(rec_x, (n, 0, 6)),
+        u=stack(rec_u, (n, 0, 2)),
+        mode=stack(rec_m, (n, 0), np.int8),
+    )
+
+
+# ------------------------------------------------------------------ the study
+
+
+@dataclass(frozen=True, slots=True)
+class StudySpec:
+    """Everything that defines a Monte Carlo study (picklable; sent to the workers).
+
+    Attributes
+    ----------
+    robot : RobotParams
+        Nominal robot: the controller's model, and the plant before mismatch.
+    ctrl : ControllerParams
+    n_runs : int
+        N >= 1.
+    mismatch : float
+        Relative half-width m of the uniform factors U(1 - m, 1 + m), in [0, 0.9].
+    seed : int
+        Run i uses ``default_rng([seed, i])``.
+    q3_0_range_rad : (float, float), rad
+        q3(0) ~ U(lo, hi) (lo == hi gives a fixed q3(0)).
+    duration_s : float, s
+        Deadline of the success criterion.
+    sensors : SensorParams or None
+        The sensor chain (None = the controller sees the true state).
+    controller : {"smc", "baseline"}
+    criterion : SuccessCriterion
+    mismatch_keys : tuple of str
+        Parameters that are mismatched (default: all but g).
+    """
+
+    robot: RobotParams
+    ctrl: ControllerParams
+    n_runs: int = 1000
+    mismatch: float = 0.1
+    seed: int = 0
+    q3_0_range_rad: tuple[float, float] = (math.radians(-130.0), math.radians(-110.0))
+    duration_s: float = 15.0
+    sensors: SensorParams | None = DEFAULT_SENSORS
+    controller: str = "smc"
+    criterion: SuccessCriterion = field(default_factory=SuccessCriterion)
+    mismatch_keys: tuple[str, ...] = MISMATCH_KEYS
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.n_runs, int) and self.n_runs >= 1):
+            raise ParamError(f"robustness.n_runs = {self.n_runs!r}: must be an int >= 1")
+        if not 0.0 <= self.mismatch <= 0.9:
+            raise ParamError(f"robustness.mismatch = {self.mismatch!r}: must be in [0, 0.9]")
+        lo, hi = self.q3_0_range_rad
+        if not lo <= hi:
+            raise ParamError(f"robustness.q3_0_range_rad = {self.q3_0_range_rad!r}: need lo <= hi")
+        unknown = sorted(set(self.mismatch_keys) - set(ROBOT_KEYS))
+        if unknown:
+            raise ParamError(f"robustness.mismatch_keys: unknown key(s) {', '.join(unknown)}")
+        if self.controller not in CONTROLLERS:
+            raise ParamError(
+                f"robustness.controller = {self.controller!r}: must be one of {CONTROLLERS}"
+            )
+
+
+def draw_run(spec: StudySpec, i: int) -> tuple[Array, float, np.random.Generator]:
+    """The random draws of run i: mismatch factors, q3(0), and its noise generator.
+
+    Parameters
+    ----------
+    spec : StudySpec
+    i : int
+        Run index, 0 <= i < n_runs.
+
+    Returns
+    -------
+    factors : ndarray (len(spec.mismatch_keys),)
+        Plant parameter = nominal * factor.
+    q3_0 : float, rad
+    rng : numpy.random.Generator
+        The generator, positioned after these draws (the run's sensor noise follows).
+    """
+    g = np.random.default_rng([int(spec.seed), int(i)])
+    m = spec.mismatch
+    factors = g.uniform(1.0 - m, 1.0 + m, len(spec.mismatch_keys))
+    lo, hi = spec.q3_0_range_rad
+    q3_0 = float(g.uniform(lo, hi))
+    return factors, q3_0, g
+
+
+class ChunkResult(NamedTuple):
+    """Results of runs ``index`` (arrays over those runs)."""
+
+    index: NDArray[np.int64]
+    factors: Array
+    q3_0_rad: Array
+    outcome: NDArray[np.int8]
+    score: Array
+    final_x: Array
+    peak_u_a: Array
+    clipped_ticks: NDArray[np.int64]
+    max_abs_q2_rad: Array
+    switch_time_s: Array
+
+
+def run_chunk(spec: StudySpec, index: Sequence[int]) -> ChunkResult:
+    """Simulate runs ``index`` of the study together (one vectorised batch).
+
+    Parameters
+    ----------
+    spec : StudySpec
+    index : sequence of int
+
+    Returns
+    -------
+    ChunkResult
+    """
+    idx = np.asarray(index, dtype=np.int64)
+    cfg = make_config(spec.robot, spec.ctrl)
+    draws = [draw_run(spec, int(i)) for i in idx]
+    factors = np.array([d[0] for d in draws]).reshape(idx.size, len(spec.mismatch_keys))
+    q3_0 = np.array([d[1] for d in draws])
+    robots = [spec.robot.scaled(dict(zip(spec.mismatch_keys, fac, strict=True))) for fac in factors]
+    res = closed_loop(
+        cfg,
+        plant.initial_state(q3_0),
+        spec.duration_s,
+        controller=spec.controller,
+        plant_robots=robots,
+        sensors=spec.sensors,
+        rngs=[d[2] for d in draws] if spec.sensors is not None else None,
+    )
+    crit = spec.criterion
+    outcome = evaluate(res.final_x, res.clipped_ticks, res.faulted, crit, res.nonfinite)
+    return ChunkResult(
+        idx,
+        factors,
+        q3_0,
+        outcome,
+        crit.score(res.final_x),
+        res.final_x,
+        res.peak_u_a,
+        res.clipped_ticks,
+        res.max_abs_q2_rad,
+        res.switch_time_s,
+    )
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """All runs of a study, in run order, and how they were computed."""
+
+    spec: StudySpec
+    runs: ChunkResult
+    engine: str
+    workers: int
+    wall_s: float
+
+    @property
+    def n_success(self) -> int:
+        """Number of successful runs."""
+        return int(np.count_nonzero(self.runs.outcome == Outcome.SUCCESS))
+
+    def interval(self, method: str = "wilson") -> tuple[float, float]:
+        """95 % interval of the success probability."""
+        return confidence_interval(self.n_success, self.spec.n_runs, 0.95, method)
+
+    def worst(self, k: int = 5) -> list[dict[str, Any]]:
+        """The k runs with the largest final error (score), with their largest factors."""
+        r = self.runs
+        keys = self.spec.mismatch_keys
+        order = np.argsort(-np.where(np.isfinite(r.score), r.score, 1e300), kind="stable")
+        out = []
+        for j in order[:k]:
+            dev = np.argsort(-np.abs(r.factors[j] - 1.0))[:3]
+            x = r.final_x[j]
+            out.append(
+                {
+                    "run": int(r.index[j]),
+                    "outcome": Outcome(int(r.outcome[j])).name.lower(),
+                    "score": float(r.score[j]) if np.isfinite(r.score[j]) else None,
+                    "q3_0_deg": math.degrees(float(r.q3_0_rad[j])),
+                    "final_q1_deg": _deg(x[0]),
+                    "final_q3_deg": _deg(x[2]),
+                    "final_dq2_deg_s": _deg(x[4]),
+                    "peak_arm_a": float(r.peak_u_a[j, 0]),
+                    "peak_wheel_a": float(r.peak_u_a[j, 1]),
+                    "largest_factors": {keys[d]: round(float(r.factors[j, d]), 4) for d in dev},
+                }
+            )
+        return out
+
+    def sensitivity(self) -> list[dict[str, Any]]:
+        """Per parameter: failure rate with factor < 1 and > 1, sorted by the difference."""
+        r = self.runs
+        fail = r.outcome != Outcome.SUCCESS
+        out = []
+        for j, key in enumerate(self.spec.mismatch_keys):
+            lo = r.factors[:, j] < 1.0
+            hi = ~lo
+            f_lo = float(np.mean(fail[lo])) if np.any(lo) else math.nan
+            f_hi = float(np.mean(fail[hi])) if np.any(hi) else math.nan
+            out.append({"param": key, "fail_rate_low": f_lo, "fail_rate_high": f_hi})
+        return sorted(
+            out, key=lambda d: -abs(np.nan_to_num(d["fail_rate_high"] - d["fail_rate_low"]))
+        )
+
+    def summary(self, worst: int = 5) -> dict[str, Any]:
+        """The JSON form of ``wheelarm robustness --json`` (stable keys with units)."""
+        spec = self.spec
+        r = self.runs
+        lo, hi = self.interval("wilson")
+        cp = self.interval("exact")
+        counts = {o.name.lower(): int(np.count_nonzero(r.outcome == o)) for o in Outcome}
+        ok = r.outcome == Outcome.SUCCESS
+        return {
+            "controller": spec.controller,
+            "runs": spec.n_runs,
+            "successes": self.n_success,
+            "success_rate": self.n_success / spec.n_runs,
+            "ci95_wilson": [lo, hi],
+            "ci95_clopper_pearson": list(cp),
+            "outcomes": counts,
+            "mismatch": spec.mismatch,
+            "seed": spec.seed,
+            "q3_0_range_deg": [math.degrees(v) for v in spec.q3_0_range_rad],
+            "deadline_s": spec.duration_s,
+            "sensors": None if spec.sensors is None else spec.sensors.to_mapping(),
+            "criterion": {
+                "q1_tol_deg": math.degrees(spec.criterion.q1_tol_rad),
+                "q3_tol_deg": math.degrees(spec.criterion.q3_tol_rad),
+                "rate_tol_deg_s": math.degrees(spec.criterion.rate_tol_rad_s),
+                "allow_clipping": spec.criterion.allow_clipping,
+                "i_max_arm_a": spec.ctrl.i_max_arm_a,
+                "i_max_wheel_a": spec.ctrl.i_max_wheel_a,
+            },
+            "max_wheel_travel_deg_median": (
+                _deg(np.median(r.max_abs_q2_rad[ok])) if ok.any() else None
+            ),
+            "peak_wheel_a_max": float(np.max(r.peak_u_a[:, 1])),
+            "worst": self.worst(worst),
+            "sensitivity": self.sensitivity()[:5],
+            "engine": self.engine,
+            "workers": self.workers,
+            "wall_s": self.wall_s,
+        }
+
+
+def _deg(v: float) -> float | None:
+    """Degrees of a finite value, None for NaN (JSON has no NaN)."""
+    v = float(v)
+    return math.degrees(v) if math.isfinite(v) else None
+
+
+def _concat(parts: Sequence[ChunkResult]) -> ChunkResult:
+    """Join chunk results and sort them by run index."""
+    joined = ChunkResult(*(np.concatenate(a) for a in zip(*parts, strict=True)))
+    order = np.argsort(joined.index, kind="stable")
+    return ChunkResult(*(a[order] for a in joined))
+
+
+def run_study(
+    spec: StudySpec,
+    *,
+    engine: str = "process",
+    workers: int | None = None,
+    chunk_size: int = 250,
+    scheduler: str | None = None,
+    local_processes: bool = True,
+) -> StudyResult:
+    """Run the Monte Carlo study in vectorised chunks, in parallel.
+
+    Parameters
+    ----------
+    spec : StudySpec
+    engine : {"process", "dask"}
+        ``process``: a ProcessPoolExecutor on this machine (workers = 1 runs inline).
+        ``dask``: ``dask.distributed`` on the scheduler at ``scheduler``, or a
+        LocalCluster of ``workers`` workers when it is None.
+    workers : int, optional
+        Parallel workers (default: the CPU count).
+    chunk_size : int
+        At most this many runs per vectorised chunk.
+    scheduler : str, optional
+        Address of a running dask scheduler (``tcp://host:8786``); dask only.
+    local_processes : bool
+        LocalCluster workers are processes (True) or threads (False).
+
+    Returns
+    -------
+    StudyResult
+        Independent of engine, workers and chunk size for a given spec.
+    """
+    w = workers if workers is not None else (os.cpu_count() or 1)
+    if not (isinstance(w, int) and w >= 1):
+        raise ParamError(f"workers = {workers!r}: must be an int >= 1")
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise ParamError(f"chunk_size = {chunk_size!r}: must be an int >= 1")
+    n_chunks = max(min(w, spec.n_runs), math.ceil(spec.n_runs / chunk_size))
+    chunks = [c for c in np.array_split(np.arange(spec.n_runs), n_chunks) if c.size]
+    t0 = time.perf_counter()
+    if engine == "process":
+        if w == 1:
+            parts = [run_chunk(spec, c) for c in chunks]
+        else:
+            with ProcessPoolExecutor(max_workers=min(w, len(chunks))) as pool:
+                parts = list(pool.map(run_chunk, [spec] * len(chunks), chunks))
+    elif engine == "dask":
+        parts = _run_dask(spec, chunks, w, scheduler, local_processes)
+    else:
+        raise ParamError(f"engine = {engine!r}: must be 'process' or 'dask'")
+    return StudyResult(spec, _concat(parts), engine, w, time.perf_counter() - t0)
+
+
+def _run_dask(
+    spec: StudySpec,
+    chunks: list[NDArray[np.int64]],
+    workers: int,
+    scheduler: str | None,
+    processes: bool,
+) -> list[ChunkResult]:
+    """Map the chunks over a dask.distributed cluster (existing or local)."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as err:
+        raise WheelarmError(
+            "engine 'dask' needs the optional dependency dask[distributed]"
+        ) from err
+    if scheduler is not None:
+        with Client(scheduler) as client:
+            return client.gather(client.map(run_chunk, [spec] * len(chunks), chunks, pure=False))
+    with (
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=processes,
+            dashboard_address=None,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        return client.gather(client.map(run_chunk, [spec] * len(chunks), chunks, pure=False))
