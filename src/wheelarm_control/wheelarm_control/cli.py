@@ -7,6 +7,10 @@ Subcommands (``wheelarm <name> --help``)::
                       [--out DIR] [--json]
     wheelarm sweep [--json]
     wheelarm plot [--out DIR]
+    wheelarm robustness [--n N] [--mismatch M] [--levels M1,M2] [--seed S] [--workers W]
+                        [--engine {process,dask}] [--scheduler ADDRESS] [--out DIR] [--json]
+    wheelarm compare [--out DIR] [--json]
+    wheelarm roa [--out DIR] [--json]
 
 Every subcommand takes ``--robot PATH`` and ``--controller PATH`` (default: the
 installed ``config/robot.yaml`` and ``config/controller.yaml``). ``--json`` prints
@@ -307,6 +311,126 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------ robustness, compare, roa
+
+
+def _add_robustness(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--n", type=int, default=1000, help="number of runs N (default 1000)")
+    p.add_argument(
+        "--mismatch", type=float, default=0.1, help="plant parameter factors U(1-m, 1+m) (0.1)"
+    )
+    p.add_argument(
+        "--levels",
+        type=lambda v: [float(x) for x in v.split(",")],
+        default=[],
+        metavar="M1,M2,...",
+        help="also run these mismatch levels for the figure (e.g. 0,0.05,0.1,0.2)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="run i uses default_rng([seed, i])")
+    p.add_argument("--no-noise", action="store_true", help="the controller sees the true state")
+    p.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
+    p.add_argument("--engine", choices=("process", "dask"), default="process")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default LocalCluster)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="write robustness.json and .png here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    """Monte Carlo: success rate under plant mismatch, sensor noise and random q3(0)."""
+    from wheelarm_sim import robustness as rb
+
+    robot, ctrl = _load(args)
+    kw = {"n_runs": args.n, "mismatch": args.mismatch, "seed": args.seed}
+    spec = rb.StudySpec(robot, ctrl, **kw, sensors=None if args.no_noise else rb.DEFAULT_SENSORS)
+    eng = {"engine": args.engine, "workers": args.workers, "scheduler": args.scheduler}
+    res = rb.run_study(spec, **eng)
+    summary = res.summary()
+    levels = [m for m in args.levels if m != args.mismatch]
+    sweep = rb.mismatch_sweep(spec, levels, **eng) if levels else []
+    summary["levels"] = [
+        {"mismatch": r.spec.mismatch, "successes": r.n_success, "ci95_wilson": list(r.interval())}
+        for r in sweep
+    ]
+    if args.out is not None:
+        _log(f"wrote {rb.plot_robustness(res, sweep, args.out / 'robustness.png')}")
+        _write_atomic_text(args.out / "robustness.json", json.dumps(summary, indent=1) + "\n")
+    if args.json:
+        _print_json(summary)
+        return 0
+    lo, hi = summary["ci95_wilson"]
+    print(
+        f"{summary['successes']}/{summary['runs']} upright and at rest by "
+        f"{summary['deadline_s']:g} s within the current limits: "
+        f"{100 * summary['success_rate']:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
+    )
+    print(f"  outcomes {summary['outcomes']}")
+    for lv in summary["levels"]:
+        print(f"  mismatch {lv['mismatch']:g}: {lv['successes']}/{summary['runs']}")
+    for w in summary["worst"]:
+        print(
+            f"  worst run {w['run']}: {w['outcome']}, q3(0) {w['q3_0_deg']:.1f} deg, "
+            f"factors {w['largest_factors']}"
+        )
+    return 0
+
+
+def _write_atomic_text(path: Path, text: str) -> Path:
+    """Write a text file via a temporary file in the same directory, then rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _add_out_json(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, metavar="DIR", help="write the table/figure here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Fig. 7 in simulation: wheel travel of the SMC and of the two-level baseline."""
+    from wheelarm_sim import compare
+
+    robot, ctrl = _load(args)
+    cmp = compare.compare(robot, ctrl)
+    table = compare.markdown_table(cmp)
+    if args.out is not None:
+        _log(f"wrote {compare.plot_compare(cmp, args.out / 'compare_q2.png')}")
+        _log(f"wrote {_write_atomic_text(args.out / 'compare.md', table)}")
+    if args.json:
+        _print_json(cmp.summary())
+        return 0
+    print(table, end="")
+    return 0
+
+
+def cmd_roa(args: argparse.Namespace) -> int:
+    """Region of attraction over (q3(0), dq1(0)): SMC, + switch, + current limits, vs E."""
+    from wheelarm_sim import roa
+
+    robot, ctrl = _load(args)
+    res = roa.region_of_attraction(robot, ctrl)
+    summary = res.summary()
+    if args.out is not None:
+        _log(f"wrote {roa.plot_roa(res, robot, ctrl, args.out / 'roa.png')}")
+    if args.json:
+        _print_json(summary)
+        return 0
+    print(f"{summary['points']} initial states, {summary['start_in_e']} start in E")
+    for v, c in summary["variants"].items():
+        print(
+            f"  {v:<18} upright: {c['success']}  (outside E: {c['success_outside_e']}, "
+            f"failed inside E: {c['fail_in_e']})"
+        )
+    return 0
+
+
 # ------------------------------------------------------------------ parser, main
 
 
@@ -327,6 +451,9 @@ COMMANDS: list[Command] = [
     Command("simulate", "one transformation; time series and metrics", _add_simulate, cmd_simulate),
     Command("sweep", "Section V: 1801 runs, does any leave E?", _add_sweep, cmd_sweep),
     Command("plot", "Fig. 4 and Fig. 5 as PNG", _add_plot, cmd_plot),
+    Command("robustness", "Monte Carlo: mismatch, noise, q3(0)", _add_robustness, cmd_robustness),
+    Command("compare", "Fig. 7: wheel travel, SMC vs baseline", _add_out_json, cmd_compare),
+    Command("roa", "region of attraction vs E", _add_out_json, cmd_roa),
 ]
 
 

@@ -68,6 +68,8 @@ __all__ = [
     "draw_run",
     "evaluate",
     "evaluate_trajectory",
+    "mismatch_sweep",
+    "plot_robustness",
     "run_chunk",
     "run_study",
 ]
@@ -727,11 +729,11 @@ class StudyResult:
         for j, key in enumerate(self.spec.mismatch_keys):
             lo = r.factors[:, j] < 1.0
             hi = ~lo
-            f_lo = float(np.mean(fail[lo])) if np.any(lo) else math.nan
-            f_hi = float(np.mean(fail[hi])) if np.any(hi) else math.nan
+            f_lo = float(np.mean(fail[lo])) if np.any(lo) else None
+            f_hi = float(np.mean(fail[hi])) if np.any(hi) else None
             out.append({"param": key, "fail_rate_low": f_lo, "fail_rate_high": f_hi})
         return sorted(
-            out, key=lambda d: -abs(np.nan_to_num(d["fail_rate_high"] - d["fail_rate_low"]))
+            out, key=lambda d: -abs((d["fail_rate_high"] or 0.0) - (d["fail_rate_low"] or 0.0))
         )
 
     def summary(self, worst: int = 5) -> dict[str, Any]:
@@ -868,3 +870,100 @@ def _run_dask(
         Client(cluster) as client,
     ):
         return client.gather(client.map(run_chunk, [spec] * len(chunks), chunks, pure=False))
+
+
+def mismatch_sweep(spec: StudySpec, levels: Sequence[float], **engine: Any) -> list[StudyResult]:
+    """The study at several mismatch levels (same seed and N), e.g. 0, 5 %, 10 %, 20 %.
+
+    Parameters
+    ----------
+    spec : StudySpec
+        Its ``mismatch`` is replaced by each level in turn.
+    levels : sequence of float
+    **engine
+        Passed to :func:`run_study` (engine, workers, scheduler, ...).
+
+    Returns
+    -------
+    list of StudyResult, one per level
+    """
+    fields_ = {f: getattr(spec, f) for f in spec.__dataclass_fields__}
+    return [run_study(StudySpec(**{**fields_, "mismatch": float(m)}), **engine) for m in levels]
+
+
+def plot_robustness(
+    main: StudyResult, levels: Sequence[StudyResult], path: str | os.PathLike[str]
+) -> Any:
+    """Success rate against mismatch (95 % Wilson bars) and failure rate per parameter.
+
+    Parameters
+    ----------
+    main : StudyResult
+        The study whose per-parameter failure rates are drawn (right panel).
+    levels : sequence of StudyResult
+        Studies at several mismatch levels (left panel); may be empty.
+    path : path-like
+        PNG, written through a temporary file and renamed.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .roa import _save
+
+    fig, (ax1, ax2) = plt.subplots(
+        1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.0, 1.5]}
+    )
+    pts = sorted([*levels, main], key=lambda r: r.spec.mismatch)
+    seen: dict[float, StudyResult] = {r.spec.mismatch: r for r in pts}
+    m = np.array(sorted(seen))
+    rate = np.array([seen[v].n_success / seen[v].spec.n_runs for v in m])
+    ci = np.array([seen[v].interval() for v in m])
+    ax1.errorbar(
+        100 * m,
+        100 * rate,
+        yerr=100 * np.abs(ci.T - rate),
+        fmt="o-",
+        color="#377eb8",
+        capsize=4,
+        lw=1.6,
+    )
+    for v, r in zip(m, rate, strict=True):
+        ax1.annotate(
+            f"{100 * r:.0f} %",
+            (100 * v, 100 * r),
+            xytext=(6, 4),
+            textcoords="offset points",
+            fontsize=8,
+        )
+    ax1.set_xlabel("plant parameter mismatch, +/- [%] (uniform, each parameter)")
+    ax1.set_ylabel("success rate [%]  (95 % Wilson CI)")
+    ax1.set_ylim(-3, 105)
+    ax1.grid(alpha=0.3)
+    n = main.spec.n_runs
+    ax1.set_title(f"SMC + LQR, N = {n} per level, q3(0) ~ U(-130, -110) deg", fontsize=9.5)
+
+    sens = main.sensitivity()
+    keys = [d["param"] for d in sens]
+    lo = np.array([d["fail_rate_low"] or 0.0 for d in sens])
+    hi = np.array([d["fail_rate_high"] or 0.0 for d in sens])
+    y = np.arange(len(keys))
+    ax2.barh(y - 0.2, 100 * lo, 0.4, color="#984ea3", label="factor < 1 (plant smaller)")
+    ax2.barh(y + 0.2, 100 * hi, 0.4, color="#ff7f00", label="factor > 1 (plant larger)")
+    ax2.set_yticks(y, keys)
+    ax2.invert_yaxis()
+    ax2.set_xlabel("failure rate [%]")
+    ax2.legend(fontsize=8, loc="lower right")
+    ax2.grid(axis="x", alpha=0.3)
+    ax2.set_title(
+        f"Which parameter: failures at +/- {100 * main.spec.mismatch:.0f} % "
+        f"({main.spec.n_runs - main.n_success}/{main.spec.n_runs} runs failed)",
+        fontsize=9.5,
+    )
+    fig.tight_layout()
+    return _save(fig, path)
