@@ -1,0 +1,31 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>wheelarm_bag</name>
+  <version>0.1.0</version>
+  <description>Runs of the wheelarm stack recorded to rosbag2 (MCAP, split every second for crash safety) with rosbags, replayed, re-run offline through the controller core, and reported (Fig. 5/6-style figures, JSON and Markdown summary); the end-to-end demo.</description>
+  <maintainer email="dev@example.com">wheelarm developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>wheelarm_msgs</exec_depend>
+  <exec_depend>wheelarm_control</exec_depend>
+  <exec_depend>wheelarm_sim</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-mcap-ros2-support</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
