@@ -131,7 +131,7 @@ def region_of_attraction(
     q3_0_rad : array_like (A,), rad
         Default -180 deg to 0 in 5 deg steps.
     dq1_0_rad_s : array_like (B,), rad/s
-        Default -3 to 3 rad/s in 0.5 rad/s steps.
+        Default -4 to 4 rad/s in 0.5 rad/s steps.
     duration_s : float
         Deadline [s].
     variants : sequence of str
@@ -144,7 +144,7 @@ def region_of_attraction(
     RoaResult
     """
     q3 = np.radians(np.arange(-180.0, 0.1, 5.0)) if q3_0_rad is None else np.asarray(q3_0_rad)
-    dq1 = np.arange(-3.0, 3.01, 0.5) if dq1_0_rad_s is None else np.asarray(dq1_0_rad_s)
+    dq1 = np.arange(-4.0, 4.01, 0.5) if dq1_0_rad_s is None else np.asarray(dq1_0_rad_s)
     crit = criterion or SuccessCriterion(allow_clipping=True)
     x0 = initial_states(q3, dq1)
     flat = x0.reshape(-1, 6)
