@@ -1,0 +1,189 @@
+"""The player: publish a bag's serialized messages at their recorded timing.
+
+``player BAG [--rate R] [--clock] [--topics T ...] [--sensors]``. Messages are
+published from the stored CDR bytes (no deserialisation), in bag order, each at
+``t0 + (stamp - stamp0) / rate`` of wall time. With ``--clock`` the player
+publishes ``/clock`` itself at each message's stamp (before the message) and
+leaves a recorded ``/clock`` out; so a controller with ``use_sim_time`` runs on
+the bag's time line. ``--sensors`` selects the sensor stream the controller
+consumes (imu/data, gyro/data, joint_states), which with ``--clock`` lets the
+controller be fed a recorded run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+
+from .errors import BagError
+from .reader import RawRecord, iter_raw, topic_types
+from .topics import SENSOR_TOPICS, message_class
+
+#: Reliable so subscribers of either reliability match; a deep queue so a burst is kept.
+PLAY_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+CLOCK_TOPIC = "/clock"
+
+
+class Player(Node):
+    """Publishers for the topics of a bag (and /clock); ``publish`` takes raw bytes."""
+
+    def __init__(
+        self,
+        topics: Mapping[str, str],
+        *,
+        publish_clock: bool = False,
+        qos: QoSProfile = PLAY_QOS,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__("player", **kwargs)
+        self._pubs = {
+            topic: self.create_publisher(message_class(msgtype), topic, qos)
+            for topic, msgtype in topics.items()
+        }
+        self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, qos) if publish_clock else None
+        self._clock_msg = Clock()
+        self.last_clock_ns = -1
+
+    def matched(self) -> bool:
+        """True when every publisher has at least one subscriber."""
+        pubs = list(self._pubs.values())
+        if self._clock_pub is not None:
+            pubs.append(self._clock_pub)
+        return all(p.get_subscription_count() > 0 for p in pubs)
+
+    def publish(self, record: RawRecord) -> None:
+        """Publish (the clock at its stamp and) one raw record."""
+        if self._clock_pub is not None and record.timestamp_ns > self.last_clock_ns:
+            self.publish_clock(record.timestamp_ns)
+        self._pubs[record.topic].publish(record.data)
+
+    def publish_clock(self, stamp_ns: int) -> None:
+        """Publish /clock = ``stamp_ns``."""
+        if self._clock_pub is None:
+            return
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._clock_pub.publish(self._clock_msg)
+        self.last_clock_ns = stamp_ns
+
+
+def play(
+    player: Player,
+    records: Iterable[RawRecord],
+    *,
+    rate: float = 1.0,
+    stop: Callable[[], bool] = lambda: False,
+    now: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+) -> int:
+    """Publish ``records`` at their recorded spacing divided by ``rate``; return the count.
+
+    Parameters
+    ----------
+    rate : float
+        Playback speed factor (> 0): 2 plays twice as fast as recorded.
+    stop : callable
+        Polled between messages; playback ends when it returns True.
+    """
+    if not rate > 0:
+        raise BagError(f"rate = {rate}: must be > 0")
+    count = 0
+    t0_wall = None
+    t0_bag = 0
+    for rec in records:
+        if stop():
+            break
+        if t0_wall is None:
+            t0_wall, t0_bag = now(), rec.timestamp_ns
+        due = t0_wall + (rec.timestamp_ns - t0_bag) * 1e-9 / rate
+        while (wait := due - now()) > 0:
+            if stop():
+                return count
+            sleep(min(wait, 0.05))
+        player.publish(rec)
+        count += 1
+    return count
+
+
+def select_topics(available: Mapping[str, str], wanted: Iterable[str] | None) -> dict[str, str]:
+    """The topics of ``available`` named in ``wanted`` (all when None); leading '/' optional."""
+    if wanted is None:
+        return dict(available)
+    out = {}
+    for name in wanted:
+        topic = "/" + name.lstrip("/")
+        if topic not in available:
+            raise BagError(f"topic {topic}: not in the bag ({', '.join(sorted(available))})")
+        out[topic] = available[topic]
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Play a bag; exit 0 when done or stopped by SIGINT/SIGTERM, 1 on a bag error."""
+    args_all = sys.argv if argv is None else ["player", *argv]
+    p = argparse.ArgumentParser(prog="player", description="Play a rosbag2 bag from raw bytes.")
+    p.add_argument("bag", type=Path)
+    p.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor (default 1)")
+    p.add_argument("--clock", action="store_true", help="publish /clock at the bag's stamps")
+    p.add_argument("-t", "--topics", nargs="+", default=None, help="topics to play")
+    p.add_argument("--sensors", action="store_true", help="play the controller's sensor topics")
+    p.add_argument(
+        "--wait-for-subscribers-s",
+        type=float,
+        default=0.0,
+        help="wait up to this long (wall) until every topic has a subscriber",
+    )
+    args = p.parse_args(rclpy.utilities.remove_ros_args(args_all)[1:])
+    stop = {"signal": 0}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        wanted = list(SENSOR_TOPICS) if args.sensors else args.topics
+        topics = select_topics(topic_types(args.bag), wanted)
+        if args.clock:
+            topics.pop(CLOCK_TOPIC, None)
+    except BagError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node = Player(topics, publish_clock=args.clock)
+        deadline = time.monotonic() + args.wait_for_subscribers_s
+        while not node.matched() and time.monotonic() < deadline and not stop["signal"]:
+            time.sleep(0.02)
+        n = play(
+            node, iter_raw(args.bag, topics), rate=args.rate, stop=lambda: bool(stop["signal"])
+        )
+        print(f"player: {n} messages from {args.bag}", file=sys.stderr)
+        return 0
+    except BagError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""The recorder as a separate OS process: nothing lost at 100 Hz; SIGINT, SIGTERM, SIGKILL."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from wheelarm_bag.reader import iter_raw, read_messages
+from wheelarm_bag.recover import recover
+from wheelarm_bag.topics import DEFAULT_TOPICS
+from wheelarm_bag.writer import PARTIAL_DIR
+
+RECORDER = Path(sys.prefix) / "lib" / "wheelarm_bag" / "recorder"
+
+
+def make_publisher(ros):
+    """A node with one reliable publisher per default topic, and a message factory."""
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from wheelarm_bag.topics import message_class
+
+    node = ros.add(Node("bag_test_pub", context=ros.context))
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    pubs = {t: node.create_publisher(message_class(t.msgtype), t.name, qos) for t in DEFAULT_TOPICS}
+    return node, pubs
+
+
+def message(msgtype: str, i: int):
+    """A message numbered i (the number is recoverable from the decoded message)."""
+    from wheelarm_bag.topics import message_class
+
+    msg = message_class(msgtype)()
+    if hasattr(msg, "header"):
+        msg.header.stamp.sec = i
+    else:  # rosgraph_msgs/Clock
+        msg.clock.sec = i
+    return msg
+
+
+def number(msg) -> int:
+    return msg.header.stamp.sec if hasattr(msg, "header") else msg.clock.sec
+
+
+def start_recorder(ros, ros_env, bag: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [str(RECORDER), "-o", str(bag), *extra],
+        env=ros_env(ros.domain_id),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+
+
+def publish(ros, pubs, n: int, rate_hz: float = 100.0) -> list[float]:
+    """Publish n numbered messages on every topic at rate_hz; return each step's wall time."""
+    assert ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0)
+    stamps = []
+    t0 = time.monotonic()
+    for i in range(n):
+        for topic, pub in pubs.items():
+            pub.publish(message(topic.msgtype, i))
+        stamps.append(time.monotonic())
+        delay = t0 + (i + 1) / rate_hz - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    return stamps
+
+
+def topic_numbers(bag: Path) -> dict[str, list[int]]:
+    return {t: [number(m) for _, m in msgs] for t, msgs in read_messages(bag).items()}
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_every_message_recorded_and_bag_closed_on(sig, ros, ros_env, tmp_path):
+    bag = tmp_path / "bag"
+    params = tmp_path / "controller.yaml"
+    params.write_text("controller:\n  ros__parameters:\n    k1: 2.0\n")
+    proc = start_recorder(ros, ros_env, bag, "--params-file", str(params))
+    try:
+        _, pubs = make_publisher(ros)
+        n = 200
+        publish(ros, pubs, n)
+        proc.send_signal(sig)
+        assert proc.wait(timeout=30) == 0, proc.stderr.read().decode()
+    finally:
+        proc.kill()
+        proc.wait()
+    numbers = topic_numbers(bag)
+    assert set(numbers) == {"/" + t.name.lstrip("/") for t in DEFAULT_TOPICS}
+    for topic, got in numbers.items():
+        assert got == list(range(n)), topic  # all of them, in order
+    assert not (bag / PARTIAL_DIR).exists()  # closed properly
+    assert (bag / "params" / "controller.yaml").read_text() == params.read_text()
+
+
+def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path):
+    bag = tmp_path / "bag"
+    proc = start_recorder(ros, ros_env, bag, "--split-period-s", "1.0")
+    try:
+        _, pubs = make_publisher(ros)
+        n = 350
+        stamps = publish(ros, pubs, n)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+        proc.wait()
+    # readable as it is (metadata.yaml lists the closed splits) ...
+    before = Counter(r.topic for r in iter_raw(bag))
+    # ... and recover rebuilds metadata.yaml from the files present
+    result = recover(bag)
+    numbers = topic_numbers(bag)
+    assert sum(before.values()) <= result.message_count == sum(len(v) for v in numbers.values())
+    # what is there is a gap-free prefix of what was published, on every topic
+    kept = min(len(v) for v in numbers.values())
+    for topic, got in numbers.items():
+        assert got == list(range(len(got))), topic
+    # lost: at most what was published in the last split period (1 s) plus the time a
+    # split takes to close (generous margin: 0.5 s) before the kill
+    recent = sum(1 for t in stamps if t > stamps[-1] - 1.5)
+    print(f"SIGKILL lost {n - kept} of {n} steps ({(n - kept) / 100:.2f} s at 100 Hz)")
+    assert n - kept <= recent, (n, kept, recent)
