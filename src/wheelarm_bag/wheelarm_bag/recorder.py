@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
+import os
 import shutil
 import signal
 import sys
@@ -70,10 +72,12 @@ class Recorder(Node):
         *,
         qos: QoSProfile = RECORD_QOS,
         poll_period_s: float = 0.1,
+        status_path: Path | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__("recorder", **kwargs)
         self._writer = writer
+        self._status_path = status_path
         self.received = 0
         self.last_receive_s = time.monotonic()
         self.error: BagError | None = None
@@ -110,8 +114,34 @@ class Recorder(Node):
             return
         try:
             self._writer.poll()
+            if self._status_path is not None:
+                self.write_status(self._status_path)
         except BagError as err:
             self.error = err
+        except OSError as err:
+            self.error = BagError(f"status file {self._status_path}: {err}")
+
+    def status(self) -> dict[str, Any]:
+        """Per topic: matched publishers and messages written; totals (JSON-able)."""
+        counts = self._writer.topic_counts()
+        return {
+            "bag": str(self._writer.path),
+            "messages": self._writer.message_count,
+            "files": len(self._writer.files),
+            "topics": {
+                sub.topic_name: {
+                    "publishers": sub.get_publisher_count(),
+                    "messages": counts.get(sub.topic_name, 0),
+                }
+                for sub in self._subs
+            },
+        }
+
+    def write_status(self, path: Path) -> None:
+        """Write ``status()`` to ``path`` as JSON (temporary file + rename)."""
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps(self.status()), encoding="utf-8")
+        os.replace(tmp, path)
 
 
 def default_output() -> Path:
@@ -148,6 +178,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="parameter YAML of the run, copied to <bag>/params/ (repeatable)",
     )
     p.add_argument("--use-sim-time", action="store_true", help="stamp with /clock time")
+    p.add_argument(
+        "--status-file",
+        type=Path,
+        default=None,
+        help="JSON written 10x/s: matched publishers and messages per topic (for orchestration)",
+    )
     p.add_argument(
         "--drain-idle-s",
         type=float,
@@ -206,6 +242,7 @@ def main(argv: list[str] | None = None) -> int:
             node = Recorder(
                 writer,
                 topics,
+                status_path=args.status_file,
                 parameter_overrides=[Parameter("use_sim_time", value=args.use_sim_time)],
             )
             executor.add_node(node)
@@ -216,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=0.02)
             if node.error is not None:
                 raise node.error
+            if args.status_file is not None:
+                node.write_status(args.status_file)
         print(f"recorder: {writer.message_count} messages in {output}", file=sys.stderr)
         return 0
     except BagError as err:

@@ -1,0 +1,299 @@
+"""The main job end to end: ``demo [--duration-s 10] [--runs-dir runs] [--json]``.
+
+Starts the recorder, the simulator (lockstep ``/clock``, ``duration_s``) and the
+controller (``use_sim_time``) as separate processes, through their installed console
+scripts, on a fresh ``ROS_DOMAIN_ID`` with loopback discovery, and writes
+``runs/<timestamp>/`` with the bag, its parameters, the figure and the summary.
+
+Order, so that the bag holds the whole transformation: a lockstep run goes several
+times faster than real time, and discovery between two processes takes up to about
+a second, so the recorder must have matched every publisher before the run starts.
+The controller is started unconfigured (``autostart:=false``); the simulator then
+idles (one period per wall period, sensors and ``/clock`` published, plant held).
+The demo reads the recorder's status file until it has matched the simulator's
+publishers, configures the controller (which creates its publishers), waits for
+those to be matched too, and activates it: the first command releases the plant.
+When the simulator exits (``duration_s`` reached), the recorder gets SIGINT, drains
+what DDS still holds and closes the bag; then the controller is stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from wheelarm_control.errors import WheelarmError
+
+from .errors import BagError
+from .report_cli import make_report
+
+SIM_TOPICS = ("/imu/data", "/gyro/data", "/joint_states", "/sim/true_state", "/clock")
+CONTROLLER_TOPICS = ("/motor_command", "/controller/state", "/diagnostics")
+PARAM_FILES = {
+    "controller.yaml": "wheelarm_control",
+    "robot.yaml": "wheelarm_control",
+    "simulator.yaml": "wheelarm_sim",
+}
+
+
+def executable(package: str, name: str) -> Path:
+    """``<prefix>/lib/<package>/<name>``, where ``ros2 run`` finds it."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+
+        prefix = Path(get_package_prefix(package))
+    except (ImportError, LookupError, OSError):
+        prefix = Path(sys.prefix)
+    path = prefix / "lib" / package / name
+    if not path.is_file():
+        raise BagError(f"{package} {name}: no executable {path} (run scripts/setup.sh)")
+    return path
+
+
+def config_file(name: str, config_dir: Path | None) -> Path:
+    """A parameter file: from ``config_dir`` if given, else the installed package's config/."""
+    candidates = [config_dir / name] if config_dir else []
+    package = PARAM_FILES[name]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory(package)) / "config" / name)
+    except (ImportError, LookupError, OSError):
+        pass
+    candidates.append(Path(sys.prefix) / "share" / package / "config" / name)
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise BagError(f"{name}: not found in {[str(c) for c in candidates]}")
+
+
+def child_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def read_status(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+def matched(status: dict[str, Any], topics: tuple[str, ...]) -> bool:
+    """True when the recorder has at least one matched publisher on each of ``topics``."""
+    t = status.get("topics", {})
+    return all(t.get(name, {}).get("publishers", 0) > 0 for name in topics)
+
+
+def wait_for(what: str, predicate: Callable[[], bool], timeout_s: float, procs: dict) -> None:
+    """Poll ``predicate`` (wall clock) until true; a dead child or the timeout is a BagError."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        for name, proc in procs.items():
+            if proc.poll() is not None:
+                raise BagError(f"{name} exited ({proc.returncode}) while waiting for {what}")
+        if time.monotonic() > deadline:
+            raise BagError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.05)
+
+
+def change_state(domain_id: int, transition: int, timeout_s: float = 20.0) -> None:
+    """Ask /controller/change_state for a lifecycle transition; BagError unless it succeeds."""
+    import rclpy
+    from lifecycle_msgs.srv import ChangeState
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        node = rclpy.create_node("wheelarm_demo", context=context)
+        client = node.create_client(ChangeState, "/controller/change_state")
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise BagError("/controller/change_state: service not available")
+        req = ChangeState.Request()
+        req.transition.id = transition
+        future = client.call_async(req)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        executor.shutdown()
+        if not future.done() or not future.result().success:
+            raise BagError(f"controller: lifecycle transition {transition} failed")
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
+    """SIGINT, wait, then SIGKILL if it does not end; return the exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def new_run_dir(runs_dir: Path) -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    for i in range(100):
+        path = runs_dir / (stamp if i == 0 else f"{stamp}-{i}")
+        try:
+            path.mkdir(parents=True)
+            return path
+        except FileExistsError:
+            continue
+    raise BagError(f"{runs_dir}: cannot create a new run directory")
+
+
+def run_demo(
+    duration_s: float,
+    runs_dir: Path,
+    domain_id: int,
+    config_dir: Path | None = None,
+    timeout_s: float = 60.0,
+) -> dict[str, Any]:
+    """Run one transformation; return the summary with the paths (see module doc)."""
+    from lifecycle_msgs.msg import Transition
+
+    run = new_run_dir(runs_dir)
+    params = run / "params"
+    params.mkdir()
+    files = {
+        name: shutil.copyfile(config_file(name, config_dir), params / name) for name in PARAM_FILES
+    }
+    logs = run / "logs"
+    logs.mkdir()
+    env = child_env(domain_id)
+    bag = run / "bag"
+    status = run / "recorder_status.json"
+    procs: dict[str, subprocess.Popen] = {}
+
+    def start(name: str, cmd: list[str], stdout: Any = None) -> None:
+        log = (logs / f"{name}.log").open("wb")
+        procs[name] = subprocess.Popen(
+            cmd, env=env, stdout=stdout or log, stderr=log, stdin=subprocess.DEVNULL
+        )
+
+    try:
+        rec_cmd = [str(executable("wheelarm_bag", "recorder")), "-o", str(bag), "--use-sim-time"]
+        rec_cmd += ["--status-file", str(status)]
+        for path in files.values():
+            rec_cmd += ["--params-file", str(path)]
+        start("recorder", rec_cmd)
+        sim_out = (run / "simulator.json").open("wb")
+        start(
+            "simulator",
+            [str(executable("wheelarm_sim", "simulator")), "--ros-args",
+             "--params-file", str(files["simulator.yaml"]), "-p", f"duration_s:={duration_s}"],
+            stdout=sim_out,
+        )  # fmt: skip
+        start(
+            "controller",
+            [str(executable("wheelarm_control", "controller")), "--ros-args",
+             "--params-file", str(files["controller.yaml"]),
+             "-p", "use_sim_time:=true", "-p", "autostart:=false"],
+        )  # fmt: skip
+        wait_for(
+            "the recorder to match the simulator",
+            lambda: matched(read_status(status), SIM_TOPICS),
+            timeout_s,
+            procs,
+        )
+        change_state(domain_id, Transition.TRANSITION_CONFIGURE)
+        wait_for(
+            "the recorder to match the controller",
+            lambda: matched(read_status(status), CONTROLLER_TOPICS),
+            timeout_s,
+            procs,
+        )
+        t0 = time.monotonic()
+        change_state(domain_id, Transition.TRANSITION_ACTIVATE)
+        sim = procs["simulator"]
+        try:
+            sim.wait(timeout=timeout_s + 10 * duration_s)
+        except subprocess.TimeoutExpired:
+            raise BagError(f"simulator did not finish {duration_s} s of sim time") from None
+        wall_s = time.monotonic() - t0
+        if sim.returncode != 0:
+            raise BagError(f"simulator exited with {sim.returncode} (see {logs / 'simulator.log'})")
+        rc = stop(procs["recorder"], 30.0)  # SIGINT: drains, then closes the bag
+        if rc != 0:
+            raise BagError(f"recorder exited with {rc} (see {logs / 'recorder.log'})")
+    finally:
+        for proc in procs.values():
+            stop(proc)
+    summary, paths = make_report(bag, run)
+    rec = read_status(status)
+    summary["run_dir"] = str(run)
+    summary["files"] = {k: str(v) for k, v in paths.items()} | {"bag": str(bag)}
+    summary["recorded_messages"] = rec.get("messages")
+    summary["recorded_topics"] = {k: v["messages"] for k, v in rec.get("topics", {}).items()}
+    summary["wall_time_s"] = wall_s
+    summary["sim_s_per_wall_s"] = duration_s / wall_s if wall_s > 0 else None
+    try:
+        summary["simulator"] = json.loads(
+            (run / "simulator.json").read_text().strip().splitlines()[-1]
+        )
+    except (OSError, ValueError, IndexError):
+        summary["simulator"] = None
+    (run / "run.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="demo",
+        description="Run controller, simulator and recorder for one transformation; report it.",
+    )
+    p.add_argument("--duration-s", type=float, default=10.0, help="sim time of the run [s]")
+    p.add_argument("--runs-dir", type=Path, default=Path("runs"))
+    p.add_argument("--domain-id", type=int, default=None, help="default: 100 + pid % 100")
+    p.add_argument("--config-dir", type=Path, default=None, help="controller/robot/simulator.yaml")
+    p.add_argument("--timeout-s", type=float, default=60.0, help="wall time per start-up step")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    args = p.parse_args(argv)
+    domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
+    try:
+        summary = run_demo(args.duration_s, args.runs_dir, domain, args.config_dir, args.timeout_s)
+    except WheelarmError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    f = summary["final_state"]
+    print(f"run: {summary['run_dir']}")
+    for kind, path in summary["files"].items():
+        print(f"  {kind}: {path}")
+    print(
+        f"max wheel angle {summary['max_wheel_angle_deg']:.1f} deg "
+        f"({summary['max_travel_m']:.3f} m), final distance {summary['distance_m']:.3f} m; "
+        f"peak currents arm {summary['peak_arm_current_a']:.2f} A, wheel "
+        f"{summary['peak_wheel_current_a']:.2f} A; switch to LQR at "
+        f"{summary['switch_time_s'] if summary['switch_time_s'] is not None else 'n/a'} s; "
+        f"settled at {summary['settle_time_s']} s; final q1 {f['q1_deg']:.2f} deg, "
+        f"q3 {f['q3_deg']:.2f} deg; faults: {len(summary['faults'])}; "
+        f"{summary['recorded_messages']} messages recorded"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,215 @@
+"""A run's report as pure functions of arrays: summary numbers, Markdown, figure.
+
+``summarize(state, true, r_m)`` takes the decoded series of ``series.load_run`` (no
+bag, no ROS) and returns a JSON-able dict; ``markdown(summary)`` renders it;
+``write_report`` adds the Fig. 5/6-style figure (``wheelarm_control.plots``) and
+writes the three files (each via a temporary file and rename).
+
+The transformation starts at the first control tick whose mode is not IDLE (the
+simulator holds the plant until that first command), so times are counted from
+there, as in ``plant.simulate``. The metrics use the plant's true state
+(``sim/true_state``, sampled at the tick stamps) when the bag has it, else the
+controller's estimate; ``source`` says which.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from wheelarm_control import metrics
+from wheelarm_control.supervisor import Mode
+
+from .errors import BagError
+from .series import StateSeries, TrueSeries
+
+_HALF_DEG = math.radians(0.5)
+
+
+class ReportSeries(NamedTuple):
+    """The transformation window of a run, ready for the metrics and the figure."""
+
+    t: np.ndarray  # (T,) s from the first non-IDLE tick
+    q: np.ndarray  # (T, 3) rad
+    dq: np.ndarray  # (T, 3) rad/s
+    u: np.ndarray  # (T, 2) A
+    s: np.ndarray  # (T, 2) rad/s
+    theta_g: np.ndarray  # (T,) rad
+    mode: np.ndarray  # (T,)
+    source: str
+
+
+def _write_text(path: Path, text: str) -> Path:
+    """Write text via a temporary file in the same directory, then rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def report_series(state: StateSeries, true: TrueSeries | None) -> ReportSeries:
+    """Cut the run to the transformation window and pick the state source.
+
+    Raises
+    ------
+    BagError
+        No tick in a mode other than IDLE (the controller never started).
+    """
+    live = np.flatnonzero(state.mode != int(Mode.IDLE))
+    if live.size == 0:
+        raise BagError("controller/state: the controller never left IDLE")
+    k0 = int(live[0])
+    stamp = state.stamp_ns[k0:]
+    t = (stamp - stamp[0]) * 1e-9
+    q, dq, source = state.q[k0:], state.dq[k0:], "controller/state"
+    if true is not None and true.stamp_ns.size:
+        idx = np.searchsorted(true.stamp_ns, stamp, side="right") - 1
+        if idx[0] >= 0:
+            q, dq, source = true.q[idx], true.dq[idx], "sim/true_state"
+    return ReportSeries(
+        t=t,
+        q=q,
+        dq=dq,
+        u=state.u[k0:],
+        s=np.nan_to_num(state.s[k0:]),
+        theta_g=np.nan_to_num(state.theta_g[k0:]),
+        mode=state.mode[k0:],
+        source=source,
+    )
+
+
+def _num(v: float) -> float | None:
+    return None if not math.isfinite(v) else float(v)
+
+
+def summarize(series: ReportSeries, state: StateSeries, r_m: float) -> dict[str, Any]:
+    """The summary of a run (JSON-able; units in the keys; None where undefined).
+
+    Parameters
+    ----------
+    series : ReportSeries
+        From :func:`report_series`.
+    state : StateSeries
+        The whole ``controller/state`` series (faults and switch time as reported).
+    r_m : float
+        Wheel radius [m].
+    """
+    m = metrics.transformation_metrics(
+        series.t, series.q, series.dq, series.u, series.mode, r_m=r_m
+    )
+    out: dict[str, Any] = dict(m.to_json())
+    t, q, dq = series.t, series.q, series.dq
+    out["source"] = series.source
+    out["samples"] = int(t.size)
+    out["duration_s"] = float(t[-1])
+    out["distance_m"] = float(r_m * (q[-1, 1] - q[0, 1]))
+    out["settle_time_s"] = _num(m.settle_time_s)
+    out["settle_time_q1_s"] = _num(metrics.settling_time(t, q[:, 0], _HALF_DEG))
+    out["settle_time_q3_s"] = _num(metrics.settling_time(t, q[:, 2], _HALF_DEG))
+    out["settle_time_theta_g_s"] = _num(
+        metrics.settling_time(t, np.nan_to_num(series.theta_g, nan=np.inf), _HALF_DEG)
+    )
+    out["final_state"] = {
+        "q1_deg": math.degrees(q[-1, 0]),
+        "q2_deg": math.degrees(q[-1, 1]),
+        "q3_deg": math.degrees(q[-1, 2]),
+        "dq1_deg_s": math.degrees(dq[-1, 0]),
+        "dq2_deg_s": math.degrees(dq[-1, 1]),
+        "dq3_deg_s": math.degrees(dq[-1, 2]),
+    }
+    switched = state.switch_time_s[np.isfinite(state.switch_time_s)]
+    out["controller_switch_time_s"] = float(switched[0]) if switched.size else None
+    changes = np.flatnonzero(series.mode[1:] != series.mode[:-1]) + 1
+    out["mode_switches"] = [
+        {
+            "t_s": float(t[k]),
+            "from": Mode(int(series.mode[k - 1])).name,
+            "to": Mode(int(series.mode[k])).name,
+        }
+        for k in changes
+    ]
+    faults: list[dict[str, Any]] = []
+    seen: set[str] = set()
+    t0 = state.stamp_ns[np.flatnonzero(state.mode != int(Mode.IDLE))[0]]
+    for k, reason in enumerate(state.fault_reason):
+        if reason and reason not in seen:
+            seen.add(reason)
+            faults.append({"t_s": float((state.stamp_ns[k] - t0) * 1e-9), "reason": reason})
+    out["faults"] = faults
+    out["saturated_ticks"] = int(np.count_nonzero(state.saturated))
+    out["final_mode"] = Mode(int(series.mode[-1])).name
+    return out
+
+
+def markdown(summary: dict[str, Any], title: str = "wheelarm run") -> str:
+    """The summary as a Markdown document."""
+
+    def fmt(v: Any, unit: str = "", digits: int = 3) -> str:
+        if v is None:
+            return "n/a"
+        return f"{v:.{digits}f}{unit}" if isinstance(v, float) else f"{v}{unit}"
+
+    f = summary["final_state"]
+    lines = [
+        f"# {title}",
+        "",
+        f"State from `{summary['source']}`; {summary['samples']} control periods, "
+        f"{fmt(summary['duration_s'], ' s', 2)} from the first command.",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| max wheel angle | {fmt(summary['max_wheel_angle_deg'], ' deg', 1)} |",
+        f"| largest travel (r · max wheel angle) | {fmt(summary['max_travel_m'], ' m')} |",
+        f"| distance travelled (final) | {fmt(summary['distance_m'], ' m')} |",
+        f"| peak arm current u1 | {fmt(summary['peak_arm_current_a'], ' A', 2)} |",
+        f"| peak wheel current u2 | {fmt(summary['peak_wheel_current_a'], ' A', 2)} |",
+        f"| SMC → LQR switch | {fmt(summary['switch_time_s'], ' s', 2)} |",
+        f"| settling time (q1, q3 within 0.5 deg, dq2 within 0.5 deg/s) "
+        f"| {fmt(summary['settle_time_s'], ' s', 2)} |",
+        f"| settling time q1 / q3 / theta_g (0.5 deg) | {fmt(summary['settle_time_q1_s'], ' s', 2)}"
+        f" / {fmt(summary['settle_time_q3_s'], ' s', 2)}"
+        f" / {fmt(summary['settle_time_theta_g_s'], ' s', 2)} |",
+        f"| final q1, q2, q3 | {f['q1_deg']:.2f}, {f['q2_deg']:.1f}, {f['q3_deg']:.2f} deg |",
+        f"| final dq1, dq2, dq3 | {f['dq1_deg_s']:.2f}, {f['dq2_deg_s']:.2f}, "
+        f"{f['dq3_deg_s']:.2f} deg/s |",
+        f"| final mode | {summary['final_mode']} |",
+        f"| saturated periods | {summary['saturated_ticks']} |",
+        "",
+        "Mode switches: "
+        + (
+            ", ".join(
+                f"{s['from']} → {s['to']} at {s['t_s']:.2f} s" for s in summary["mode_switches"]
+            )
+            or "none"
+        ),
+        "",
+        "Faults: "
+        + ("; ".join(f"{x['reason']} (at {x['t_s']:.2f} s)" for x in summary["faults"]) or "none"),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_report(
+    series: ReportSeries, summary: dict[str, Any], out_dir: Path | str, title: str = "wheelarm run"
+) -> dict[str, Path]:
+    """Write ``transformation.png``, ``summary.json`` and ``summary.md`` into ``out_dir``."""
+    from wheelarm_control.plots import plot_transformation
+
+    out = Path(out_dir)
+    png = plot_transformation([(series.source, series)], out / "transformation.png", title=title)
+    js = _write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    md = _write_text(out / "summary.md", markdown(summary, title))
+    return {"figure": png, "json": js, "markdown": md}

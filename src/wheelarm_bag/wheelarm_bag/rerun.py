@@ -1,0 +1,312 @@
+"""Offline re-run: a bag's recorded sensor stream through the controller core.
+
+``rerun BAG [--set lambda1=3 --set k1=4 ...] [--closed-loop] [--json]``
+
+The same code as the node's tick (``estimator.estimate`` then ``supervisor.step``,
+with the node's sensor conventions) runs once per recorded ``controller/state``
+tick, on the latest sensor sample whose stamp is at or before the tick (in
+lockstep the simulator publishes a period's samples before the ``/clock`` that
+fires the tick). Two checks of determinism:
+
+* ``supervisor``: the recorded estimate ``x`` of each tick through ``supervisor.step``
+  must give the recorded command exactly (to rounding);
+* ``pipeline``: the recorded sensors through estimator and supervisor must give the
+  recorded commands within a tolerance (a sample that reached the node after its
+  tick makes one tick differ).
+
+With ``--set`` the same data is run with other parameters and the difference of the
+commands is reported. That is an *open-loop* what-if: the sensor data are what the
+plant did under the *recorded* commands, so the new commands are never applied and
+the plant's response does not change; the numbers say what the new gains would
+have commanded along the old trajectory (valid only near it). ``--closed-loop``
+adds the answer to "what would the robot have done": ``plant.simulate`` from the
+run's initial state with the old and the new parameters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import yaml
+
+from wheelarm_control.errors import WheelarmError
+from wheelarm_control.estimator import estimate, initial_estimator_state
+from wheelarm_control.params import CONTROLLER_KEYS, ControllerParams
+from wheelarm_control.supervisor import ControllerConfig, Mode, initial_state, make_config
+from wheelarm_control.supervisor import step as supervisor_step
+
+from .errors import BagError
+from .report_cli import run_robot
+from .series import BagRun, SensorSeries, StateSeries, load_run
+
+
+class RerunResult(NamedTuple):
+    """Commands of the controller core re-run on recorded sensors, one row per tick."""
+
+    stamp_ns: np.ndarray  # (T,) tick times [ns]
+    u: np.ndarray  # (T, 2) [A]
+    mode: np.ndarray  # (T,)
+    x: np.ndarray  # (T, 6) estimate
+    s: np.ndarray  # (T, 2)
+    switch_time_s: float  # nan if no switch
+
+
+def _latest(stamps: np.ndarray, ticks: np.ndarray) -> np.ndarray:
+    """Index of the last sample with stamp <= tick (-1 if none), per tick."""
+    return np.searchsorted(stamps, ticks, side="right") - 1
+
+
+def rerun(
+    cfg: ControllerConfig,
+    tau_s: float,
+    sensors: SensorSeries,
+    tick_ns: np.ndarray,
+    epoch_ns: int,
+) -> RerunResult:
+    """Run estimator + supervisor on the recorded sensors at the recorded ticks.
+
+    Parameters
+    ----------
+    cfg : ControllerConfig
+    tau_s : float
+        Velocity filter time constant [s] (``velocity_filter_tau_s``).
+    sensors : SensorSeries
+        Samples sorted by stamp.
+    tick_ns : ndarray (T,), ns
+        Tick times (the recorded ``controller/state`` stamps).
+    epoch_ns : int
+        The controller's time origin (its first tick) [ns].
+
+    Returns
+    -------
+    RerunResult
+        Ticks before all three sensors have a sample are IDLE with zero current, as in
+        the node. Stale-sensor faults are not re-checked (receive times at the node are
+        not in the bag).
+    """
+    i_imu = _latest(sensors.imu_stamp_ns, tick_ns)
+    i_gyro = _latest(sensors.gyro_stamp_ns, tick_ns)
+    i_joint = _latest(sensors.joint_stamp_ns, tick_ns)
+    n = tick_ns.size
+    u = np.zeros((n, 2))
+    mode = np.zeros(n, dtype=np.int64)
+    xs = np.full((n, 6), np.nan)
+    s = np.full((n, 2), np.nan)
+    sup = initial_state()
+    est = initial_estimator_state()
+    for k in range(n):
+        if i_imu[k] < 0 or i_gyro[k] < 0 or i_joint[k] < 0:
+            mode[k] = int(Mode.IDLE)
+            continue
+        if sup.mode != Mode.FAULT:
+            q1 = float(sensors.q1[i_imu[k]])
+            p = sensors.joint_pos[i_joint[k]]
+            x, est = estimate(
+                est,
+                q1,
+                float(sensors.dq1[i_gyro[k]]),
+                0.5 * (p[0] + p[1]) + q1,  # wheel encoder is relative to the body
+                0.5 * (p[2] + p[3]),
+                (int(sensors.joint_stamp_ns[i_joint[k]]) - epoch_ns) * 1e-9,
+                tau_s,
+            )
+            out = supervisor_step(cfg, sup, x, (int(tick_ns[k]) - epoch_ns) * 1e-9)
+            sup = out.state
+            xs[k] = x
+            if sup.mode != Mode.FAULT:
+                u[k] = out.u_a
+                s[k] = (out.s1, out.s2)
+        mode[k] = int(sup.mode)
+    return RerunResult(tick_ns, u, mode, xs, s, sup.switch_time_s)
+
+
+def supervisor_replay(cfg: ControllerConfig, state: StateSeries) -> np.ndarray:
+    """Commands of ``supervisor.step`` on the recorded estimates (T, 2) (IDLE ticks: 0)."""
+    u = np.zeros_like(state.u)
+    sup = initial_state()
+    epoch = int(state.stamp_ns[0])
+    for k in range(state.stamp_ns.size):
+        if state.mode[k] == int(Mode.IDLE):
+            continue
+        if sup.mode == Mode.FAULT:
+            continue
+        out = supervisor_step(
+            cfg,
+            sup,
+            tuple(state.q[k]) + tuple(state.dq[k]),
+            (int(state.stamp_ns[k]) - epoch) * 1e-9,
+        )
+        sup = out.state
+        if sup.mode != Mode.FAULT:
+            u[k] = out.u_a
+    return u
+
+
+def compare_commands(
+    u_a: np.ndarray, u_b: np.ndarray, mode_a: np.ndarray, mode_b: np.ndarray
+) -> dict[str, Any]:
+    """Differences of two command series: max and RMS |du| per motor, mode agreement."""
+    du = np.abs(u_a - u_b)
+    return {
+        "ticks": int(du.shape[0]),
+        "max_abs_du_arm_a": float(du[:, 0].max(initial=0.0)),
+        "max_abs_du_wheel_a": float(du[:, 1].max(initial=0.0)),
+        "rms_du_arm_a": float(np.sqrt(np.mean(du[:, 0] ** 2))) if du.size else 0.0,
+        "rms_du_wheel_a": float(np.sqrt(np.mean(du[:, 1] ** 2))) if du.size else 0.0,
+        "ticks_differing": int(np.count_nonzero(np.any(du > 1e-9, axis=1))),
+        "mode_agreement": float(np.mean(mode_a == mode_b)) if mode_a.size else 1.0,
+    }
+
+
+def _switch_time(state_switch: np.ndarray) -> float | None:
+    finite = state_switch[np.isfinite(state_switch)]
+    return float(finite[0]) if finite.size else None
+
+
+def _nan_none(v: float) -> float | None:
+    return None if not math.isfinite(v) else float(v)
+
+
+def run_params(run: BagRun) -> tuple[ControllerParams, dict[str, Any]]:
+    """The run's controller parameters: ``controller.yaml`` of the bag over the defaults."""
+    values = ControllerParams.defaults().to_mapping()
+    text = run.params.get("controller.yaml")
+    extra: dict[str, Any] = {}
+    if text is not None:
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise BagError(f"controller.yaml stored with the bag: {err}") from None
+        if isinstance(data, dict) and len(data) == 1:
+            (inner,) = data.values()
+            if isinstance(inner, dict) and "ros__parameters" in inner:
+                data = inner["ros__parameters"]
+        if isinstance(data, dict):
+            values.update({k: v for k, v in data.items() if k in CONTROLLER_KEYS})
+            extra = {k: v for k, v in data.items() if k not in CONTROLLER_KEYS}
+    return ControllerParams.from_mapping(values), extra
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """``["lambda1=3", "k1=4"]`` -> {"lambda1": 3.0, "k1": 4.0} (values parsed as YAML)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in CONTROLLER_KEYS:
+            raise BagError(
+                f"--set {item!r}: expected KEY=VALUE with KEY one of {', '.join(CONTROLLER_KEYS)}"
+            )
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def analyse(run: BagRun, changes: dict[str, Any], closed_loop: bool = False) -> dict[str, Any]:
+    """Determinism check and (with ``changes``) the what-if of a run; a JSON-able dict."""
+    if run.state is None or run.sensors is None:
+        raise BagError("the bag needs controller/state and the three sensor topics for a re-run")
+    robot = run_robot(run)
+    ctrl, _ = run_params(run)
+    cfg = make_config(robot, ctrl)
+    state = run.state
+    live = state.mode != int(Mode.IDLE)
+    epoch = int(state.stamp_ns[0])
+    base = rerun(cfg, ctrl.velocity_filter_tau_s, run.sensors, state.stamp_ns, epoch)
+    out: dict[str, Any] = {
+        "supervisor": compare_commands(
+            supervisor_replay(cfg, state)[live], state.u[live], state.mode[live], state.mode[live]
+        ),
+        "pipeline": compare_commands(
+            base.u[live], state.u[live], base.mode[live], state.mode[live]
+        ),
+        "recorded_switch_time_s": _switch_time(state.switch_time_s),
+        "rerun_switch_time_s": _nan_none(base.switch_time_s),
+    }
+    if changes:
+        new_ctrl = ctrl.replace(**changes)
+        new = rerun(
+            make_config(robot, new_ctrl),
+            new_ctrl.velocity_filter_tau_s,
+            run.sensors,
+            state.stamp_ns,
+            epoch,
+        )
+        diff = compare_commands(new.u[live], base.u[live], new.mode[live], base.mode[live])
+        diff["changes"] = changes
+        diff["switch_time_s"] = _nan_none(new.switch_time_s)
+        diff["s1_rms_rad_s"] = {
+            "recorded_gains": float(np.sqrt(np.nanmean(base.s[live, 0] ** 2))),
+            "new_gains": float(np.sqrt(np.nanmean(new.s[live, 0] ** 2))),
+        }
+        diff["note"] = (
+            "open loop: the new commands were computed on the sensor data the plant produced "
+            "under the recorded commands and were never applied, so the plant's response is "
+            "unchanged; they show what the new gains would have commanded along the old "
+            "trajectory. Use --closed-loop (plant.simulate) for the response to the new gains."
+        )
+        out["what_if"] = diff
+        if closed_loop:
+            out["closed_loop"] = _closed_loop(run, cfg, make_config(robot, new_ctrl), robot.r)
+    return out
+
+
+def _closed_loop(
+    run: BagRun, cfg_old: ControllerConfig, cfg_new: ControllerConfig, r_m: float
+) -> dict[str, Any]:
+    """plant.simulate from the run's initial state with the old and the new config."""
+    from wheelarm_control.metrics import transformation_metrics
+    from wheelarm_sim.plant import simulate
+
+    if run.true is not None:
+        x0 = np.concatenate([run.true.q[0], run.true.dq[0]])
+    else:
+        x0 = np.concatenate([run.state.q[0], np.zeros(3)])
+    duration = max(1.0, round(float(run.state.t[-1] - run.state.t[0]), 2))
+    res = {}
+    for name, cfg in (("recorded_gains", cfg_old), ("new_gains", cfg_new)):
+        sim = simulate(cfg, x0, duration, rate_hz=cfg.ctrl.rate_hz, record_every=10)
+        res[name] = transformation_metrics(sim.t, sim.q, sim.dq, sim.u, sim.mode, r_m=r_m).to_json()
+    res["x0"] = [float(v) for v in x0]
+    res["duration_s"] = duration
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="rerun", description="Re-run a bag's sensors through the controller core."
+    )
+    p.add_argument("bag", type=Path)
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="changed controller parameter",
+    )
+    p.add_argument("--closed-loop", action="store_true", help="also simulate old vs new gains")
+    p.add_argument("--tolerance-a", type=float, default=1e-6, help="pipeline check: max |du| [A]")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    args = p.parse_args(argv)
+    try:
+        result = analyse(load_run(args.bag), parse_set(args.set), args.closed_loop)
+    except WheelarmError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    pipe = result["pipeline"]
+    result["deterministic"] = (
+        max(pipe["max_abs_du_arm_a"], pipe["max_abs_du_wheel_a"]) <= args.tolerance_a
+    )
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
