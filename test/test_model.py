@@ -133,6 +133,73 @@ def test_lean_path_equals_batched_path():
         np.testing.assert_allclose(dx[3:], ddq[n], rtol=1e-12, atol=1e-12)
 
 
+def _reference_accel(robot, q, dq, u, tau):
+    """M^-1 (E u + [tau, 0, 0] - C - G) by a dense solve (the oracle)."""
+    rhs = u @ model.E(robot).T - model.C(robot, q, dq) - model.G(robot, q)
+    rhs[..., 0] += tau
+    return np.linalg.solve(model.M(robot, q), rhs[..., None])[..., 0]
+
+
+def test_kernel_matches_forward_dynamics():
+    """accel_rows and accel_lean with Q = E u are M^-1 (E u - C - G), Eq. (1)-(2)."""
+    q, dq = random_states(300, seed=11)
+    u = np.random.default_rng(12).uniform(-10, 10, size=(300, 2))
+    k = model.model_constants(ROBOT)
+    ref = model.forward_dynamics(ROBOT, q, dq, u)
+    f = model.generalised_forces(k, u[:, 0], u[:, 1])
+    rows = np.stack(model.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
+    np.testing.assert_allclose(rows, ref, rtol=1e-12, atol=1e-12)
+    for n in range(300):
+        fn = model.generalised_forces(k, float(u[n, 0]), float(u[n, 1]))
+        lean = model.accel_lean(k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2], *fn)
+        assert all(isinstance(v, float) for v in lean)
+        np.testing.assert_allclose(lean, ref[n], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(lean, rows[n], rtol=1e-13, atol=1e-13)
+
+
+def test_kernel_body_torque_is_a_generalised_force_on_q1():
+    q, dq = random_states(100, seed=13)
+    u = np.random.default_rng(14).uniform(-5, 5, size=(100, 2))
+    tau = np.random.default_rng(15).uniform(-20, 20, size=100)
+    k = model.model_constants(ROBOT)
+    ref = _reference_accel(ROBOT, q, dq, u, tau)
+    f = model.generalised_forces(k, u[:, 0], u[:, 1], tau)
+    rows = np.stack(model.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
+    np.testing.assert_allclose(rows, ref, rtol=1e-12, atol=1e-12)
+    for n in range(0, 100, 7):
+        fn = model.generalised_forces(k, u[n, 0], u[n, 1], tau[n])
+        lean = model.accel_lean(k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2], *fn)
+        np.testing.assert_allclose(lean, ref[n], rtol=1e-12, atol=1e-12)
+
+
+def test_kernel_with_per_run_constants():
+    """Constants stacked as arrays (one robot per run) give each run its own dynamics."""
+    q, dq = random_states(4, seed=16)
+    u = np.random.default_rng(17).uniform(-5, 5, size=(4, 2))
+    robots = [ROBOT.scaled({"m1": f, "Kt2": 2.0 - f}) for f in (0.8, 0.95, 1.1, 1.25)]
+    ks = [model.model_constants(r) for r in robots]
+    kk = model.ModelConstants(*(np.array(v) for v in zip(*ks, strict=True)))
+    f = model.generalised_forces(kk, u[:, 0], u[:, 1], 0.5)
+    rows = np.stack(model.accel_rows(kk, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
+    for n, r in enumerate(robots):
+        ref = _reference_accel(r, q[n], dq[n], u[n], 0.5)
+        np.testing.assert_allclose(rows[n], ref, rtol=1e-12, atol=1e-12)
+
+
+def test_fg_lean_is_the_kernel_split_into_drift_and_gain():
+    """f_bar = accel(Q = 0); g_bar u = accel(Q = E u) - accel(Q = 0)."""
+    q, dq = random_states(100, seed=18)
+    k = model.model_constants(ROBOT)
+    for n in range(100):
+        args = (k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2])
+        fg = model.fg_lean(*args)
+        np.testing.assert_allclose(fg[:3], model.accel_lean(*args, 0.0, 0.0, 0.0), atol=1e-12)
+        for j, u in enumerate(((1.0, 0.0), (0.0, 1.0))):
+            acc = model.forward_dynamics_lean(*args, *u)
+            gain = np.subtract(acc, fg[:3])
+            np.testing.assert_allclose(gain, fg[3 + j :: 2], rtol=1e-10, atol=1e-11)
+
+
 @pytest.mark.parametrize(
     ("call", "match"),
     [

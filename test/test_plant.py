@@ -50,13 +50,13 @@ def test_accelerations_match_model_batched_and_lean(robot: RobotParams) -> None:
     x = random_states(200)
     u = np.random.default_rng(2).uniform(-10.0, 10.0, (200, 2))
     ref = model.forward_dynamics(robot, x[:, :3], x[:, 3:], u)
-    K = plant._kern(model.model_constants(robot))
-    f = plant._forces(K, u[:, 0], u[:, 1], 0.0)
-    got = np.stack(plant._accel(K, x[:, 0], x[:, 2], x[:, 3], x[:, 5], *f), axis=-1)
+    k = plant.plant_constants(robot)
+    f = model.generalised_forces(k, u[:, 0], u[:, 1], 0.0)
+    got = np.stack(model.accel_rows(k, x[:, 0], x[:, 2], x[:, 3], x[:, 5], *f), axis=-1)
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     for i in range(0, 200, 17):
-        fi = plant._forces(K, u[i, 0], u[i, 1], 0.0)
-        lean = plant._accel_lean(K, x[i, 0], x[i, 2], x[i, 3], x[i, 5], *fi)
+        fi = model.generalised_forces(k, u[i, 0], u[i, 1], 0.0)
+        lean = model.accel_lean(k, x[i, 0], x[i, 2], x[i, 3], x[i, 5], *fi)
         np.testing.assert_allclose(lean, ref[i], rtol=1e-12, atol=1e-11)
 
 
@@ -68,8 +68,9 @@ def test_push_torque_is_a_generalised_force_on_q1(robot: RobotParams) -> None:
     rhs = u @ model.E(robot).T - model.C(robot, q, dq) - model.G(robot, q)
     rhs[:, 0] += tau
     ref = np.linalg.solve(model.M(robot, q), rhs[..., None])[..., 0]
-    K = plant._kern(model.model_constants(robot))
-    got = plant._accel(K, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *plant._forces(K, 1.5, 1.5, tau))
+    k = plant.plant_constants(robot)
+    f = model.generalised_forces(k, 1.5, 1.5, tau)
+    got = model.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f)
     np.testing.assert_allclose(np.stack(got, axis=-1), ref, rtol=1e-12, atol=1e-11)
 
 
@@ -83,6 +84,66 @@ def test_lean_rk4_matches_batched(robot: RobotParams) -> None:
         np.testing.assert_allclose(lean, batched[i], rtol=1e-12, atol=1e-12)
     one = plant.rk4_step(k, tuple(x[0]), (2.0, -3.0), 1e-3)
     np.testing.assert_allclose(one, plant.integrate(robot, x[0], u[0], 1e-3), atol=1e-14)
+
+
+def test_batch_step_with_per_run_constants_matches_lean_twin(robot: RobotParams) -> None:
+    """rk4_batch_step over one plant per run == rk4_steps of each run with its own plant."""
+    robots = [robot.scaled({"m1": f, "J3": 2.0 - f}) for f in (0.85, 1.0, 1.2)]
+    k = plant.plant_constants(robots)
+    assert np.shape(k.M11) == (3,)
+    x = random_states(3, seed=21)
+    u = np.array([[1.0, -2.0], [0.5, 3.0], [-4.0, 0.0]])
+    opts = PlantOptions(robot=tuple(robots), push_torque_nm=0.7, push_duration_s=1.0)
+    f = opts.forces(k, u, opts.push_at(0.0))
+    rows = [x[:, i].copy() for i in range(6)]
+    for _ in range(20):
+        rows = plant.rk4_batch_step(k, rows, f, 1e-3)
+    got = np.stack(rows, axis=-1)
+    for i, r in enumerate(robots):
+        ki = model.model_constants(r)
+        lean = plant.rk4_steps(ki, tuple(x[i]), tuple(u[i]), 1e-3, 20, 0.7)
+        np.testing.assert_allclose(got[i], lean, rtol=1e-12, atol=1e-12)
+
+
+def test_plant_options_per_run_robots(cfg, robot) -> None:
+    x0 = plant.initial_state(np.radians([-120.0, -90.0]))
+    fat = robot.scaled({"m1": 1.2})
+    both = plant.simulate(cfg, x0, 0.5, plant=PlantOptions(robot=[robot, fat]))
+    for i, r in enumerate((robot, fat)):
+        one = plant.simulate(cfg, x0[i], 0.5, plant=PlantOptions(robot=r))
+        np.testing.assert_allclose(both.q[i], one.q, rtol=0, atol=1e-12)
+    with pytest.raises(ParamError, match=r"plant\.robot: expected 2 robots"):
+        plant.simulate(cfg, x0, 0.5, plant=PlantOptions(robot=[robot]))
+    with pytest.raises(ParamError, match=r"plant\.robot"):
+        PlantOptions(robot=[])
+    sw = plant.sweep(
+        cfg,
+        np.radians([-120.0, -90.0]),
+        duration_s=0.5,
+        plant=PlantOptions(robot=[robot, fat]),
+        workers=2,
+    )
+    np.testing.assert_allclose(
+        sw.final_x[1, :3],
+        plant.simulate(cfg, x0[1], 0.5, plant=PlantOptions(robot=fat)).q[-1],
+        atol=1e-12,
+    )
+
+
+def test_simulate_runs_the_baseline(cfg) -> None:
+    """controller="baseline" is the baseline's batched step in the same loop."""
+    from wheelarm_sim.robustness import closed_loop
+
+    x0 = plant.initial_state(np.radians([-120.0, -60.0]))
+    sim = plant.simulate(cfg, x0, 2.0, controller="baseline")
+    ref = closed_loop(cfg, x0, 2.0, controller="baseline", plant_i_max_a=(np.inf, np.inf))
+    np.testing.assert_array_equal(sim.q[:, -1], ref.final_x[:, :3])
+    smc = plant.simulate(cfg, x0, 2.0)
+    assert np.max(np.abs(sim.q[:, -1] - smc.q[:, -1])) > 1e-3
+    with pytest.raises(ParamError, match="no continuous law"):
+        plant.simulate(cfg, x0, 0.1, rate_hz=None, controller="baseline")
+    with pytest.raises(ParamError, match="controller = 'pid'"):
+        plant.simulate(cfg, x0, 0.1, controller="pid")
 
 
 def test_rk4_fourth_order_against_solve_ivp(robot: RobotParams) -> None:

@@ -6,9 +6,19 @@ Two paths compute the same equations:
   ``forward_dynamics``, ``alpha``, ``theta_g``, ``dtheta_g``, ``zeta``, ``dzeta_dq3``):
   arrays whose last axis holds the components (``q (..., 3)``, ``dq (..., 3)``,
   ``u (..., 2)``, ``M (..., 3, 3)``), checked once at the entry;
-* the lean single-state path (``model_constants``, ``fg_lean``,
-  ``forward_dynamics_lean``, ``dynamics_lean``): plain floats, ``math.*`` and the
-  closed-form 3x3 inverse, unchecked, for the 1 kHz plant and the 100 Hz control tick.
+* the closed-form acceleration kernel (``model_constants``, ``generalised_forces``,
+  ``accel_lean``, ``accel_rows``): M q'' = Q - C - G solved by elimination, for
+  generalised forces Q = E u + [tau, 0, 0] (tau: an external pitch torque on the body),
+  unchecked, in two flavours with the same formulas: ``accel_lean`` on floats with
+  ``math.*`` (the 1 kHz plant of the node, the 100 Hz tick) and ``accel_rows`` on numpy
+  arrays, one array per component (the batched simulations; the constants may be
+  arrays too, one value per run);
+* the lean single-state wrappers (``fg_lean``, ``forward_dynamics_lean``,
+  ``dynamics_lean``), built on the same elimination.
+
+The elimination uses the structure of M(q), Eq. (1): M11, M13 = M31 = M33 and M22 are
+constant and M12 - M23 = r beta1 cos q1, so subtracting row 3 from row 1 leaves
+(M11 - M13) (q1'' + ...) and one scalar division per state remains.
 
 State ``x = [q1, q2, q3, dq1, dq2, dq3]``: body pitch from the vertical, wheel angle,
 arm angle relative to the body [rad], and their rates [rad/s]. Input
@@ -19,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,6 +43,8 @@ __all__ = [
     "G",
     "M",
     "ModelConstants",
+    "accel_lean",
+    "accel_rows",
     "alpha",
     "check_array",
     "dtheta_g",
@@ -43,8 +55,10 @@ __all__ = [
     "forward_dynamics",
     "forward_dynamics_lean",
     "g_bar",
+    "generalised_forces",
     "model_constants",
     "theta_g",
+    "whole_body",
     "zeta",
 ]
 
@@ -52,7 +66,11 @@ Array = NDArray[np.float64]
 
 
 class ModelConstants(NamedTuple):
-    """The constant combinations of the parameters that the lean path uses.
+    """The constant combinations of the parameters that the lean path and the kernel use.
+
+    The fields are floats from :func:`model_constants`; stacked as arrays (one value per
+    run, e.g. ``wheelarm_sim.plant.plant_constants``) they serve :func:`accel_rows` for
+    a batch of runs with different plant parameters.
 
     Attributes
     ----------
@@ -66,6 +84,16 @@ class ModelConstants(NamedTuple):
         Gravity [m/s^2].
     E1, E2 : float
         E1 = 2 n1 Kt1, E2 = 2 n2 Kt2 [N m/A], Eq. (13).
+    inv_a_c : float
+        1 / (M11 - M13) [1/(kg m^2)] (kernel).
+    inv_M13 : float
+        1 / M13 [1/(kg m^2)] (kernel).
+    rb1 : float
+        r beta1 [kg m^2]: M12 - M23 = rb1 cos q1, and C2 (kernel).
+    e0 : float
+        2 beta2 r [kg m^2]: M23 = e0 cos(q1 + q3), and C2 (kernel).
+    gb1, g2 : float
+        beta1 g, 2 beta2 g [N m]: the gravity terms G (kernel).
     """
 
     beta1: float
@@ -77,6 +105,12 @@ class ModelConstants(NamedTuple):
     g: float
     E1: float
     E2: float
+    inv_a_c: float
+    inv_M13: float
+    rb1: float
+    e0: float
+    gb1: float
+    g2: float
 
 
 def model_constants(robot: RobotParams) -> ModelConstants:
@@ -92,16 +126,24 @@ def model_constants(robot: RobotParams) -> ModelConstants:
     """
     p = robot
     M13 = 2.0 * p.m3 * p.l2**2 + 2.0 * p.J3 + 2.0 * p.m4 * p.L**2
+    M11 = p.m1 * p.l1**2 + p.J1 + M13
+    beta1, beta2 = p.beta1, p.beta2
     return ModelConstants(
-        beta1=p.beta1,
-        beta2=p.beta2,
-        M11=p.m1 * p.l1**2 + p.J1 + M13,
+        beta1=beta1,
+        beta2=beta2,
+        M11=M11,
         M13=M13,
         M22=(p.m1 + 2.0 * p.m3 + 2.0 * p.m4 + 2.0 * p.m2) * p.r**2 + 2.0 * p.J4 + 2.0 * p.J2,
         r=p.r,
         g=p.g,
         E1=2.0 * p.n1 * p.Kt1,
         E2=2.0 * p.n2 * p.Kt2,
+        inv_a_c=1.0 / (M11 - M13),
+        inv_M13=1.0 / M13,
+        rb1=p.r * beta1,
+        e0=2.0 * beta2 * p.r,
+        gb1=beta1 * p.g,
+        g2=2.0 * beta2 * p.g,
     )
 
 
@@ -412,15 +454,173 @@ def dzeta_dq3(robot: RobotParams, q3: ArrayLike) -> Array:
     return _dzeta_dq3(model_constants(robot), check_array("q3", q3, None))
 
 
+# ------------------------------------------------ closed-form acceleration kernel
+
+
+def generalised_forces(
+    k: ModelConstants, u1: Any, u2: Any, tau_body_nm: Any = 0.0
+) -> tuple[Any, Any, Any]:
+    """The generalised forces Q = E u + [tau, 0, 0] in the kernel's form, Eq. (1).
+
+    Floats in, floats out; arrays in (or array constants), arrays out (elementwise).
+
+    Parameters
+    ----------
+    k : ModelConstants
+    u1, u2 : float or ndarray, A
+        Arm and wheel motor currents, as applied (clip them beforehand).
+    tau_body_nm : float or ndarray, N m
+        External pitch torque on the body (a push), on the q1 row.
+
+    Returns
+    -------
+    (p13, p2, p3) : floats or ndarrays, N m
+        p13 = Q1 - Q3, p2 = Q2, p3 = Q3, the arguments of :func:`accel_lean` and
+        :func:`accel_rows`. With E = [[-E1, -E2], [0, E2], [E1, -E2]]:
+        p13 = tau - 2 E1 u1, p2 = E2 u2, p3 = E1 u1 - E2 u2.
+    """
+    e1u1 = k.E1 * u1
+    e2u2 = k.E2 * u2
+    return tau_body_nm - 2.0 * e1u1, e2u2, e1u1 - e2u2
+
+
+def accel_lean(
+    k: ModelConstants,
+    q1: float,
+    q3: float,
+    dq1: float,
+    dq3: float,
+    p13: float,
+    p2: float,
+    p3: float,
+) -> tuple[float, float, float]:
+    """Accelerations q'' = M^-1 (Q - C - G) of one state, floats and ``math.*``, Eq. (1)-(2).
+
+    Unchecked: the caller passes finite floats. :func:`accel_rows` is the same formula
+    on arrays; both equal :func:`forward_dynamics` (with Q = E u) to about 1e-12.
+
+    Parameters
+    ----------
+    k : ModelConstants
+        From :func:`model_constants` (compute it once).
+    q1, q3 : float, rad
+    dq1, dq3 : float, rad/s
+        (q2 and dq2 do not enter the dynamics.)
+    p13, p2, p3 : float, N m
+        Generalised forces Q1 - Q3, Q2, Q3, from :func:`generalised_forces`.
+
+    Returns
+    -------
+    (ddq1, ddq2, ddq3) : tuple of float, rad/s^2
+    """
+    s1 = math.sin(q1)
+    q13 = q1 + q3
+    s13 = math.sin(q13)
+    bme = k.rb1 * math.cos(q1)  # M12 - M23
+    e = k.e0 * math.cos(q13)  # M23
+    w = dq1 + dq3
+    # right-hand side Q - C - G, row 1 minus row 3 in place of row 1
+    r13 = p13 + k.gb1 * s1
+    r2 = p2 + k.rb1 * dq1 * dq1 * s1 + k.e0 * w * w * s13
+    r3 = p3 + k.g2 * s13
+    ec = e * k.inv_M13
+    bac = bme * k.inv_a_c
+    a2 = (r2 - ec * r3 - bac * r13) / (k.M22 - ec * e - bac * bme)
+    a1 = (r13 - bme * a2) * k.inv_a_c
+    return a1, a2, (r3 - e * a2) * k.inv_M13 - a1
+
+
+def accel_rows(
+    k: ModelConstants,
+    q1: Array,
+    q3: Array,
+    dq1: Array,
+    dq3: Array,
+    p13: Array | float,
+    p2: Array | float,
+    p3: Array | float,
+) -> tuple[Array, Array, Array]:
+    """Accelerations of a batch, one array per component: :func:`accel_lean` on arrays.
+
+    Unchecked. The constants may be floats (one plant) or arrays broadcasting against
+    the rows (one set of plant parameters per run).
+
+    Parameters
+    ----------
+    k : ModelConstants
+    q1, q3 : ndarray (...,), rad
+    dq1, dq3 : ndarray (...,), rad/s
+    p13, p2, p3 : float or ndarray (...,), N m
+        From :func:`generalised_forces`.
+
+    Returns
+    -------
+    (ddq1, ddq2, ddq3) : tuple of ndarray (...,), rad/s^2
+    """
+    s1 = np.sin(q1)
+    q13 = q1 + q3
+    s13 = np.sin(q13)
+    bme = np.cos(q1)
+    bme *= k.rb1
+    e = np.cos(q13)
+    e *= k.e0
+    w = dq1 + dq3
+    r13 = k.gb1 * s1
+    r13 += p13
+    s1 *= k.rb1
+    s1 *= dq1
+    s1 *= dq1
+    w *= w
+    w *= s13
+    w *= k.e0
+    r2 = s1 + w
+    r2 += p2
+    r3 = k.g2 * s13
+    r3 += p3
+    ec = e * k.inv_M13
+    bac = bme * k.inv_a_c
+    num = r2 - ec * r3
+    num -= bac * r13
+    den = k.M22 - ec * e
+    den -= bac * bme
+    a2 = num
+    a2 /= den
+    a1 = r13 - bme * a2
+    a1 *= k.inv_a_c
+    a3 = r3 - e * a2
+    a3 *= k.inv_M13
+    a3 -= a1
+    return a1, a2, a3
+
+
+def whole_body(k: ModelConstants, q1: Any, q3: Any, dq1: Any, dq3: Any) -> tuple[Any, Any]:
+    """theta_g and dtheta_g, Eq. (3)-(5), unchecked (arrays, one per component).
+
+    Parameters
+    ----------
+    k : ModelConstants
+    q1, q3 : ndarray (...,), rad
+    dq1, dq3 : ndarray (...,), rad/s
+
+    Returns
+    -------
+    theta_g : ndarray (...,), rad
+    dtheta_g : ndarray (...,), rad/s
+    """
+    return q1 + _alpha(k, q3), dq1 + _zeta(k, q3) * dq3
+
+
 # -------------------------------------------------------------------- lean path
 
 
 def fg_lean(
     k: ModelConstants, q1: float, q3: float, dq1: float, dq3: float
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """f_bar and g_bar of one state with floats and the closed-form 3x3 inverse.
+    """f_bar and g_bar of one state with floats, by the kernel's elimination.
 
-    Unchecked: the caller passes finite floats.
+    Unchecked: the caller passes finite floats. The drift is :func:`accel_lean` with
+    Q = 0; the gain columns are M^-1 E solved with the same elimination (sharing its
+    sines, cosines and pivot, which keeps the 100 Hz tick cheap).
 
     Parameters
     ----------
@@ -437,42 +637,31 @@ def fg_lean(
         g_bar [rad/(s^2 A)] of Eq. (2).
     """
     s1 = math.sin(q1)
-    s13 = math.sin(q1 + q3)
-    c13 = math.cos(q1 + q3)
-    b1 = k.beta1
-    b2 = k.beta2
-    r = k.r
-    a = k.M11
-    c = k.M13
-    d = k.M22
-    b = r * (b1 * math.cos(q1) + 2.0 * b2 * c13)  # M12
-    e = 2.0 * b2 * r * c13  # M23
-    # adjugate of the symmetric M = [[a, b, c], [b, d, e], [c, e, c]]
-    A11 = d * c - e * e
-    A12 = c * e - b * c
-    A13 = b * e - c * d
-    A22 = a * c - c * c
-    A23 = b * c - a * e
-    A33 = a * d - b * b
-    inv_det = 1.0 / (a * A11 + b * A12 + c * A13)
-    # right-hand side -C - G
+    q13 = q1 + q3
+    s13 = math.sin(q13)
+    bme = k.rb1 * math.cos(q1)  # M12 - M23
+    e = k.e0 * math.cos(q13)  # M23
     w = dq1 + dq3
-    gs13 = 2.0 * b2 * k.g * s13
-    r1 = b1 * k.g * s1 + gs13
-    r2 = r * (b1 * dq1 * dq1 * s1 + 2.0 * b2 * w * w * s13)
-    r3 = gs13
-    f1 = (A11 * r1 + A12 * r2 + A13 * r3) * inv_det
-    f2 = (A12 * r1 + A22 * r2 + A23 * r3) * inv_det
-    f3 = (A13 * r1 + A23 * r2 + A33 * r3) * inv_det
-    E1 = k.E1 * inv_det
-    E2 = k.E2 * inv_det
-    # M^-1 E with E = [[-E1, -E2], [0, E2], [E1, -E2]]
-    g11 = (A13 - A11) * E1
-    g21 = (A23 - A12) * E1
-    g31 = (A33 - A13) * E1
-    g12 = (A12 - A11 - A13) * E2
-    g22 = (A22 - A12 - A23) * E2
-    g32 = (A23 - A13 - A33) * E2
+    ec = e * k.inv_M13
+    bac = bme * k.inv_a_c
+    inv_den = 1.0 / (k.M22 - ec * e - bac * bme)
+    # drift: Q = 0 in accel_lean
+    r13 = k.gb1 * s1
+    r2 = k.rb1 * dq1 * dq1 * s1 + k.e0 * w * w * s13
+    r3 = k.g2 * s13
+    f2 = (r2 - ec * r3 - bac * r13) * inv_den
+    f1 = (r13 - bme * f2) * k.inv_a_c
+    f3 = (r3 - e * f2) * k.inv_M13 - f1
+    # column 1 of E: (p13, p2, p3) = (-2 E1, 0, E1)
+    E1 = k.E1
+    g21 = (-ec * E1 + 2.0 * bac * E1) * inv_den
+    g11 = (-2.0 * E1 - bme * g21) * k.inv_a_c
+    g31 = (E1 - e * g21) * k.inv_M13 - g11
+    # column 2 of E: (p13, p2, p3) = (0, E2, -E2)
+    E2 = k.E2
+    g22 = (E2 + ec * E2) * inv_den
+    g12 = -bme * g22 * k.inv_a_c
+    g32 = (-E2 - e * g22) * k.inv_M13 - g12
     return f1, f2, f3, g11, g12, g21, g22, g31, g32
 
 
@@ -480,6 +669,8 @@ def forward_dynamics_lean(
     k: ModelConstants, q1: float, q3: float, dq1: float, dq3: float, u1: float, u2: float
 ) -> tuple[float, float, float]:
     """Accelerations of one state, Eq. (2), with floats (unchecked).
+
+    :func:`accel_lean` with Q = E u (:func:`generalised_forces`).
 
     Parameters
     ----------
@@ -493,8 +684,7 @@ def forward_dynamics_lean(
     -------
     (ddq1, ddq2, ddq3) : tuple of float, rad/s^2
     """
-    f1, f2, f3, g11, g12, g21, g22, g31, g32 = fg_lean(k, q1, q3, dq1, dq3)
-    return f1 + g11 * u1 + g12 * u2, f2 + g21 * u1 + g22 * u2, f3 + g31 * u1 + g32 * u2
+    return accel_lean(k, q1, q3, dq1, dq3, *generalised_forces(k, u1, u2))
 
 
 def dynamics_lean(

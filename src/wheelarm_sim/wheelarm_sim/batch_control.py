@@ -15,31 +15,45 @@ numpy expression per rule, in the same order as ``supervisor.step``:
 6. Clip to the current limits and flag it.
 
 A test checks it against ``supervisor.step`` state by state.
+
+:class:`BatchController` puts a batched controller behind one interface for the
+closed loops (:func:`wheelarm_sim.plant.simulate`, :func:`wheelarm_sim.robustness.closed_loop`);
+:func:`make_controller` gives the supervisor (``"smc"``) or the velocity-blind baseline
+(``"baseline"``, :func:`wheelarm_control.baseline.step_batch`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from wheelarm_control import smc
-from wheelarm_control.model import ModelConstants, _alpha, _zeta
+from wheelarm_control import baseline, smc
+from wheelarm_control.errors import ParamError
+from wheelarm_control.model import ModelConstants, whole_body
 from wheelarm_control.supervisor import ControllerConfig, Mode
 
 __all__ = [
+    "CONTROLLERS",
     "BatchConfig",
+    "BatchController",
     "BatchOutput",
     "BatchState",
     "initial_state",
     "law",
+    "make_controller",
     "prepare",
     "step",
     "surface",
     "theta_rows",
 ]
+
+#: The controllers :func:`make_controller` builds: the paper's SMC + LQR, the baseline.
+CONTROLLERS: tuple[str, ...] = ("smc", "baseline")
 
 Array = NDArray[np.float64]
 
@@ -118,11 +132,6 @@ def initial_state(n: int) -> BatchState:
     return BatchState(np.full(n, _SMC, dtype=np.int8), nan, nan.copy())
 
 
-def _theta(k: ModelConstants, q1: Array, q3: Array, dq1: Array, dq3: Array) -> tuple:
-    """theta_g, dtheta_g of Eq. (3)-(5), unchecked."""
-    return q1 + _alpha(k, q3), dq1 + _zeta(k, q3) * dq3
-
-
 def surface(bc: BatchConfig, q: Array, dq: Array) -> tuple[Array, Array, Array]:
     """theta_g, dtheta_g and s = [s1, s2] (Eq. 3-7) of time series, unchecked.
 
@@ -139,7 +148,7 @@ def surface(bc: BatchConfig, q: Array, dq: Array) -> tuple[Array, Array, Array]:
     s : ndarray (..., 2), rad/s
     """
     ctrl = bc.cfg.ctrl
-    th, dth = _theta(bc.k, q[..., 0], q[..., 2], dq[..., 0], dq[..., 2])
+    th, dth = whole_body(bc.k, q[..., 0], q[..., 2], dq[..., 0], dq[..., 2])
     s = np.empty((*th.shape, 2))
     s[..., 0] = ctrl.lambda1 * th + ctrl.lambda2 * dth + dq[..., 1]
     s[..., 1] = ctrl.lambda3 * q[..., 2] + dq[..., 2]
@@ -148,7 +157,7 @@ def surface(bc: BatchConfig, q: Array, dq: Array) -> tuple[Array, Array, Array]:
 
 def theta_rows(bc: BatchConfig, X: list[Array]) -> tuple[Array, Array]:
     """theta_g, dtheta_g of states given as rows [q1, q2, q3, dq1, dq2, dq3], unchecked."""
-    return _theta(bc.k, X[0], X[2], X[3], X[5])
+    return whole_body(bc.k, X[0], X[2], X[3], X[5])
 
 
 def _lqr(bc: BatchConfig, x: Array, q2_ref: Array) -> Array:
@@ -221,7 +230,7 @@ def step(bc: BatchConfig, state: BatchState, x: Array, t_s: float) -> BatchOutpu
     if np.any(is_smc):
         xi = xs[is_smc]
         cmd = smc.smc_control(cfg.robot, ctrl, xi, cfg.det_B_min)
-        th = xi[:, 0] + _alpha(bc.k, xi[:, 2])
+        th = whole_body(bc.k, xi[:, 0], xi[:, 2], xi[:, 3], xi[:, 5])[0]
         sw = (
             cmd.valid
             & ctrl.switch_enabled
@@ -245,3 +254,70 @@ def step(bc: BatchConfig, state: BatchState, x: Array, t_s: float) -> BatchOutpu
         u[is_lqr] = _lqr(bc, xs[is_lqr], q2_ref[is_lqr])
     uc, sat = _clip(bc, u)
     return BatchOutput(uc, sat, BatchState(mode, q2_ref, ts))
+
+
+# ------------------------------------------------------------------ one interface
+
+
+@dataclass(frozen=True, slots=True)
+class BatchController:
+    """A batched controller as the closed loops drive it (the supervisor, the baseline, ...).
+
+    Attributes
+    ----------
+    name : str
+    initial_state : callable(n) -> state
+        The state of n runs at activation; it has ``mode`` (N,) int8 and
+        ``switch_time_s`` (N,) arrays (as :class:`BatchState`).
+    step : callable(state, x (N, 6), t_s) -> (u (N, 2), saturated (N,), state)
+        One control period: modes, switch, command after saturation [A].
+    law : callable(state, x (N, 6)) -> (u (N, 2), saturated (N,)), or None
+        The law of each run's current mode without a mode change, for continuous
+        control (``rate_hz=None``); None if the controller has none.
+    """
+
+    name: str
+    initial_state: Callable[[int], Any]
+    step: Callable[[Any, Array, float], tuple[Array, NDArray[np.bool_], Any]]
+    law: Callable[[Any, Array], tuple[Array, NDArray[np.bool_]]] | None = None
+
+
+def make_controller(cfg: ControllerConfig, kind: str = "smc") -> BatchController:
+    """The batched supervisor (``"smc"``) or the baseline (``"baseline"``) of cfg.
+
+    Parameters
+    ----------
+    cfg : ControllerConfig
+    kind : {"smc", "baseline"}
+
+    Returns
+    -------
+    BatchController
+
+    Raises
+    ------
+    ParamError
+        For another kind, naming it.
+    """
+    if kind == "smc":
+        bc = prepare(cfg)
+
+        def smc_step(state: Any, x: Array, t_s: float) -> tuple:
+            out = step(bc, state, x, t_s)
+            return out.u, out.saturated, out.state
+
+        def smc_law(state: Any, x: Array) -> tuple[Array, NDArray[np.bool_]]:
+            return law(bc, state, x)
+
+        return BatchController("smc", initial_state, smc_step, smc_law)
+    if kind == "baseline":
+
+        def base_init(n: int) -> baseline.BaselineBatchState:
+            return baseline.initial_batch_state(cfg, n)
+
+        def base_step(state: Any, x: Array, t_s: float) -> tuple:
+            out = baseline.step_batch(cfg, state, x, t_s)
+            return out.u, out.saturated, out.state
+
+        return BatchController("baseline", base_init, base_step)
+    raise ParamError(f"controller = {kind!r}: must be one of {', '.join(CONTROLLERS)}")

@@ -4,57 +4,101 @@ Three paths integrate the same equations:
 
 * :func:`rk4_step` / :func:`rk4_steps`: one state, plain floats and ``math.*``
   (for the simulator node, 1 kHz in ROS lockstep), unchecked;
-* :func:`integrate`: a batch of N states with the input held, numpy over the batch
-  (structure of arrays: one row per state component), checked at the entry;
-* :func:`simulate`: the closed loop with the batched supervisor
-  (:mod:`wheelarm_sim.batch_control`), sampled at the controller's rate and held,
-  or evaluated in every RK4 stage (continuous); :func:`sweep` runs Section V.
+* :func:`rk4_batch_step`: one RK4 step of a batch held as rows (one array per state
+  component) with the generalised forces held, over per-run plant constants
+  (:func:`plant_constants`); :func:`integrate` (open loop, checked) and the closed
+  loops are built on it;
+* :func:`simulate`: the closed loop with a batched controller
+  (:mod:`wheelarm_sim.batch_control`: the supervisor or the baseline), sampled at the
+  controller's rate and held, or evaluated in every RK4 stage (continuous);
+  :func:`sweep` runs Section V.
 
-The accelerations are solved in closed form from the structure of M(q), Eq. (1):
-M11, M13 = M31 = M33 and M22 are constant and M12 - M23 = r beta1 cos q1, so
-M q'' = Q - C - G reduces to one scalar division per state. The generalised force is
-Q = E u + [tau, 0, 0], where tau is an external pitch torque on the body (a push).
-Tests check every path against :func:`wheelarm_control.model.forward_dynamics`.
+The accelerations are the closed-form kernel of :mod:`wheelarm_control.model`
+(:func:`~wheelarm_control.model.accel_lean` on floats, :func:`~wheelarm_control.model.accel_rows`
+on arrays) with the generalised force Q = E u + [tau, 0, 0], where tau is an external
+pitch torque on the body (a push). :class:`PlantOptions` says how the plant differs
+from the controller's model (its parameters, one set per run or for all, its drive
+limits, the push) and turns a command into held forces (:meth:`PlantOptions.forces`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wheelarm_control import model, stability
 from wheelarm_control.errors import ParamError
-from wheelarm_control.model import ModelConstants, model_constants
+from wheelarm_control.model import (
+    ModelConstants,
+    accel_lean,
+    accel_rows,
+    generalised_forces,
+    model_constants,
+)
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.stability import SectionIV
 from wheelarm_control.supervisor import ControllerConfig, make_config
 
 from . import batch_control
-from .batch_control import BatchState
+from .batch_control import BatchController, BatchState
 
 __all__ = [
     "IDEAL_I_MAX_A",
+    "Forces",
     "PlantOptions",
     "SimResult",
     "SweepResult",
     "initial_state",
     "integrate",
+    "n_steps_of",
+    "plant_constants",
+    "rk4_batch_step",
     "rk4_step",
     "rk4_steps",
     "section5_config",
     "simulate",
+    "steps_per_period",
     "sweep",
     "sweep_q3_grid",
 ]
 
 Array = NDArray[np.float64]
+
+#: Generalised forces held over a step, (Q1 - Q3, Q2, Q3) [N m]: floats or (N,) arrays,
+#: from :func:`wheelarm_control.model.generalised_forces` or :meth:`PlantOptions.forces`.
+Forces = tuple[Array | float, Array | float, Array | float]
+
+
+# ------------------------------------------------------------------ plant constants
+
+
+def plant_constants(robot: RobotParams | Sequence[RobotParams]) -> ModelConstants:
+    """The kernel constants of one plant (floats) or of one plant per run ((N,) arrays).
+
+    Parameters
+    ----------
+    robot : RobotParams or sequence of N RobotParams
+        One set of plant parameters for all runs, or one per run (model mismatch).
+
+    Returns
+    -------
+    ModelConstants
+        Floats, or every field an ndarray (N,), for :func:`rk4_batch_step`.
+    """
+    if isinstance(robot, RobotParams):
+        return model_constants(robot)
+    ks = [model_constants(r) for r in robot]
+    if not ks:
+        raise ParamError("plant robots: expected at least one RobotParams")
+    return ModelConstants(*(np.array(v) for v in zip(*ks, strict=True)))
 
 
 # ------------------------------------------------------------------ options, records
@@ -66,8 +110,10 @@ class PlantOptions:
 
     Attributes
     ----------
-    robot : RobotParams or None
-        The plant's own parameters (model mismatch); None = the controller's robot.
+    robot : RobotParams, tuple of RobotParams, or None
+        The plant's own parameters (model mismatch): one set for all runs, or one per
+        run of the batch (a sequence is stored as a tuple; its length must be the
+        number of runs); None = the controller's robot.
     i_max_arm_a, i_max_wheel_a : float
         Current limits of the plant's motor drives [A], > 0; inf = none. The plant
         clips the commanded currents to them (on top of the controller's own limits).
@@ -78,7 +124,7 @@ class PlantOptions:
         piecewise constant on the RK4 grid (its value at the start of each step).
     """
 
-    robot: RobotParams | None = None
+    robot: RobotParams | tuple[RobotParams, ...] | None = None
     i_max_arm_a: float = math.inf
     i_max_wheel_a: float = math.inf
     push_torque_nm: float = 0.0
@@ -86,6 +132,13 @@ class PlantOptions:
     push_duration_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.robot is not None and not isinstance(self.robot, RobotParams):
+            robots = tuple(self.robot)
+            if not robots or not all(isinstance(r, RobotParams) for r in robots):
+                raise ParamError(
+                    "plant.robot: expected a RobotParams or a non-empty sequence of them"
+                )
+            object.__setattr__(self, "robot", robots)
         for name in ("i_max_arm_a", "i_max_wheel_a"):
             v = getattr(self, name)
             if not v > 0.0:
@@ -100,6 +153,60 @@ class PlantOptions:
         """Push torque [N m] at time t_s [s]."""
         t0 = self.push_start_s
         return self.push_torque_nm if t0 <= t_s < t0 + self.push_duration_s else 0.0
+
+    def n_robots(self) -> int | None:
+        """Number of per-run parameter sets, or None (one plant for all runs)."""
+        return len(self.robot) if isinstance(self.robot, tuple) else None
+
+    def constants(self, default: RobotParams, n_runs: int | None = None) -> ModelConstants:
+        """Kernel constants of the plant (:func:`plant_constants`).
+
+        Parameters
+        ----------
+        default : RobotParams
+            The robot when ``robot`` is None (the controller's).
+        n_runs : int, optional
+            Batch size; with per-run robots their number must equal it.
+
+        Returns
+        -------
+        ModelConstants
+            Floats, or (N,) arrays with per-run robots.
+        """
+        n = self.n_robots()
+        if n is not None and n_runs is not None and n != n_runs:
+            raise ParamError(f"plant.robot: expected {n_runs} robots (one per run), got {n}")
+        return plant_constants(self.robot if self.robot is not None else default)
+
+    def currents(self, u: Array) -> tuple[Array, Array]:
+        """The currents the plant applies: the command u (N, 2) clipped to its drive limits."""
+        u1 = u[:, 0]
+        u2 = u[:, 1]
+        if math.isfinite(self.i_max_arm_a):
+            u1 = np.clip(u1, -self.i_max_arm_a, self.i_max_arm_a)
+        if math.isfinite(self.i_max_wheel_a):
+            u2 = np.clip(u2, -self.i_max_wheel_a, self.i_max_wheel_a)
+        return u1, u2
+
+    def forces(self, k: ModelConstants, u: Array, tau_body_nm: float) -> Forces:
+        """Generalised forces of the command u (N, 2) [A] through the drives, plus a push.
+
+        Parameters
+        ----------
+        k : ModelConstants
+            From :meth:`constants`.
+        u : ndarray (N, 2), A
+            The controller's command (clipped here to the plant's drive limits).
+        tau_body_nm : float, N m
+            The push, e.g. ``push_at(t_s)``.
+
+        Returns
+        -------
+        Forces
+            For :func:`rk4_batch_step`.
+        """
+        u1, u2 = self.currents(u)
+        return generalised_forces(k, u1, u2, tau_body_nm)
 
 
 class SimResult(NamedTuple):
@@ -196,132 +303,45 @@ def sweep_q3_grid(start_deg: float = -180.0, stop_deg: float = 0.0, step_deg: fl
     return np.radians(np.linspace(start_deg, stop_deg, n))
 
 
-# ------------------------------------------------------------------ the dynamics kernel
+# ------------------------------------------------------------------ batched RK4
 
 
-class _Kern(NamedTuple):
-    """Constants of the closed-form accelerations (from ModelConstants)."""
+def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float) -> list[Array]:
+    """One RK4 step of a batch held as rows, with the generalised forces held (unchecked).
 
-    a_c: float  # M11 - M13
-    inv_a_c: float
-    M13: float
-    inv_M13: float
-    M22: float
-    rb1: float  # r beta1: M12 - M23 = rb1 cos q1, and C2
-    e0: float  # 2 beta2 r: M23 = e0 cos(q1 + q3), and C2
-    gb1: float  # beta1 g
-    g2: float  # 2 beta2 g
-    E1: float
-    E2: float
+    The batched twin of :func:`rk4_steps` (same stages and update).
 
+    Parameters
+    ----------
+    k : ModelConstants
+        From :func:`plant_constants`: floats, or (N,) arrays (one plant per run).
+    x : sequence of 6 ndarray (N,)
+        The rows [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
+    f : Forces
+        (Q1 - Q3, Q2, Q3) [N m], floats or (N,) arrays, e.g. :meth:`PlantOptions.forces`.
+    dt_s : float
+        Step [s].
 
-def _kern(k: ModelConstants) -> _Kern:
-    """Precompute the kernel constants once."""
-    a_c = k.M11 - k.M13
-    return _Kern(
-        a_c=a_c,
-        inv_a_c=1.0 / a_c,
-        M13=k.M13,
-        inv_M13=1.0 / k.M13,
-        M22=k.M22,
-        rb1=k.r * k.beta1,
-        e0=2.0 * k.beta2 * k.r,
-        gb1=k.beta1 * k.g,
-        g2=2.0 * k.beta2 * k.g,
-        E1=k.E1,
-        E2=k.E2,
-    )
-
-
-def _accel_lean(
-    K: _Kern, q1: float, q3: float, w1: float, w3: float, p13: float, p2: float, p3: float
-) -> tuple[float, float, float]:
-    """q'' of one state; p13 = Q1 - Q3, p2 = Q2, p3 = Q3 (generalised forces)."""
-    s1 = math.sin(q1)
-    q13 = q1 + q3
-    s13 = math.sin(q13)
-    bme = K.rb1 * math.cos(q1)
-    e = K.e0 * math.cos(q13)
-    w = w1 + w3
-    r13 = p13 + K.gb1 * s1
-    r2 = p2 + K.rb1 * w1 * w1 * s1 + K.e0 * w * w * s13
-    r3 = p3 + K.g2 * s13
-    ec = e * K.inv_M13
-    bac = bme * K.inv_a_c
-    a2 = (r2 - ec * r3 - bac * r13) / (K.M22 - ec * e - bac * bme)
-    a1 = (r13 - bme * a2) * K.inv_a_c
-    return a1, a2, (r3 - e * a2) * K.inv_M13 - a1
-
-
-def _accel(
-    K: _Kern,
-    q1: Array,
-    q3: Array,
-    w1: Array,
-    w3: Array,
-    p13: Array | float,
-    p2: Array | float,
-    p3: Array | float,
-) -> tuple[Array, Array, Array]:
-    """q'' of a batch (one array per component), the same formulas as _accel_lean."""
-    s1 = np.sin(q1)
-    q13 = q1 + q3
-    s13 = np.sin(q13)
-    bme = np.cos(q1)
-    bme *= K.rb1
-    e = np.cos(q13)
-    e *= K.e0
-    w = w1 + w3
-    r13 = K.gb1 * s1
-    r13 += p13
-    s1 *= K.rb1
-    s1 *= w1
-    s1 *= w1
-    w *= w
-    w *= s13
-    w *= K.e0
-    r2 = s1 + w
-    r2 += p2
-    r3 = K.g2 * s13
-    r3 += p3
-    ec = e * K.inv_M13
-    bac = bme * K.inv_a_c
-    num = r2 - ec * r3
-    num -= bac * r13
-    den = K.M22 - ec * e
-    den -= bac * bme
-    a2 = num
-    a2 /= den
-    a1 = r13 - bme * a2
-    a1 *= K.inv_a_c
-    a3 = r3 - e * a2
-    a3 *= K.inv_M13
-    a3 -= a1
-    return a1, a2, a3
-
-
-def _forces(K: _Kern, u1: Array | float, u2: Array | float, tau: float) -> tuple:
-    """(Q1 - Q3, Q2, Q3) of Q = E u + [tau, 0, 0]."""
-    e1u1 = K.E1 * u1
-    e2u2 = K.E2 * u2
-    return tau - 2.0 * e1u1, e2u2, e1u1 - e2u2
-
-
-def _rk4(K: _Kern, x: list[Array], f: tuple, h: float) -> list[Array]:
-    """One RK4 step of a batch (rows of x) with the generalised forces f held."""
+    Returns
+    -------
+    list of 6 ndarray (N,)
+        The rows after the step (new arrays; x is not modified).
+    """
     q1, q2, q3, w1, w2, w3 = x
     p13, p2, p3 = f
+    h = dt_s
     h2 = 0.5 * h
-    a1, a2, a3 = _accel(K, q1, q3, w1, w3, p13, p2, p3)
+    acc = accel_rows
+    a1, a2, a3 = acc(k, q1, q3, w1, w3, p13, p2, p3)
     v1 = w1 + h2 * a1
     v3 = w3 + h2 * a3
-    b1, b2, b3 = _accel(K, q1 + h2 * w1, q3 + h2 * w3, v1, v3, p13, p2, p3)
+    b1, b2, b3 = acc(k, q1 + h2 * w1, q3 + h2 * w3, v1, v3, p13, p2, p3)
     y1 = w1 + h2 * b1
     y3 = w3 + h2 * b3
-    c1, c2, c3 = _accel(K, q1 + h2 * v1, q3 + h2 * v3, y1, y3, p13, p2, p3)
+    c1, c2, c3 = acc(k, q1 + h2 * v1, q3 + h2 * v3, y1, y3, p13, p2, p3)
     z1 = w1 + h * c1
     z3 = w3 + h * c3
-    d1, d2, d3 = _accel(K, q1 + h * y1, q3 + h * y3, z1, z3, p13, p2, p3)
+    d1, d2, d3 = acc(k, q1 + h * y1, q3 + h * y3, z1, z3, p13, p2, p3)
     h6 = h / 6.0
     # w2 + 2 (w2 + h2 a2) + 2 (w2 + h2 b2) + (w2 + h c2) = 6 w2 + h (a2 + b2 + c2)
     return [
@@ -390,34 +410,30 @@ def rk4_steps(
 ) -> tuple[float, float, float, float, float, float]:
     """n_steps RK4 steps of one state with the input held (e.g. 10 x 1 ms per 10 ms tick).
 
-    Parameters are as :func:`rk4_step`; ``n_steps`` >= 0.
+    Parameters are as :func:`rk4_step`; ``n_steps`` >= 0. The single-state twin of
+    :func:`rk4_batch_step` (floats and :func:`wheelarm_control.model.accel_lean`).
 
     Returns
     -------
     x_next : tuple of 6 floats
     """
-    K = _kern(k)
-    e1u1 = K.E1 * u[0]
-    e2u2 = K.E2 * u[1]
-    p13 = tau_body_nm - 2.0 * e1u1
-    p2 = e2u2
-    p3 = e1u1 - e2u2
+    p13, p2, p3 = generalised_forces(k, u[0], u[1], tau_body_nm)
     q1, q2, q3, w1, w2, w3 = (float(v) for v in x)
     h = float(dt_s)
     h2 = 0.5 * h
     h6 = h / 6.0
-    acc = _accel_lean
+    acc = accel_lean
     for _ in range(n_steps):
-        a1, a2, a3 = acc(K, q1, q3, w1, w3, p13, p2, p3)
+        a1, a2, a3 = acc(k, q1, q3, w1, w3, p13, p2, p3)
         v1 = w1 + h2 * a1
         v3 = w3 + h2 * a3
-        b1, b2, b3 = acc(K, q1 + h2 * w1, q3 + h2 * w3, v1, v3, p13, p2, p3)
+        b1, b2, b3 = acc(k, q1 + h2 * w1, q3 + h2 * w3, v1, v3, p13, p2, p3)
         y1 = w1 + h2 * b1
         y3 = w3 + h2 * b3
-        c1, c2, c3 = acc(K, q1 + h2 * v1, q3 + h2 * v3, y1, y3, p13, p2, p3)
+        c1, c2, c3 = acc(k, q1 + h2 * v1, q3 + h2 * v3, y1, y3, p13, p2, p3)
         z1 = w1 + h * c1
         z3 = w3 + h * c3
-        d1, d2, d3 = acc(K, q1 + h * y1, q3 + h * y3, z1, z3, p13, p2, p3)
+        d1, d2, d3 = acc(k, q1 + h * y1, q3 + h * y3, z1, z3, p13, p2, p3)
         q1 += h6 * (w1 + 2.0 * (v1 + y1) + z1)
         q2 += h6 * (6.0 * w2 + h * (a2 + b2 + c2))
         q3 += h6 * (w3 + 2.0 * (v3 + y3) + z3)
@@ -438,8 +454,11 @@ def _check_positive(name: str, value: float) -> float:
     return v
 
 
-def _n_of(name: str, total: float, dt_s: float) -> int:
-    """Number of dt_s steps in total, which must be an integer multiple."""
+def n_steps_of(name: str, total: float, dt_s: float) -> int:
+    """Number of dt_s steps in total [s], which must be a positive integer multiple.
+
+    Raises ``ParamError`` naming ``name`` otherwise.
+    """
     n = round(total / dt_s)
     if n < 1 or abs(n * dt_s - total) > 1e-9 * max(1.0, total):
         raise ParamError(f"{name} = {total!r}: must be a positive multiple of dt_s = {dt_s!r}")
@@ -477,42 +496,29 @@ def integrate(
     x0a = model.check_array("x0", x0, 6)
     ua = model.check_array("u", u, 2)
     dt = _check_positive("dt_s", dt_s)
-    n = _n_of("duration_s", _check_positive("duration_s", duration_s), dt)
+    n = n_steps_of("duration_s", _check_positive("duration_s", duration_s), dt)
     shape = np.broadcast_shapes(x0a.shape[:-1], ua.shape[:-1])
     X = [np.ascontiguousarray(np.broadcast_to(x0a[..., i], shape)).ravel() for i in range(6)]
     ub = np.broadcast_to(ua, (*shape, 2)).reshape(-1, 2)
-    K = _kern(model_constants(robot))
-    f = _forces(K, ub[:, 0].copy(), ub[:, 1].copy(), float(tau_body_nm))
+    k = model_constants(robot)
+    f = generalised_forces(k, ub[:, 0].copy(), ub[:, 1].copy(), float(tau_body_nm))
     for _ in range(n):
-        X = _rk4(K, X, f, dt)
+        X = rk4_batch_step(k, X, f, dt)
     return np.stack(X, axis=-1).reshape(*shape, 6)
 
 
 # ------------------------------------------------------------------ closed loop
 
 
-def _plant_kern(cfg: ControllerConfig, plant: PlantOptions) -> _Kern:
-    """Kernel of the plant's robot (the controller's unless mismatched)."""
-    return _kern(model_constants(plant.robot if plant.robot is not None else cfg.robot))
+def steps_per_period(rate_hz: float | None, dt_s: float) -> int:
+    """RK4 steps of dt_s per controller period 1/rate_hz (1 when continuous, None).
 
-
-def _plant_u(plant: PlantOptions, u: Array) -> tuple[Array, Array]:
-    """The currents the plant applies: the command clipped to the plant's limits."""
-    u1 = u[:, 0]
-    u2 = u[:, 1]
-    if math.isfinite(plant.i_max_arm_a):
-        u1 = np.clip(u1, -plant.i_max_arm_a, plant.i_max_arm_a)
-    if math.isfinite(plant.i_max_wheel_a):
-        u2 = np.clip(u2, -plant.i_max_wheel_a, plant.i_max_wheel_a)
-    return u1, u2
-
-
-def _steps_per_period(rate_hz: float | None, dt: float) -> int:
-    """RK4 steps per controller period (1 when continuous)."""
+    Raises ``ParamError`` naming rate_hz unless 1/rate_hz is a multiple of dt_s.
+    """
     if rate_hz is None:
         return 1
     rate = _check_positive("rate_hz", rate_hz)
-    return _n_of("1/rate_hz", 1.0 / rate, dt)
+    return n_steps_of("1/rate_hz", 1.0 / rate, dt_s)
 
 
 def simulate(
@@ -524,8 +530,9 @@ def simulate(
     rate_hz: float | None = 100.0,
     plant: PlantOptions | None = None,
     record_every: int = 1,
+    controller: str | BatchController = "smc",
 ) -> SimResult:
-    """Closed-loop simulation of the supervisor (SMC, LQR switch) and the plant, batched.
+    """Closed-loop simulation of a controller (by default the supervisor) and the plant, batched.
 
     Parameters
     ----------
@@ -543,35 +550,49 @@ def simulate(
         its output, as on the robot (100 Hz). None = continuous: the control law is
         evaluated in every RK4 stage (the mode is updated once per step).
     plant : PlantOptions or None
-        Mismatch, plant current limits, push. None = the nominal plant.
+        Mismatch (one robot, or one per run), plant current limits, push. None = the
+        nominal plant.
     record_every : int
         Record every this many RK4 steps (>= 1).
+    controller : {"smc", "baseline"} or BatchController
+        The supervisor of cfg (SMC, LQR switch), the velocity-blind baseline
+        (:mod:`wheelarm_control.baseline`), or any
+        :class:`~wheelarm_sim.batch_control.BatchController`; continuous control
+        needs one with a ``law``.
 
     Returns
     -------
     SimResult
-        Samples at t = 0, record_every dt_s, ..., duration_s (when it divides).
+        Samples at t = 0, record_every dt_s, ..., duration_s (when it divides). ``s``,
+        ``theta_g`` and ``dtheta_g`` are those of Eq. (3)-(7) of cfg's model, whatever
+        the controller.
     """
     plant = plant or PlantOptions()
     x0a = model.check_array("x0", x0, 6)
     batch_shape = x0a.shape[:-1]
     dt = _check_positive("dt_s", dt_s)
-    n = _n_of("duration_s", _check_positive("duration_s", duration_s), dt)
-    sub = _steps_per_period(rate_hz, dt)
+    n = n_steps_of("duration_s", _check_positive("duration_s", duration_s), dt)
+    sub = steps_per_period(rate_hz, dt)
     if not (isinstance(record_every, int) and record_every >= 1):
         raise ParamError(f"record_every = {record_every!r}: must be an int >= 1")
-    K = _plant_kern(cfg, plant)
-    bc = batch_control.prepare(cfg)
-
+    ctl = (
+        controller
+        if isinstance(controller, BatchController)
+        else batch_control.make_controller(cfg, controller)
+    )
+    if rate_hz is None and ctl.law is None:
+        raise ParamError(f"rate_hz = None: controller {ctl.name!r} has no continuous law")
+    law = ctl.law if rate_hz is None else None
     xs = x0a.reshape(-1, 6)
     N = xs.shape[0]
+    K = plant.constants(cfg.robot, N)
     X = [xs[:, i].copy() for i in range(6)]
     T = n // record_every + 1
     rec_x = np.empty((T, N, 6))
     rec_u = np.empty((T, N, 2))
     rec_mode = np.empty((T, N), dtype=np.int8)
     rec_sat = np.empty((T, N), dtype=bool)
-    state = batch_control.initial_state(N)
+    state = ctl.initial_state(N)
     u = np.zeros((N, 2))
     sat = np.zeros(N, dtype=bool)
     j = 0
@@ -579,8 +600,7 @@ def simulate(
         t = i * dt
         xa = np.stack(X, axis=-1)
         if i % sub == 0:
-            out = batch_control.step(bc, state, xa, t)
-            u, sat, state = out.u, out.saturated, out.state
+            u, sat, state = ctl.step(state, xa, t)
         if i % record_every == 0:
             rec_x[j] = xa
             rec_u[j] = u
@@ -590,23 +610,21 @@ def simulate(
         if i == n:
             break
         tau = plant.push_at(t)
-        if rate_hz is None:
+        if law is not None:
 
-            def acc(y: Array, _s: BatchState = state, _tau: float = tau) -> Array:
-                u1, u2 = _plant_u(plant, batch_control.law(bc, _s, y)[0])
-                f = _forces(K, u1, u2, _tau)
-                return np.stack(_accel(K, y[:, 0], y[:, 2], y[:, 3], y[:, 5], *f), axis=-1)
+            def acc(y: Array, _s: Any = state, _tau: float = tau) -> Array:
+                f = plant.forces(K, law(_s, y)[0], _tau)
+                return np.stack(accel_rows(K, y[:, 0], y[:, 2], y[:, 3], y[:, 5], *f), axis=-1)
 
             X = list(_rk4_feedback(acc, np.stack(X, axis=-1), dt).T.copy())
         else:
-            u1, u2 = _plant_u(plant, u)
-            X = _rk4(K, X, _forces(K, u1, u2, tau), dt)
+            X = rk4_batch_step(K, X, plant.forces(K, u, tau), dt)
 
     t_rec = np.arange(T) * (record_every * dt)
     x_rec = np.moveaxis(rec_x, 0, 1)  # (N, T, 6)
     q = x_rec[..., :3]
     dq = x_rec[..., 3:]
-    th, dth, s = batch_control.surface(bc, q, dq)
+    th, dth, s = batch_control.surface(batch_control.prepare(cfg), q, dq)
 
     def shaped(a: np.ndarray) -> np.ndarray:
         return a.reshape(*batch_shape, *a.shape[1:])
@@ -676,19 +694,20 @@ def _sweep_chunk(
 ) -> tuple[Array, Array, Array, Array]:
     """Run one chunk of the sweep; return (start_in_e, entered, left, final_x)."""
     dt = dt_s
-    n = _n_of("duration_s", duration_s, dt)
-    sub = _steps_per_period(rate_hz, dt)
-    K = _plant_kern(cfg, plant)
+    n = n_steps_of("duration_s", duration_s, dt)
+    sub = steps_per_period(rate_hz, dt)
+    N = q3_0.size
+    K = plant.constants(cfg.robot, N)
     bc = batch_control.prepare(cfg)
     sec = stability.section4(cfg.robot, cfg.ctrl)
-    N = q3_0.size
     X = [r.copy() for r in initial_state(q3_0).T]
     state: BatchState = batch_control.initial_state(N)
     inside = _inside(sec, *batch_control.theta_rows(bc, X))
     start = inside.copy()
     entered = inside.copy()
     left = np.zeros(N, dtype=bool)
-    forces: tuple = ()
+    forces: Forces = (0.0, 0.0, 0.0)
+    u = np.zeros((N, 2))
     tau_held = math.nan
     report = max(1, n // 100)
     for i in range(n):
@@ -697,12 +716,11 @@ def _sweep_chunk(
         if i % sub == 0:
             out = batch_control.step(bc, state, np.stack(X, axis=-1), t)
             u, state = out.u, out.state
-            u1, u2 = _plant_u(plant, u)
             tau_held = math.nan
         if tau != tau_held:
-            forces = _forces(K, u1, u2, tau)
+            forces = plant.forces(K, u, tau)
             tau_held = tau
-        X = _rk4(K, X, forces, dt)
+        X = rk4_batch_step(K, X, forces, dt)
         if (i + 1) % check_every == 0:
             inside = _inside(sec, *batch_control.theta_rows(bc, X))
             left |= entered & ~inside
@@ -740,6 +758,7 @@ def sweep(
     check_every : int
         Test membership of E every this many RK4 steps (1 = every step).
     plant : PlantOptions or None
+        Its ``robot`` may hold one RobotParams per q3(0).
     workers : int
         Split the batch over this many processes (>= 1); the first part runs in this
         process, the others in a process pool.
@@ -758,21 +777,30 @@ def sweep(
     )
     dt = _check_positive("dt_s", dt_s)
     dur = _check_positive("duration_s", duration_s)
-    _n_of("duration_s", dur, dt)
-    _steps_per_period(rate_hz, dt)
+    n_steps_of("duration_s", dur, dt)
+    steps_per_period(rate_hz, dt)
     if not (isinstance(check_every, int) and check_every >= 1):
         raise ParamError(f"check_every = {check_every!r}: must be an int >= 1")
     if not (isinstance(workers, int) and workers >= 1):
         raise ParamError(f"workers = {workers!r}: must be an int >= 1")
+    n_robots = plant.n_robots()
+    if n_robots is not None and n_robots != q3.size:
+        raise ParamError(f"plant.robot: expected {q3.size} robots (one per run), got {n_robots}")
     t0 = time.perf_counter()
-    chunks = [c for c in np.array_split(q3, workers) if c.size]
-    args = (dur, dt, float(rate_hz), check_every, plant)
+    chunks = [c for c in np.array_split(np.arange(q3.size), workers) if c.size]
+
+    def args(c: NDArray[np.intp]) -> tuple:
+        opts = plant
+        if isinstance(plant.robot, tuple):
+            opts = dataclasses.replace(plant, robot=tuple(plant.robot[j] for j in c))
+        return (cfg, q3[c], dur, dt, float(rate_hz), check_every, opts)
+
     if len(chunks) == 1:
-        parts = [_sweep_chunk(cfg, chunks[0], *args, progress)]
+        parts = [_sweep_chunk(*args(chunks[0]), progress)]
     else:
         with ProcessPoolExecutor(max_workers=len(chunks) - 1) as pool:
-            futures = [pool.submit(_sweep_chunk, cfg, c, *args) for c in chunks[1:]]
-            parts = [_sweep_chunk(cfg, chunks[0], *args, progress)]
+            futures = [pool.submit(_sweep_chunk, *args(c)) for c in chunks[1:]]
+            parts = [_sweep_chunk(*args(chunks[0]), progress)]
             parts += [f.result() for f in futures]
     start, entered, left, final_x = (np.concatenate(p) for p in zip(*parts, strict=True))
     return SweepResult(

@@ -27,8 +27,9 @@ same limits, so "clipped" and "plant saturation active" are the same event).
 The success rate comes with a 95 % Wilson (or Clopper-Pearson) interval
 (:func:`confidence_interval`, scipy.stats.binomtest). The runs are simulated in
 vectorised chunks (the RK4 kernel of :mod:`wheelarm_sim.plant` with one set of
-plant constants per run) in parallel with :class:`ProcessPoolExecutor`, or on a
-``dask.distributed`` cluster (an existing scheduler or a LocalCluster).
+plant constants per run, :func:`wheelarm_sim.plant.rk4_batch_step`) in parallel
+with :class:`ProcessPoolExecutor`, or on a ``dask.distributed`` cluster (an
+existing scheduler or a LocalCluster).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -46,7 +47,7 @@ import numpy as np
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
-from wheelarm_control import baseline, model
+from wheelarm_control import model
 from wheelarm_control.errors import ParamError, WheelarmError
 from wheelarm_control.params import ROBOT_KEYS, ControllerParams, RobotParams
 from wheelarm_control.supervisor import ControllerConfig, Mode, make_config
@@ -80,7 +81,7 @@ Array = NDArray[np.float64]
 MISMATCH_KEYS: tuple[str, ...] = tuple(k for k in ROBOT_KEYS if k != "g")
 
 #: Controllers the closed loop can run: the paper's SMC + LQR, and the baseline.
-CONTROLLERS: tuple[str, ...] = ("smc", "baseline")
+CONTROLLERS: tuple[str, ...] = batch_control.CONTROLLERS
 
 #: Sensor chain of the study: InertiaCube3-like pitch noise, CRS03-like rate noise
 #: and bias, 14-bit joint encoders, 1 % message loss, 2 ms IMU latency.
@@ -303,42 +304,6 @@ class LoopResult(NamedTuple):
     mode: NDArray[np.int8]
 
 
-class _Ctl(NamedTuple):
-    """A batched controller: init(n) -> state; step(state, x, t) -> (u, sat, state)."""
-
-    init: Callable[[int], Any]
-    step: Callable[[Any, Array, float], tuple[Array, NDArray[np.bool_], Any]]
-
-
-def _controller(cfg: ControllerConfig, kind: str) -> _Ctl:
-    """The batched SMC supervisor or the batched baseline behind one interface."""
-    if kind == "smc":
-        bc = batch_control.prepare(cfg)
-
-        def step(state: Any, x: Array, t: float) -> tuple:
-            out = batch_control.step(bc, state, x, t)
-            return out.u, out.saturated, out.state
-
-        return _Ctl(batch_control.initial_state, step)
-    if kind == "baseline":
-
-        def bstep(state: Any, x: Array, t: float) -> tuple:
-            out = baseline.step_batch(cfg, state, x, t)
-            return out.u, out.saturated, out.state
-
-        return _Ctl(lambda n: baseline.initial_batch_state(cfg, n), bstep)
-    raise ParamError(f"controller = {kind!r}: must be one of {', '.join(CONTROLLERS)}")
-
-
-def _plant_constants(cfg: ControllerConfig, robots: Sequence[RobotParams] | None) -> Any:
-    """RK4 kernel constants: floats (nominal) or one value per run (mismatch)."""
-    if robots is None:
-        return plant._kern(model.model_constants(cfg.robot))
-    ks = [model.model_constants(r) for r in robots]
-    stacked = model.ModelConstants(*(np.array(v) for v in zip(*ks, strict=True)))
-    return plant._kern(stacked)  # arithmetic only: works elementwise on arrays
-
-
 class _Sensors:
     """The sensor chain of N runs with pre-drawn noise (one generator per run)."""
 
@@ -408,7 +373,7 @@ def closed_loop(
     x0: ArrayLike,
     duration_s: float,
     *,
-    controller: str = "smc",
+    controller: str | batch_control.BatchController = "smc",
     plant_robots: Sequence[RobotParams] | None = None,
     sensors: SensorParams | None = None,
     rngs: Sequence[np.random.Generator] | None = None,
@@ -427,8 +392,9 @@ def closed_loop(
         Initial true states [rad, rad/s].
     duration_s : float
         Deadline [s], a multiple of the control period.
-    controller : {"smc", "baseline"}
-        The supervisor (SMC -> LQR) or the velocity-blind two-level baseline.
+    controller : {"smc", "baseline"} or BatchController
+        The supervisor (SMC -> LQR) or the velocity-blind two-level baseline
+        (:func:`wheelarm_sim.batch_control.make_controller`), or another one.
     plant_robots : sequence of N RobotParams, optional
         The plant's parameters per run (mismatch); None = the controller's robot.
     sensors : SensorParams, optional
@@ -454,14 +420,32 @@ def closed_loop(
     n = xa.shape[0]
     if plant_robots is not None and len(plant_robots) != n:
         raise ParamError(f"plant_robots: expected {n} robots, got {len(plant_robots)}")
-    sub = plant._steps_per_period(cfg.ctrl.rate_hz, dt_s)
-    n_steps = plant._n_of("duration_s", duration_s, dt_s)
+    sub = plant.steps_per_period(cfg.ctrl.rate_hz, dt_s)
+    n_steps = plant.n_steps_of("duration_s", duration_s, dt_s)
     if n_steps % sub:
         raise ParamError(f"duration_s = {duration_s!r}: must be a multiple of the control period")
     n_ticks = n_steps // sub + 1
-    kern = _plant_constants(cfg, plant_robots)
-    ctl = _controller(cfg, controller)
     i_max = plant_i_max_a or (cfg.ctrl.i_max_arm_a, cfg.ctrl.i_max_wheel_a)
+    opts = plant.PlantOptions(
+        robot=None if plant_robots is None else tuple(plant_robots),
+        i_max_arm_a=i_max[0],
+        i_max_wheel_a=i_max[1],
+        **(
+            {}
+            if push is None
+            else {
+                "push_torque_nm": push.push_torque_nm,
+                "push_start_s": push.push_start_s,
+                "push_duration_s": push.push_duration_s,
+            }
+        ),
+    )
+    kern = opts.constants(cfg.robot, n)
+    ctl = (
+        controller
+        if isinstance(controller, batch_control.BatchController)
+        else batch_control.make_controller(cfg, controller)
+    )
     sens = None
     if sensors is not None:
         if rngs is None or len(rngs) != n:
@@ -471,7 +455,7 @@ def closed_loop(
     hist = np.empty((depth, n, 6))
     rows = [xa[:, i].copy() for i in range(6)]
     q2_0 = xa[:, 1].copy()
-    state = ctl.init(n)
+    state = ctl.initial_state(n)
     nonfinite = np.zeros(n, dtype=bool)
     clipped = np.zeros(n, dtype=np.int64)
     peak = np.zeros((n, 2))
@@ -507,12 +491,10 @@ def closed_loop(
                 rec_m.append(np.asarray(state.mode).copy())
         if i == n_steps:
             break
-        tau = push.push_at(i * dt_s) if push is not None else 0.0
+        tau = opts.push_at(i * dt_s)
         if f is None or tau != f[0]:
-            u1 = np.clip(u[:, 0], -i_max[0], i_max[0])
-            u2 = np.clip(u[:, 1], -i_max[1], i_max[1])
-            f = (tau, plant._forces(kern, u1, u2, tau))
-        rows = plant._rk4(kern, rows, f[1], dt_s)
+            f = (tau, opts.forces(kern, u, tau))
+        rows = plant.rk4_batch_step(kern, rows, f[1], dt_s)
     final = np.stack(rows, axis=-1)
     final[nonfinite] = np.nan
     mode = np.asarray(state.mode)
