@@ -63,6 +63,22 @@ def test_roa_figure(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_figures_are_written_world_readable(tmp_path):
+    """PNGs go through a 0600 temporary file but end up 0644, with no temporary left."""
+    import stat
+
+    import matplotlib.pyplot as plt
+
+    from wheelarm_control.plots import save_png
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    out = save_png(fig, tmp_path / "sub" / "f.png", dpi=50)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644
+    assert out.read_bytes().startswith(b"\x89PNG")
+    assert [p.name for p in out.parent.iterdir()] == ["f.png"]
+
+
 def test_compare_cli_json_and_outputs(tmp_path, capsys):
     assert main(["compare", "--json", "--out", str(tmp_path)]) == 0
     out = json.loads(capsys.readouterr().out)

@@ -30,7 +30,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from .stability import SectionIV
 
-__all__ = ["TransformationSeries", "plot_region_e", "plot_transformation", "region_e_boundary"]
+__all__ = [
+    "FILE_MODE",
+    "TransformationSeries",
+    "plot_region_e",
+    "plot_transformation",
+    "region_e_boundary",
+    "save_png",
+]
 
 _MODE_NAMES = {0: "IDLE", 1: "SMC", 2: "LQR", 3: "FAULT"}
 
@@ -56,14 +63,34 @@ class TransformationSeries(Protocol):
     def mode(self) -> NDArray[np.integer]: ...
 
 
-def _save(fig: Figure, out_path: str | Path) -> Path:
-    """Write fig as PNG via a temporary file in the target directory, then rename."""
+#: Mode of the PNGs written (mkstemp creates 0600; outputs are world-readable).
+FILE_MODE = 0o644
+
+
+def save_png(fig: Figure, out_path: str | Path, *, dpi: int = 120) -> Path:
+    """Write fig as PNG via a temporary file in the target directory, then rename.
+
+    The figure is closed in any case; a failed write leaves no file behind, and the
+    final file has mode :data:`FILE_MODE` (0644).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    out_path : str or Path
+        Its parent directories are created.
+    dpi : int
+
+    Returns
+    -------
+    Path
+    """
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=120)
+            fig.savefig(fh, format="png", dpi=dpi)
+            os.fchmod(fh.fileno(), FILE_MODE)
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -139,7 +166,7 @@ def plot_transformation(
     axes[0, 0].legend(loc="upper right")
     if title:
         fig.suptitle(title)
-    return _save(fig, out_path)
+    return save_png(fig, out_path)
 
 
 def region_e_boundary(sec: SectionIV, n: int = 400) -> tuple[NDArray, NDArray]:
@@ -208,4 +235,4 @@ def plot_region_e(
     ax.grid(True, alpha=0.4)
     ax.legend(loc="lower left")
     ax.set_title(title or "Region E of Theorem 1 (s1 = 0, q3 = 0); × = initial state")
-    return _save(fig, out_path)
+    return save_png(fig, out_path)

@@ -20,7 +20,6 @@ from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import make_config
 
 from .plant import initial_state
-from .roa import _save
 from .robustness import Outcome, SuccessCriterion, closed_loop, evaluate
 
 __all__ = ["PAPER_TRAVEL_DEG", "Comparison", "compare", "markdown_table", "plot_compare"]
@@ -154,6 +153,8 @@ def plot_compare(cmp: Comparison, path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from wheelarm_control.plots import save_png
+
     fig, ax = plt.subplots(figsize=(7.0, 3.9))
     colors = {"smc": "#377eb8", "baseline": "#e41a1c"}
     for row in cmp.rows:
@@ -198,7 +199,7 @@ def plot_compare(cmp: Comparison, path: str | Path) -> Path:
         fontsize=10.5,
     )
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path, dpi=110)
 
 
 def _finite(v: float) -> float | None:

@@ -191,6 +191,8 @@ def plot_roa(res: RoaResult, robot: RobotParams, ctrl: ControllerParams, path: s
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
+    from wheelarm_control.plots import save_png
+
     sec = stability.section4(robot, ctrl)
     q3d = np.degrees(res.q3_0_rad)
     dq1d = np.degrees(res.dq1_0_rad_s)
@@ -228,17 +230,4 @@ def plot_roa(res: RoaResult, robot: RobotParams, ctrl: ControllerParams, path: s
     fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8.5, frameon=False)
     fig.suptitle("Region of attraction from x0 = (90 deg, 0, q3(0), dq1(0), 0, 0)", fontsize=11)
     fig.tight_layout(rect=(0, 0.07, 1, 0.95))
-    return _save(fig, path)
-
-
-def _save(fig: Any, path: str | Path, dpi: int = 110) -> Path:
-    """Save a figure through a temporary file and rename it into place."""
-    import matplotlib.pyplot as plt
-
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    fig.savefig(tmp, dpi=dpi, format="png")
-    plt.close(fig)
-    tmp.replace(out)
-    return out
+    return save_png(fig, path, dpi=110)

@@ -896,7 +896,7 @@ def plot_robustness(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .roa import _save
+    from wheelarm_control.plots import save_png
 
     fig, (ax1, ax2) = plt.subplots(
         1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.0, 1.5]}
@@ -948,4 +948,4 @@ def plot_robustness(
         fontsize=9.5,
     )
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path, dpi=110)
