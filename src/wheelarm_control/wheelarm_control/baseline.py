@@ -51,7 +51,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import model
 from .errors import ShapeError
-from .supervisor import ControllerConfig, Mode, StepOutput, SupervisorState, fault
+from .supervisor import (
+    ControllerConfig,
+    Mode,
+    StepOutput,
+    SupervisorState,
+    fault,
+    lqr_batch,
+    saturate_batch,
+    screen_batch,
+)
 
 __all__ = [
     "BaselineBatchOutput",
@@ -237,9 +246,7 @@ def step_batch(
     mode = state.mode.copy()
     q2_ref = state.q2_ref_rad.copy()
     ts = state.switch_time_s.copy()
-    finite = np.all(np.isfinite(xa), axis=-1)
-    xs = np.where(finite[:, None], xa, 0.0)
-    mode[(mode != _FAULT) & (~finite | (np.abs(xs[:, 0]) > ctrl.q1_limit_rad))] = _FAULT
+    xs = screen_batch(ctrl, mode, xa)
     u = np.zeros((xa.shape[0], 2))
     lvl1 = np.flatnonzero(mode == _SMC)
     if lvl1.size:
@@ -259,12 +266,8 @@ def step_batch(
         u[lvl1] = ui
     lqr = np.flatnonzero(mode == _LQR)
     if lqr.size:
-        e = xs[lqr].copy()
-        e[:, 1] -= q2_ref[lqr]
-        u[lqr] = -(e @ np.asarray(cfg.K_lq).T)
-    i_max = np.array([ctrl.i_max_arm_a, ctrl.i_max_wheel_a])
-    uc = np.clip(u, -i_max, i_max)
-    sat = np.any(uc != u, axis=-1)
+        u[lqr] = lqr_batch(np.asarray(cfg.K_lq), xs[lqr], q2_ref[lqr])
+    uc, sat = saturate_batch(np.array([ctrl.i_max_arm_a, ctrl.i_max_wheel_a]), u)
     return BaselineBatchOutput(uc, sat, BaselineBatchState(mode, q2_ref, ts, state.det_B_min))
 
 

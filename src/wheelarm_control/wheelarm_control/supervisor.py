@@ -43,7 +43,10 @@ __all__ = [
     "SupervisorState",
     "fault",
     "initial_state",
+    "lqr_batch",
     "make_config",
+    "saturate_batch",
+    "screen_batch",
     "step",
 ]
 
@@ -309,3 +312,74 @@ def step(
     c2 = i2 if u2 > i2 else (-i2 if u2 < -i2 else u2)
     saturated = c1 != u1 or c2 != u2
     return StepOutput((c1, c2), saturated, th, dth, s1, s2, det_B, state)
+
+
+# ------------------------------------------------------------------ batched rules
+#
+# The rules of :func:`step` that every batched controller shares
+# (wheelarm_sim.batch_control.step, wheelarm_control.baseline.step_batch); tests check
+# each batched step against its single-state twin.
+
+
+def screen_batch(
+    ctrl: ControllerParams, mode: NDArray[np.int8], x: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Fault rule of :func:`step` for N states: non-finite or |q1| > q1_limit -> FAULT.
+
+    Parameters
+    ----------
+    ctrl : ControllerParams
+    mode : ndarray (N,), int8
+        Modes, updated in place (FAULT where the rule fires).
+    x : ndarray (N, 6)
+
+    Returns
+    -------
+    xs : ndarray (N, 6)
+        x with non-finite rows set to 0 (safe to evaluate; they are in FAULT).
+    """
+    finite = np.all(np.isfinite(x), axis=-1)
+    xs = np.where(finite[:, None], x, 0.0)
+    bad = (mode != Mode.FAULT) & (~finite | (np.abs(xs[:, 0]) > ctrl.q1_limit_rad))
+    mode[bad] = Mode.FAULT
+    return xs
+
+
+def lqr_batch(
+    K_lq: NDArray[np.float64], x: NDArray[np.float64], q2_ref: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """u = -Klq (x - xr), xr = [0, q2_ref, 0, 0, 0, 0], Eq. (27)-(28), for N states.
+
+    Parameters
+    ----------
+    K_lq : ndarray (2, 6)
+    x : ndarray (N, 6)
+    q2_ref : ndarray (N,), rad
+
+    Returns
+    -------
+    u : ndarray (N, 2), A
+    """
+    e = x.copy()
+    e[:, 1] -= q2_ref
+    return -(e @ K_lq.T)
+
+
+def saturate_batch(
+    i_max: NDArray[np.float64], u: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Clip N commands at the current limits and flag where it clipped.
+
+    Parameters
+    ----------
+    i_max : ndarray (2,), A
+        (arm, wheel) limits, e.g. ``[ctrl.i_max_arm_a, ctrl.i_max_wheel_a]``.
+    u : ndarray (N, 2), A
+
+    Returns
+    -------
+    u : ndarray (N, 2), A
+    saturated : ndarray (N,), bool
+    """
+    c = np.clip(u, -i_max, i_max)
+    return c, np.any(c != u, axis=-1)

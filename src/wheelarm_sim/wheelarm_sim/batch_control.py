@@ -35,7 +35,13 @@ from numpy.typing import NDArray
 from wheelarm_control import baseline, smc
 from wheelarm_control.errors import ParamError
 from wheelarm_control.model import ModelConstants, whole_body
-from wheelarm_control.supervisor import ControllerConfig, Mode
+from wheelarm_control.supervisor import (
+    ControllerConfig,
+    Mode,
+    lqr_batch,
+    saturate_batch,
+    screen_batch,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -162,15 +168,12 @@ def theta_rows(bc: BatchConfig, X: list[Array]) -> tuple[Array, Array]:
 
 def _lqr(bc: BatchConfig, x: Array, q2_ref: Array) -> Array:
     """u = -Klq (x - xr), (N, 2)."""
-    e = x.copy()
-    e[:, 1] -= q2_ref
-    return -(e @ bc.K_lq.T)
+    return lqr_batch(bc.K_lq, x, q2_ref)
 
 
 def _clip(bc: BatchConfig, u: Array) -> tuple[Array, NDArray[np.bool_]]:
     """Saturate at the current limits; flag where it clipped."""
-    c = np.clip(u, -bc.i_max, bc.i_max)
-    return c, np.any(c != u, axis=-1)
+    return saturate_batch(bc.i_max, u)
 
 
 def law(bc: BatchConfig, state: BatchState, x: Array) -> tuple[Array, NDArray[np.bool_]]:
@@ -220,10 +223,7 @@ def step(bc: BatchConfig, state: BatchState, x: Array, t_s: float) -> BatchOutpu
     mode = state.mode.copy()
     q2_ref = state.q2_ref_rad.copy()
     ts = state.switch_time_s.copy()
-    finite = np.all(np.isfinite(x), axis=-1)
-    xs = np.where(finite[:, None], x, 0.0)
-    bad = (mode != _FAULT) & (~finite | (np.abs(xs[:, 0]) > ctrl.q1_limit_rad))
-    mode[bad] = _FAULT
+    xs = screen_batch(ctrl, mode, x)
 
     u = np.zeros((x.shape[0], 2))
     is_smc = mode == _SMC
