@@ -1,0 +1,182 @@
+"""The main job end to end, and what a recorded run is good for: report, re-run, replay.
+
+One demo run (controller, simulator, recorder as processes, lockstep, 10 s sim time)
+is shared by the tests of this module.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from wheelarm_bag.player import Player, play, select_topics
+from wheelarm_bag.reader import iter_raw, topic_types
+from wheelarm_bag.report_cli import run_robot
+from wheelarm_bag.rerun import analyse, run_params
+from wheelarm_bag.series import load_run
+from wheelarm_bag.topics import SENSOR_TOPICS
+
+DURATION_S = 10.0
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    runs = tmp_path_factory.mktemp("runs")
+    from conftest import next_domain_id
+
+    out = subprocess.run(
+        [str(Path(sys.prefix) / "lib" / "wheelarm_bag" / "demo"), "--duration-s", str(DURATION_S),
+         "--runs-dir", str(runs), "--domain-id", str(next_domain_id()), "--json"],
+        capture_output=True, timeout=240, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr.decode()[-3000:]
+    return json.loads(out.stdout)
+
+
+def test_demo_writes_run_dir_with_bag_figure_and_summary(demo_run):
+    run = Path(demo_run["run_dir"])
+    for key in ("figure", "json", "markdown", "bag"):
+        assert Path(demo_run["files"][key]).exists(), key
+    assert (run / "bag" / "metadata.yaml").is_file()
+    assert sorted(p.name for p in (run / "bag" / "params").iterdir()) == [
+        "controller.yaml", "robot.yaml", "simulator.yaml",
+    ]  # fmt: skip
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["faults"] == []
+    assert [s["to"] for s in summary["mode_switches"]] == ["LQR"]
+    assert (
+        abs(summary["final_state"]["q1_deg"]) < 0.5 and abs(summary["final_state"]["q3_deg"]) < 0.5
+    )
+    # the whole transformation is in the bag: one command and one state per period
+    topics = demo_run["recorded_topics"]
+    assert topics["/motor_command"] == topics["/controller/state"] >= round(DURATION_S * 100)
+    assert demo_run["simulator"]["upright"] is True
+
+
+def test_demo_bag_counts_match_the_simulator(demo_run):
+    """Every published message of the run is in the bag (sim: one sample per period)."""
+    bag = Path(demo_run["files"]["bag"])
+    run = load_run(bag)
+    # after the first command, the simulator published exactly one sample per period
+    live = run.true.stamp_ns >= run.state.stamp_ns[run.state.mode != 0][0]
+    assert np.all(np.diff(run.true.stamp_ns[live]) == 10_000_000)
+    assert np.all(np.diff(run.state.stamp_ns) == 10_000_000)  # no controller tick missing
+
+
+def test_report_agrees_with_the_core_simulation(demo_run):
+    from wheelarm_control.supervisor import make_config
+    from wheelarm_sim.plant import initial_state, simulate
+
+    bag = Path(demo_run["files"]["bag"])
+    run = load_run(bag)
+    robot = run_robot(run)
+    ctrl, _ = run_params(run)
+    sim = simulate(make_config(robot, ctrl), initial_state(math.radians(-120.0)), DURATION_S)
+    from wheelarm_control.metrics import transformation_metrics
+
+    core = transformation_metrics(sim.t, sim.q, sim.dq, sim.u, sim.mode, r_m=robot.r).to_json()
+    rep = demo_run
+    assert rep["max_wheel_angle_deg"] == pytest.approx(core["max_wheel_angle_deg"], abs=1.0)
+    assert rep["max_travel_m"] == pytest.approx(core["max_travel_m"], abs=0.005)
+    assert rep["peak_arm_current_a"] == pytest.approx(core["peak_arm_current_a"], rel=0.02)
+    assert rep["peak_wheel_current_a"] == pytest.approx(core["peak_wheel_current_a"], rel=0.02)
+    assert rep["switch_time_s"] == pytest.approx(core["switch_time_s"], abs=0.021)
+    assert rep["final_q1_deg"] == pytest.approx(core["final_q1_deg"], abs=0.05)
+    assert rep["final_q3_deg"] == pytest.approx(core["final_q3_deg"], abs=0.05)
+
+
+def test_rerun_is_deterministic_and_changed_gains_differ(demo_run):
+    run = load_run(Path(demo_run["files"]["bag"]))
+    result = analyse(run, {"lambda1": 3.0, "k1": 4.0}, closed_loop=True)
+    # the supervisor on the recorded estimates, and the whole pipeline on the recorded
+    # sensors, give the recorded commands
+    for check in ("supervisor", "pipeline"):
+        assert result[check]["max_abs_du_arm_a"] <= 1e-9, check
+        assert result[check]["max_abs_du_wheel_a"] <= 1e-9, check
+        assert result[check]["mode_agreement"] == 1.0
+    assert result["rerun_switch_time_s"] == pytest.approx(result["recorded_switch_time_s"])
+    # other gains on the same data: other commands (open loop: same trajectory) ...
+    what_if = result["what_if"]
+    assert what_if["max_abs_du_wheel_a"] > 0.1
+    assert "open loop" in what_if["note"]
+    # ... and, closed loop, another response: a larger lambda1/k1 ratio travels further
+    cl = result["closed_loop"]
+    assert cl["new_gains"]["max_wheel_angle_deg"] < cl["recorded_gains"]["max_wheel_angle_deg"] - 10
+
+
+def test_replay_drives_the_controller_to_the_recorded_commands(demo_run, ros, ros_env, tmp_path):
+    """Player (recorded sensors + recorded /clock) -> controller process -> same commands."""
+    from wheelarm_msgs.msg import MotorCommand
+
+    bag = Path(demo_run["files"]["bag"])
+    run = load_run(bag)
+    recorded = {int(s): u for s, u in zip(run.state.stamp_ns, run.state.u, strict=True)}
+    params = bag / "params" / "controller.yaml"
+    ctl = subprocess.Popen(
+        [str(Path(sys.prefix) / "lib" / "wheelarm_control" / "controller"), "--ros-args",
+         "--params-file", str(params), "-p", "use_sim_time:=true"],
+        env=ros_env(ros.domain_id), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        topics = select_topics(topic_types(bag), [*SENSOR_TOPICS, "/clock"])
+        player = ros.add(Player(topics, context=ros.context))
+        sink = ros.add(Node("replay_sink", context=ros.context))
+        got: dict[int, tuple[float, float]] = {}
+
+        def on_cmd(m):
+            got[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = (
+                m.arm_current_a, m.wheel_current_a,
+            )  # fmt: skip
+
+        sink.create_subscription(
+            MotorCommand, "motor_command", on_cmd,
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+        )  # fmt: skip
+        assert ros.spin_until(
+            lambda: player.matched() and sink.count_publishers("/motor_command") > 0, 30.0
+        )
+        # spin the sink while playing: play one record at a time
+        # from just before the first command: what was recorded before the recorder's first
+        # /clock is stamped 0 (no sim time yet), which a controller would see as a jump
+        start_ns = int(run.state.stamp_ns[run.state.mode != 0][0]) - 50_000_000
+        records = (r for r in iter_raw(bag, topics) if r.timestamp_ns >= start_ns)
+        import time as _time
+
+        done = False
+        t0 = _time.monotonic()
+        first = None
+        rate = 1.0
+        while not done:
+            try:
+                rec = next(records)
+            except StopIteration:
+                break
+            if first is None:
+                first = rec.timestamp_ns
+            due = t0 + (rec.timestamp_ns - first) * 1e-9 / rate
+            while _time.monotonic() < due:
+                ros.executor.spin_once(timeout_sec=max(0.0, min(0.005, due - _time.monotonic())))
+            play(player, [rec], rate=rate)
+        ros.spin_until(lambda: False, 1.0)
+    finally:
+        ctl.terminate()
+        ctl.wait(timeout=20)
+    live = [s for s in recorded if run.state.mode[np.searchsorted(run.state.stamp_ns, s)] != 0]
+    both = [s for s in live if s in got]
+    du = np.array([np.abs(np.subtract(got[s], recorded[s])) for s in both]).max(axis=1)
+    # Not lockstep: the player does not wait for the controller, and the controller's
+    # /clock subscription (rclpy TimeSource) is best effort, depth 1, so a tick can be
+    # skipped or run before its period's samples arrive. Those ticks differ (by one
+    # period's change of the command); the typical tick reproduces the recorded command.
+    assert len(both) >= 0.7 * len(live)
+    p50, p90 = np.percentile(du, [50, 90])
+    assert p50 <= 1e-3, (p50, p90)
+    assert p90 <= 0.5, (p50, p90)
