@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--duration-s", type=float, default=10.0, help="sim time of the run [s]")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"))
-    p.add_argument("--domain-id", type=int, default=None, help="default: 100 + pid % 100")
+    p.add_argument("--domain-id", type=int, default=None, help="default: 100 + pid %% 100")
     p.add_argument("--config-dir", type=Path, default=None, help="controller/robot/simulator.yaml")
     p.add_argument("--timeout-s", type=float, default=60.0, help="wall time per start-up step")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
