@@ -65,12 +65,19 @@ def test_ros2_run_finds_the_executable(pkg: str, exe: str) -> None:
     assert shebang.startswith("#!") and "python" in shebang
 
 
-def test_wheelarm_command_runs_from_lib_dir() -> None:
+# The node executables take --ros-args, not --help; every other tool has an argparse CLI.
+NODE_EXECUTABLES = {"controller", "simulator"}
+
+
+@pytest.mark.parametrize(
+    ("pkg", "exe"), [(p, e) for p, e in console_scripts() if e not in NODE_EXECUTABLES]
+)
+def test_tool_help_runs_from_lib_dir(pkg: str, exe: str) -> None:
     from ament_index_python.packages import get_package_prefix
 
     os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    exe = Path(get_package_prefix("wheelarm_control")) / "lib/wheelarm_control/wheelarm"
-    done = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+    done = subprocess.run([str(path), "--help"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "usage" in done.stdout.lower()
 
