@@ -22,6 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "wheelarm = wheelarm_control.cli:main",
+            "controller = wheelarm_control.node:main",
         ],
     },
 )

@@ -1,0 +1,60 @@
+# Parameters of the simulator node (ros2 run wheelarm_sim simulator
+#   --ros-args --params-file config/simulator.yaml). All are read-only at run time.
+# The plant is held in its initial pose (resting on four wheels) until the first
+# SMC/LQR command; plant time (push_start_s, duration_s) counts from that command.
+simulator:
+  ros__parameters:
+    robot_params_file: ""        # robot YAML; empty = config/robot.yaml of wheelarm_control
+    # clock: lockstep = publish /clock and advance one controller period per command
+    # (run the controller with use_sim_time:=true); realtime = wall timer
+    clock_mode: lockstep
+    controller_rate_hz: 100.0    # lockstep: one 1/controller_rate_hz per command [Hz]
+    physics_rate_hz: 1000.0      # RK4 rate [Hz]; every rate below must divide it
+    command_timeout_s: 1.0       # lockstep: wall time to wait for a command before reporting [s]
+    command_timeout_action: zero # after a timeout: zero (advance with zero current) | wait (resend, keep waiting)
+    duration_s: 0.0              # stop after this plant time [s] and print a JSON summary; 0 = run until killed
+    # initial state: four-wheeled mode with the arms lifted, qdot = 0
+    initial_q1_deg: 90.0
+    initial_q3_deg: -120.0
+    # sensors (rates and frames)
+    imu_rate_hz: 100.0
+    gyro_rate_hz: 100.0
+    joint_states_rate_hz: 100.0
+    true_state_rate_hz: 100.0    # sim/true_state (q1, q2, q3 positions and velocities)
+    frame_id: base_link
+    wheel_joints: ["wheel_left", "wheel_right"]   # wheel angle relative to the body, q2 - q1
+    arm_joints: ["arm_left", "arm_right"]         # q3
+    # sensor models: all off by default
+    seed: 0                      # seed of the sensor models' generator
+    imu_noise_std_rad: 0.0       # white noise on the IMU pitch [rad]
+    gyro_noise_std_rad_s: 0.0    # white noise on the gyro rate [rad/s]
+    gyro_bias_rad_s: 0.0         # constant gyro bias [rad/s]
+    encoder_counts_per_rev: 0    # encoder quantisation [counts/rev]; 0 = off
+    imu_latency_s: 0.0           # sample-to-delivery delays [s]
+    gyro_latency_s: 0.0
+    joint_latency_s: 0.0
+    drop_probability: 0.0        # probability of losing each sensor message, [0, 1)
+    # disturbances (robustness studies)
+    push_torque_nm: 0.0          # external pitch torque on the body [N m] ...
+    push_start_s: 0.0            # ... from this plant time [s] ...
+    push_duration_s: 0.0         # ... for this long [s]; 0 = no push
+    plant_i_max_arm_a: 0.0       # plant drive current limits [A]; 0 = none
+    plant_i_max_wheel_a: 0.0
+    plant_scale:                 # plant/controller model mismatch: plant parameter = factor x robot.yaml
+      m1: 1.0
+      m2: 1.0
+      m3: 1.0
+      m4: 1.0
+      J1: 1.0
+      J2: 1.0
+      J3: 1.0
+      J4: 1.0
+      r: 1.0
+      l1: 1.0
+      l2: 1.0
+      L: 1.0
+      n1: 1.0
+      n2: 1.0
+      Kt1: 1.0
+      Kt2: 1.0
+      g: 1.0

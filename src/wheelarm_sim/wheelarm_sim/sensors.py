@@ -1,0 +1,211 @@
+"""Sensor models of the simulated robot: noise, gyro bias, encoder quantisation, latency, drops.
+
+Pure: floats in, floats out, randomness only from the ``np.random.Generator``
+passed in (seed it for a reproducible run). Every effect is a parameter of
+:class:`SensorParams` and all are off by default (:meth:`SensorParams.off`), in
+which case the models return their input unchanged and draw no random numbers,
+so a run without sensor effects is exactly the noiseless one.
+
+The sensors are those of the paper's robot (Section VI):
+
+* an orientation IMU that gives the body pitch ``q1`` (InertiaCube3);
+* a rate gyro that gives ``dq1`` (CRS03-04), with a constant bias;
+* rotary encoders on the wheel and arm motors, quantised to counts per revolution.
+
+Each sample may be delayed by a fixed latency (:class:`DelayLine`) and dropped
+with a probability, independently per message.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, fields
+from typing import Any, Generic, Self, TypeVar
+
+import numpy as np
+
+from wheelarm_control.errors import ParamError
+
+__all__ = ["SENSOR_KEYS", "DelayLine", "SensorModel", "SensorParams", "quantize"]
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True, slots=True)
+class SensorParams:
+    """Parameters of the sensor models, SI units; zero means off for each.
+
+    Build with :meth:`from_mapping` (exactly :data:`SENSOR_KEYS`) or :meth:`off`.
+    """
+
+    imu_noise_std_rad: float = 0.0
+    """Standard deviation of white noise on the IMU pitch [rad], >= 0."""
+    gyro_noise_std_rad_s: float = 0.0
+    """Standard deviation of white noise on the gyro rate [rad/s], >= 0."""
+    gyro_bias_rad_s: float = 0.0
+    """Constant bias added to the gyro rate [rad/s], any sign."""
+    encoder_counts_per_rev: int = 0
+    """Encoder resolution [counts/rev], >= 0; 0 = no quantisation."""
+    imu_latency_s: float = 0.0
+    """Delay from sampling to delivery of the IMU message [s], >= 0."""
+    gyro_latency_s: float = 0.0
+    """Delay from sampling to delivery of the gyro message [s], >= 0."""
+    joint_latency_s: float = 0.0
+    """Delay from sampling to delivery of the joint_states message [s], >= 0."""
+    drop_probability: float = 0.0
+    """Probability that a sensor message is lost, independently per message, in [0, 1)."""
+
+    @classmethod
+    def off(cls) -> Self:
+        """All sensor effects off (ideal sensors)."""
+        return cls()
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> Self:
+        """Build validated sensor parameters from a mapping of :data:`SENSOR_KEYS`.
+
+        Raises
+        ------
+        ParamError
+            On an unknown or missing key, a non-number or a value out of range.
+        """
+        unknown = sorted(set(values) - set(SENSOR_KEYS))
+        if unknown:
+            raise ParamError(f"sensors: unknown key(s) {', '.join(map(str, unknown))}")
+        missing = [k for k in SENSOR_KEYS if k not in values]
+        if missing:
+            raise ParamError(f"sensors: missing key(s) {', '.join(missing)}")
+        out: dict[str, Any] = {}
+        for key in SENSOR_KEYS:
+            v = values[key]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ParamError(f"sensors.{key} = {v!r}: must be a finite number")
+            if key == "encoder_counts_per_rev":
+                if int(v) != v or v < 0:
+                    raise ParamError(f"sensors.{key} = {v!r}: must be an integer >= 0")
+                out[key] = int(v)
+            elif key == "gyro_bias_rad_s":
+                out[key] = float(v)
+            elif key == "drop_probability":
+                if not 0.0 <= v < 1.0:
+                    raise ParamError(f"sensors.{key} = {v!r}: must be in [0, 1)")
+                out[key] = float(v)
+            else:
+                if v < 0.0:
+                    raise ParamError(f"sensors.{key} = {v!r}: must be >= 0")
+                out[key] = float(v)
+        return cls(**out)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Return the mapping form (:data:`SENSOR_KEYS`)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+#: The keys of :class:`SensorParams` (and of the simulator's sensor parameters).
+SENSOR_KEYS: tuple[str, ...] = tuple(f.name for f in fields(SensorParams))
+
+
+def quantize(angle_rad: float, counts_per_rev: int) -> float:
+    """Angle as an incremental encoder reports it: whole counts times the resolution.
+
+    Parameters
+    ----------
+    angle_rad : float, rad
+    counts_per_rev : int
+        Counts per revolution; 0 returns the angle unchanged.
+
+    Returns
+    -------
+    float, rad
+        ``floor(angle / res) * res`` with ``res = 2 pi / counts_per_rev`` (the
+        count changes when a line is crossed, as a counter does).
+    """
+    if counts_per_rev <= 0:
+        return angle_rad
+    res = 2.0 * math.pi / counts_per_rev
+    return math.floor(angle_rad / res) * res
+
+
+class SensorModel:
+    """The sensor models of one run, drawing from one generator.
+
+    Parameters
+    ----------
+    params : SensorParams
+    rng : numpy.random.Generator
+        The only source of randomness; draws happen only for effects that are on,
+        in the order of the calls (deterministic for a deterministic caller).
+    """
+
+    __slots__ = ("_cpr", "_drop", "_gyro_bias", "_gyro_std", "_imu_std", "_rng", "params")
+
+    def __init__(self, params: SensorParams, rng: np.random.Generator) -> None:
+        self.params = params
+        self._rng = rng
+        self._imu_std = params.imu_noise_std_rad
+        self._gyro_std = params.gyro_noise_std_rad_s
+        self._gyro_bias = params.gyro_bias_rad_s
+        self._cpr = params.encoder_counts_per_rev
+        self._drop = params.drop_probability
+
+    def imu_pitch(self, q1_rad: float) -> float:
+        """Measured body pitch [rad]: q1 plus white noise."""
+        if self._imu_std > 0.0:
+            return q1_rad + self._imu_std * float(self._rng.standard_normal())
+        return q1_rad
+
+    def gyro_rate(self, dq1_rad_s: float) -> float:
+        """Measured pitch rate [rad/s]: dq1 plus bias plus white noise."""
+        out = dq1_rad_s + self._gyro_bias
+        if self._gyro_std > 0.0:
+            out += self._gyro_std * float(self._rng.standard_normal())
+        return out
+
+    def encoder(self, angle_rad: float) -> float:
+        """Measured joint angle [rad]: quantised to the encoder's counts."""
+        return quantize(angle_rad, self._cpr)
+
+    def dropped(self) -> bool:
+        """Whether the next message is lost (one draw per message when drops are on)."""
+        if self._drop > 0.0:
+            return float(self._rng.random()) < self._drop
+        return False
+
+
+class DelayLine(Generic[T]):
+    """A FIFO that releases items a fixed latency after they were sampled.
+
+    Times are integer nanoseconds so that lockstep runs are exact.
+
+    Parameters
+    ----------
+    latency_ns : int
+        >= 0. With 0, :meth:`pop_due` releases an item at the time it was pushed.
+    """
+
+    __slots__ = ("_items", "latency_ns")
+
+    def __init__(self, latency_ns: int) -> None:
+        if latency_ns < 0:
+            raise ParamError(f"latency_ns = {latency_ns!r}: must be >= 0")
+        self.latency_ns = int(latency_ns)
+        self._items: deque[tuple[int, T]] = deque()
+
+    def push(self, sample_time_ns: int, item: T) -> None:
+        """Queue an item sampled at sample_time_ns [ns] (times must not decrease)."""
+        self._items.append((sample_time_ns + self.latency_ns, item))
+
+    def pop_due(self, now_ns: int) -> Iterator[T]:
+        """Yield, in order, the items whose delivery time is <= now_ns [ns]."""
+        items = self._items
+        while items and items[0][0] <= now_ns:
+            yield items.popleft()[1]
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def clear(self) -> None:
+        """Forget every queued item."""
+        self._items.clear()

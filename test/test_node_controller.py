@@ -1,0 +1,345 @@
+"""The lifecycle controller node, driven tick by tick in sim time by a scripted robot.
+
+Covers the lifecycle and its services, parameters (a params file, the node's
+set_parameters service as `ros2 param set` uses it) and every safety case of the
+issue: the bad input is published, then the node is in FAULT, commands zero current,
+and is still alive (it keeps publishing and a ~/reset recovers it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import yaml
+from ros_helpers import PERIOD_NS, ScriptedRobot, call
+
+from conftest import CONFIG_DIR
+
+FAULT, IDLE, SMC, LQR = 3, 0, 1, 2
+
+
+def make_controller(ros, *, autostart=True, params=None, cli_args=None):
+    from rclpy.parameter import Parameter
+
+    from wheelarm_control.node import ControllerNode
+
+    overrides = [Parameter("use_sim_time", value=True), Parameter("autostart", value=autostart)]
+    overrides += [Parameter(k, value=v) for k, v in (params or {}).items()]
+    node = ControllerNode(context=ros.context, parameter_overrides=overrides, cli_args=cli_args)
+    return ros.add(node)
+
+
+@pytest.fixture
+def rig(ros):
+    """An active controller and a connected scripted robot, 3 good ticks done."""
+    ctrl = make_controller(ros)
+    robot = ScriptedRobot(ros)
+    robot.wait_connected()
+    for k in range(1, 4):
+        st = robot.tick(k * PERIOD_NS)
+    assert st.mode == SMC
+    return ctrl, robot
+
+
+def assert_fault_zero_alive(ctrl, robot, t_ns, *, tick_sensors=True):
+    """FAULT with a reason and zero current, and the node still ticking afterwards."""
+    st = robot.tick(t_ns) if tick_sensors else robot.advance(t_ns)
+    cmd = robot.last_command(t_ns)
+    assert st.mode == FAULT and cmd.mode == FAULT
+    assert st.fault_reason
+    assert cmd.arm_current_a == 0.0 and cmd.wheel_current_a == 0.0
+    assert st.arm_current_a == 0.0 and st.wheel_current_a == 0.0
+    # latched: good data does not recover it ...
+    st2 = robot.tick(t_ns + PERIOD_NS)
+    assert st2.mode == FAULT and robot.last_command(t_ns + PERIOD_NS).wheel_current_a == 0.0
+    assert ctrl.lifecycle_state() == "active"
+    return st
+
+
+def reset_recovers(ros, ctrl, robot, t_ns):
+    from std_srvs.srv import Trigger
+
+    res = call(ros, robot.node, Trigger, "/controller/reset", Trigger.Request())
+    assert res.success
+    robot.tick(t_ns)  # fresh data after the reset
+    st = robot.tick(t_ns + PERIOD_NS)
+    assert st.mode == SMC and st.fault_reason == ""
+
+
+# ---------------------------------------------------------------- lifecycle
+
+
+def test_commands_from_fresh_measurements_in_smc(rig):
+    _ctrl, robot = rig
+    st = robot.tick(4 * PERIOD_NS)
+    cmd = robot.last_command(4 * PERIOD_NS)
+    assert st.mode == SMC and cmd.mode == SMC
+    assert math.isfinite(st.s1) and math.isfinite(st.det_b) and st.det_b > 0
+    assert (cmd.arm_current_a, cmd.wheel_current_a) == (st.arm_current_a, st.wheel_current_a)
+    assert abs(cmd.arm_current_a) + abs(cmd.wheel_current_a) > 0.0
+    # the estimate is the inverse of the conventions the robot published
+    assert st.q_rad[0] == pytest.approx(math.pi / 2, abs=1e-12)
+    assert st.q_rad[1] == pytest.approx(0.0, abs=1e-12)
+    assert st.q_rad[2] == pytest.approx(math.radians(-120), abs=1e-12)
+
+
+def test_idle_until_all_sensors_arrive(ros):
+    make_controller(ros)
+    robot = ScriptedRobot(ros)
+    robot.wait_connected()
+    st = robot.tick(PERIOD_NS, sensors=("imu", "gyro"))  # no joint_states yet
+    assert st.mode == IDLE
+    assert robot.last_command(PERIOD_NS).wheel_current_a == 0.0
+    assert robot.tick(2 * PERIOD_NS).mode == SMC
+
+
+def test_lifecycle_transitions_and_zero_on_deactivate(ros):
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    ctrl = make_controller(ros, autostart=False)
+    assert ctrl.lifecycle_state() == "unconfigured"
+    assert ctrl.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    assert ctrl.lifecycle_state() == "inactive"
+    assert ctrl.runtime is not None and ctrl.runtime.cfg.K_lq.shape == (2, 6)
+    assert ctrl.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    robot = ScriptedRobot(ros)
+    robot.wait_connected()
+    robot.tick(PERIOD_NS)
+    assert robot.tick(2 * PERIOD_NS).mode == SMC
+    n = len(robot.commands)
+    assert ctrl.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+    assert ros.spin_until(lambda: len(robot.commands) > n)
+    zero = robot.commands[-1]
+    assert (zero.arm_current_a, zero.wheel_current_a, zero.mode) == (0.0, 0.0, IDLE)
+    # inactive: the clock advances but no command flows
+    robot.clock(3 * PERIOD_NS)
+    ros.spin_until(lambda: False, timeout_s=0.3)
+    assert len(robot.commands) == n + 1
+    assert ctrl.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+    assert ctrl.lifecycle_state() == "unconfigured" and ctrl.runtime is None
+    assert ctrl.trigger_shutdown() == TransitionCallbackReturn.SUCCESS
+
+
+def test_start_stop_reset_services(ros):
+    from std_srvs.srv import Trigger
+
+    ctrl = make_controller(ros, autostart=False)
+    robot = ScriptedRobot(ros)
+    start = call(ros, robot.node, Trigger, "/controller/start", Trigger.Request())
+    assert start.success and ctrl.lifecycle_state() == "active"
+    robot.wait_connected()
+    robot.tick(PERIOD_NS)
+    assert robot.tick(2 * PERIOD_NS).mode == SMC
+    stop = call(ros, robot.node, Trigger, "/controller/stop", Trigger.Request())
+    assert stop.success and ctrl.lifecycle_state() == "inactive"
+    assert robot.commands[-1].wheel_current_a == 0.0
+    assert not call(ros, robot.node, Trigger, "/controller/stop", Trigger.Request()).success
+    assert call(ros, robot.node, Trigger, "/controller/start", Trigger.Request()).success
+    assert ctrl.lifecycle_state() == "active"
+    robot.tick(3 * PERIOD_NS)
+    assert robot.tick(4 * PERIOD_NS).mode == SMC
+
+
+def test_configure_fails_on_invalid_parameters_and_node_stays(ros):
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    ctrl = make_controller(ros, autostart=True, params={"lambda2": 1.5})
+    assert ctrl.lifecycle_state() == "unconfigured"
+    assert ctrl.trigger_configure() == TransitionCallbackReturn.FAILURE
+    assert ctrl.lifecycle_state() == "unconfigured"
+
+
+# ---------------------------------------------------------------- parameters
+
+
+def _set(ros, robot, **values):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    req = SetParameters.Request()
+    req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+    res = call(ros, robot.node, SetParameters, "/controller/set_parameters", req)
+    return res.results
+
+
+def test_set_parameters_service_accepts_and_applies(rig, ros):
+    ctrl, robot = rig
+    cfg0 = ctrl.runtime.cfg
+    (res,) = _set(ros, robot, lambda1=5.0)
+    assert res.successful, res.reason
+    assert ctrl.runtime.cfg.ctrl.lambda1 == 5.0
+    assert ctrl.runtime.cfg is not cfg0
+    # an integer is accepted for a number, as `ros2 param set controller k1 3` sends it
+    (res,) = _set(ros, robot, k1=3)
+    assert res.successful, res.reason
+    assert ctrl.runtime.cfg.ctrl.k1 == 3.0
+    assert robot.tick(4 * PERIOD_NS).mode == SMC
+
+
+def test_set_parameters_service_rejects_and_keeps_old(rig, ros):
+    ctrl, robot = rig
+    rt0 = ctrl.runtime
+    for bad in (
+        {"lambda2": 1.5},  # breaks Proposition 1
+        {"k1": -1.0},  # negative gain
+        {"p_diag": [40.0]},  # wrong size
+        {"q_lq": [5.0, 8.0, 3.0, 5.0, 1.0]},  # wrong size
+        {"r_lq": [0.0, 10.0]},  # not positive definite
+        {"wheel_joints": ["wheel_left"]},  # wrong size
+        {"rate_hz": 50.0},  # read-only
+        {"lambda1": "fast"},  # wrong type
+    ):
+        (res,) = _set(ros, robot, **bad)
+        assert not res.successful, bad
+        assert res.reason, bad
+        assert ctrl.runtime is rt0, bad
+    (res,) = _set(ros, robot, lambda2=1.5)
+    assert "lambda2" in res.reason
+    assert ctrl.get_parameter("lambda2").value == 2.0
+    assert robot.tick(4 * PERIOD_NS).mode == SMC
+
+
+def test_qlq_change_recomputes_lqr_gain(rig, ros):
+    ctrl, robot = rig
+    k0 = ctrl.runtime.cfg.K_lq.copy()
+    (res,) = _set(ros, robot, q_lq=[50.0, 8.0, 3.0, 5.0, 1.0, 1.0])
+    assert res.successful, res.reason
+    assert not (ctrl.runtime.cfg.K_lq == k0).all()
+    (res,) = _set(ros, robot, r_lq=[20.0, 10.0])  # same values: same gain
+    assert res.successful
+
+
+def test_params_file_gives_the_node_its_values(ros):
+    data = yaml.safe_load((CONFIG_DIR / "controller.yaml").read_text())
+    ctrl = ros.add(_from_params_file(ros, CONFIG_DIR / "controller.yaml"))
+    for key, value in data["controller"]["ros__parameters"].items():
+        got = ctrl.get_parameter(key).value
+        assert (list(got) if isinstance(value, list) else got) == value, key
+    assert ctrl.lifecycle_state() == "active"  # autostart: true in the file
+
+
+def test_changed_params_file_changes_the_node(ros, tmp_path):
+    data = yaml.safe_load((CONFIG_DIR / "controller.yaml").read_text())
+    data["controller"]["ros__parameters"].update(
+        lambda1=5.5, switch_q3_deg=7.0, k2=3, autostart=False
+    )
+    path = tmp_path / "controller.yaml"
+    path.write_text(yaml.safe_dump(data))
+    ctrl = ros.add(_from_params_file(ros, path))
+    assert ctrl.lifecycle_state() == "unconfigured"
+    assert ctrl.get_parameter("lambda1").value == 5.5
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    assert ctrl.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    assert ctrl.runtime.cfg.ctrl.switch_q3_rad == pytest.approx(math.radians(7.0))
+    assert ctrl.runtime.cfg.ctrl.k2 == 3.0
+
+
+def _from_params_file(ros, path):
+    from wheelarm_control.node import ControllerNode
+
+    # as `ros2 run wheelarm_control controller --ros-args --params-file <path>`
+    return ControllerNode(context=ros.context, cli_args=["--ros-args", "--params-file", str(path)])
+
+
+# ---------------------------------------------------------------- safety
+
+
+def test_stale_sensor_faults(rig, ros):
+    ctrl, robot = rig
+    t = 3 * PERIOD_NS
+    for _ in range(4):  # no imu/data for 4 periods (timeout 3)
+        t += PERIOD_NS
+        st = robot.tick(t, sensors=("gyro", "joints"))
+    assert st.mode == FAULT and "imu/data" in st.fault_reason
+    assert_fault_zero_alive(ctrl, robot, t + PERIOD_NS)
+    reset_recovers(ros, ctrl, robot, t + 3 * PERIOD_NS)
+
+
+@pytest.mark.parametrize(
+    "publish",
+    [
+        lambda r, t: r.imu(t, math.nan),
+        lambda r, t: r.imu(t, 0.0, quat=(0.0, math.inf, 0.0, 1.0)),
+        lambda r, t: r.gyro(t, math.nan),
+        lambda r, t: r.gyro(t, -math.inf),
+        lambda r, t: r.joints(t, math.nan, 0.0),
+        lambda r, t: r.joints(t, 0.0, 0.0, position=[0.0, 0.0, math.inf, 0.0]),
+    ],
+    ids=["imu-nan", "imu-inf", "gyro-nan", "gyro-inf", "joint-nan", "joint-inf"],
+)
+def test_non_finite_input_faults(rig, ros, publish):
+    ctrl, robot = rig
+    t = 4 * PERIOD_NS
+    publish(robot, t)
+    st = robot.advance(t)
+    assert st.mode == FAULT
+    assert_fault_zero_alive(ctrl, robot, t + PERIOD_NS)
+    reset_recovers(ros, ctrl, robot, t + 3 * PERIOD_NS)
+
+
+@pytest.mark.parametrize(
+    "names,position",
+    [
+        (["wheel_left", "wheel_right", "arm_left", "caster"], [0.0, 0.0, 0.0, 0.0]),
+        (["wheel_left", "wheel_right", "arm_left"], [0.0, 0.0, 0.0]),
+        (["wheel_left", "wheel_right", "arm_left", "arm_left"], [0.0, 0.0, 0.0, 0.0]),
+        (["wheel_left", "wheel_right", "arm_left", "arm_right"], [0.0, 0.0, 0.0]),
+    ],
+    ids=["unknown", "missing", "duplicate", "length-mismatch"],
+)
+def test_bad_joint_states_fault(rig, ros, names, position):
+    ctrl, robot = rig
+    t = 4 * PERIOD_NS
+    robot.joints(t, 0.0, 0.0, names=names, position=position)
+    st = robot.advance(t)
+    assert st.mode == FAULT and "joint_states" in st.fault_reason
+    assert_fault_zero_alive(ctrl, robot, t + PERIOD_NS)
+
+
+def test_non_unit_quaternion_faults(rig, ros):
+    ctrl, robot = rig
+    t = 4 * PERIOD_NS
+    robot.imu(t, 0.0, quat=(0.0, 0.5, 0.0, 0.5))
+    st = robot.advance(t)
+    assert st.mode == FAULT and "quaternion" in st.fault_reason
+    assert_fault_zero_alive(ctrl, robot, t + PERIOD_NS)
+
+
+def test_q1_out_of_range_faults(rig, ros):
+    ctrl, robot = rig
+    t = 4 * PERIOD_NS
+    st = robot.tick(t, q1=math.radians(101.0))
+    assert st.mode == FAULT
+    assert_fault_zero_alive(ctrl, robot, t + PERIOD_NS)
+    reset_recovers(ros, ctrl, robot, t + 3 * PERIOD_NS)
+
+
+def test_singular_B_faults(ros, tmp_path):
+    # A robot with a heavier body: Proposition 1 still holds at the start, but
+    # det B of Eq. (13) crosses zero at q1 = 0, q3 = 94.51 deg.
+    robot_yaml = yaml.safe_load((CONFIG_DIR / "robot.yaml").read_text())
+    robot_yaml["J1"] = robot_yaml["J1"] + 1.9
+    path = tmp_path / "robot.yaml"
+    path.write_text(yaml.safe_dump(robot_yaml))
+    ctrl = make_controller(ros, params={"robot_params_file": str(path)})
+    robot = ScriptedRobot(ros)
+    robot.wait_connected()
+    robot.tick(PERIOD_NS)
+    assert robot.tick(2 * PERIOD_NS).mode == SMC
+    st = robot.tick(3 * PERIOD_NS, q1=0.0, q3=math.radians(94.51))
+    assert st.mode == FAULT and "B" in st.fault_reason
+    assert_fault_zero_alive(ctrl, robot, 4 * PERIOD_NS)
+
+
+def test_exception_in_callback_does_not_escape(rig, ros):
+    ctrl, robot = rig
+    # a malformed message type on a topic is impossible over DDS; break the runtime instead
+    rt = ctrl.runtime
+    object.__setattr__(rt, "joint_slot", None)  # joint mapping now raises inside the callback
+    ctrl._joint_names_seen = None
+    t = 4 * PERIOD_NS
+    st = robot.tick(t)
+    assert st.mode == FAULT
+    assert ctrl.lifecycle_state() == "active"
