@@ -1,0 +1,220 @@
+"""The simulator node against a scripted controller: lockstep protocol, conventions, timeouts.
+
+A plain test node plays the controller: it listens to the sensors and /clock and
+sends motor_command messages stamped as it chooses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from ros_helpers import PERIOD_NS, stamp_ns
+
+
+class FakeController:
+    def __init__(self, ros):
+        import rclpy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Imu, JointState
+
+        from wheelarm_control.qos import COMMAND_QOS
+        from wheelarm_msgs.msg import MotorCommand
+
+        self.ros = ros
+        self.node = ros.add(rclpy.create_node("fake_controller", context=ros.context))
+        self.imu: list = []
+        self.gyro: list = []
+        self.joints: list = []
+        self.true: list = []
+        self.clock: list = []
+        self.node.create_subscription(Imu, "imu/data", self.imu.append, 100)
+        self.node.create_subscription(Imu, "gyro/data", self.gyro.append, 100)
+        self.node.create_subscription(JointState, "joint_states", self.joints.append, 100)
+        self.node.create_subscription(JointState, "sim/true_state", self.true.append, 100)
+        self.node.create_subscription(Clock, "/clock", self.clock.append, 100)
+        self.pub = self.node.create_publisher(MotorCommand, "motor_command", COMMAND_QOS)
+        self.MotorCommand = MotorCommand
+
+    def now_ns(self) -> int:
+        return stamp_ns(self.clock[-1].clock) if self.clock else -1
+
+    def send(self, t_ns, arm=0.0, wheel=0.0, mode=1):
+        m = self.MotorCommand()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        m.arm_current_a, m.wheel_current_a, m.mode = arm, wheel, mode
+        self.pub.publish(m)
+
+    def release(self, sim, arm=0.0, wheel=0.0) -> int:
+        """Send SMC commands stamped with the latest /clock until the plant is released.
+
+        While held, the simulator also advances on its own each wall period, so a
+        command may miss its period; return the clock time once the plant is live.
+        """
+        while not sim.live:
+            t = self.now_ns()
+            if t >= 0:
+                self.send(t, arm, wheel, mode=1)
+            self.ros.spin_until(lambda t=t: sim.live or self.now_ns() > t, timeout_s=1.0)
+        t_sim = round(sim.t_s * 1e9)
+        self.wait_clock(t_sim)
+        return t_sim
+
+    def wait_clock(self, t_ns, timeout_s=10.0):
+        assert self.ros.spin_until(lambda: self.now_ns() >= t_ns, timeout_s), f"no /clock {t_ns}"
+
+
+def make_sim(ros, **params):
+    from rclpy.parameter import Parameter
+
+    from wheelarm_sim.node import SimulatorNode
+
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    return ros.add(SimulatorNode(context=ros.context, parameter_overrides=overrides))
+
+
+@pytest.fixture
+def lockstep(ros):
+    ctrl = FakeController(ros)
+    sim = make_sim(ros, command_timeout_s=30.0)
+    assert ros.spin_until(lambda: sim._cmd_sub.get_publisher_count() > 0)
+    return sim, ctrl
+
+
+def test_held_until_a_live_command_then_one_period_per_command(ros, lockstep):
+    sim, ctrl = lockstep
+    # without commands the held plant advances one period per wall period
+    ctrl.wait_clock(2 * PERIOD_NS)
+    assert not sim.live and sim.x == sim.cfg.x0
+    # an IDLE command advances the clock, the plant stays held
+    t = ctrl.now_ns()
+    ctrl.send(t, 1.0, 1.0, mode=0)
+    ctrl.wait_clock(t + PERIOD_NS)
+    assert not sim.live and sim.x == sim.cfg.x0
+    # the first SMC command releases the plant; exactly one period per command
+    t = ctrl.release(sim, 0.5, 2.0)
+    assert sim.live and sim.x != sim.cfg.x0
+    periods = sim.periods
+    ros.spin_until(lambda: False, timeout_s=0.3)  # no command: no advance once live
+    assert sim.periods == periods and ctrl.now_ns() == t
+    late = sim.late_commands
+    ctrl.send(t - PERIOD_NS, 0.5, 2.0)  # a stale stamp is ignored and counted
+    ctrl.send(t, 0.5, 2.0)
+    ctrl.wait_clock(t + PERIOD_NS)
+    assert sim.late_commands == late + 1 and sim.periods == periods + 1
+    assert sim.plant_time_s == pytest.approx(0.02)
+
+
+def test_sensors_follow_the_controller_conventions(ros, lockstep):
+    sim, ctrl = lockstep
+    t = ctrl.release(sim, 1.0, -2.0)
+    for _ in range(20):  # drive the plant for 20 periods with some current
+        ctrl.send(t, 1.0, -2.0)
+        ctrl.wait_clock(t + PERIOD_NS)
+        t += PERIOD_NS
+    ros.spin_until(
+        lambda: all(
+            any(stamp_ns(m.header.stamp) == t for m in lst)
+            for lst in (ctrl.imu, ctrl.gyro, ctrl.joints, ctrl.true)
+        )
+    )
+    q1, q2, q3, dq1, _dq2, _dq3 = sim.x
+    imu = next(m for m in ctrl.imu if stamp_ns(m.header.stamp) == t)
+    o = imu.orientation
+    assert (o.x, o.z) == (0.0, 0.0) and o.x**2 + o.y**2 + o.z**2 + o.w**2 == pytest.approx(1)
+    assert math.atan2(2 * (o.x * o.z + o.w * o.y), 1 - 2 * (o.x**2 + o.y**2)) == pytest.approx(q1)
+    assert imu.header.frame_id == "base_link"
+    gyro = next(m for m in ctrl.gyro if stamp_ns(m.header.stamp) == t)
+    assert gyro.angular_velocity.y == pytest.approx(dq1) and gyro.orientation_covariance[0] == -1
+    js = next(m for m in ctrl.joints if stamp_ns(m.header.stamp) == t)
+    assert list(js.name) == ["wheel_left", "wheel_right", "arm_left", "arm_right"]
+    assert list(js.position) == pytest.approx([q2 - q1, q2 - q1, q3, q3])
+    true = next(m for m in ctrl.true if stamp_ns(m.header.stamp) == t)
+    assert list(true.position) == pytest.approx([q1, q2, q3])
+    assert abs(q1 - math.pi / 2) > 1e-4  # the plant did move
+
+
+def test_command_timeout_zero_advances_and_counts(ros):
+    ctrl = FakeController(ros)
+    sim = make_sim(ros, command_timeout_s=0.1, command_timeout_action="zero")
+    t = ctrl.release(sim)  # then go silent
+    ctrl.wait_clock(t + 2 * PERIOD_NS, timeout_s=10.0)
+    assert sim.command_timeouts >= 2
+    assert sim.live
+
+
+def test_command_timeout_wait_resends_and_does_not_advance(ros):
+    ctrl = FakeController(ros)
+    sim = make_sim(ros, command_timeout_s=0.1, command_timeout_action="wait")
+    t = ctrl.release(sim)
+    n_clock = len(ctrl.clock)
+    assert ros.spin_until(lambda: sim.command_timeouts >= 2, timeout_s=10.0)
+    ros.spin_until(lambda: len(ctrl.clock) > n_clock + 1, timeout_s=2.0)
+    assert ctrl.now_ns() == t  # re-sent, not advanced
+    assert len(ctrl.clock) > n_clock
+    ctrl.send(t, 0.0, 0.0)  # a late command still continues the run
+    ctrl.wait_clock(t + PERIOD_NS)
+
+
+def test_latency_and_drops(ros):
+    ctrl = FakeController(ros)
+    sim = make_sim(ros, joint_latency_s=0.02, drop_probability=0.5, seed=3)
+    ctrl.wait_clock(10 * PERIOD_NS, timeout_s=10.0)
+    ros.spin_until(lambda: False, timeout_s=0.05)
+    now = ctrl.now_ns()
+    stamps = [stamp_ns(m.header.stamp) for m in ctrl.joints]
+    assert stamps and max(stamps) <= now - 2 * PERIOD_NS  # delivered 20 ms after sampling
+    n_samples = now // PERIOD_NS + 1
+    assert len(ctrl.imu) < n_samples  # some were dropped
+    assert sim.cfg.sensors.drop_probability == 0.5
+
+
+def test_duration_ends_the_run_with_a_summary(ros):
+    ctrl = FakeController(ros)
+    summaries: list = []
+    from rclpy.parameter import Parameter
+
+    from wheelarm_sim.node import SimulatorNode
+
+    sim = ros.add(
+        SimulatorNode(
+            context=ros.context,
+            on_done=summaries.append,
+            parameter_overrides=[Parameter("duration_s", value=0.05)],
+        )
+    )
+    ctrl.wait_clock(PERIOD_NS)
+    while not sim.done:
+        t = ctrl.now_ns()
+        ctrl.send(t)
+        assert ros.spin_until(lambda t=t: ctrl.now_ns() > t or sim.done)
+    assert summaries and summaries[0]["plant_time_s"] == pytest.approx(0.05)
+    assert summaries[0]["upright"] is False
+
+
+def test_realtime_mode_advances_with_the_wall_clock(ros):
+    ctrl = FakeController(ros)
+    sim = make_sim(ros, clock_mode="realtime")
+    assert ros.spin_until(lambda: len(ctrl.joints) >= 5, timeout_s=10.0)
+    assert not ctrl.clock  # no /clock in real time
+    ctrl.send(0, 0.0, 0.0, mode=1)  # stamps are not matched in real time
+    assert ros.spin_until(lambda: sim.live, timeout_s=5.0)
+    t0 = sim.plant_time_s
+    assert ros.spin_until(lambda: sim.plant_time_s > t0 + 0.05, timeout_s=10.0)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"clock_mode": "fast"},
+        {"imu_rate_hz": 300.0},  # does not divide 1000 Hz
+        {"drop_probability": 1.0},
+        {"command_timeout_action": "retry"},
+        {"plant_scale.m1": -1.0},
+    ],
+)
+def test_invalid_parameters_are_rejected(ros, bad):
+    from wheelarm_control.errors import ParamError
+
+    with pytest.raises(ParamError, match=next(iter(bad)).split(".")[-1]):
+        make_sim(ros, **bad)
