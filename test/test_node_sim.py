@@ -158,15 +158,17 @@ def test_command_timeout_wait_resends_and_does_not_advance(ros):
 
 def test_latency_and_drops(ros):
     ctrl = FakeController(ros)
-    sim = make_sim(ros, joint_latency_s=0.02, drop_probability=0.5, seed=3)
-    ctrl.wait_clock(10 * PERIOD_NS, timeout_s=10.0)
-    ros.spin_until(lambda: False, timeout_s=0.05)
-    now = ctrl.now_ns()
+    sim = make_sim(ros, joint_latency_s=0.02, drop_probability=0.5, seed=3, command_timeout_s=30.0)
+    t = ctrl.release(sim)
+    n_imu = len(ctrl.imu)
+    for _ in range(20):  # 20 periods, each advanced by its command
+        ctrl.send(t)
+        ctrl.wait_clock(t + PERIOD_NS)
+        t += PERIOD_NS
+    ros.spin_until(lambda: False, timeout_s=0.1)  # quiescent: all published is received
     stamps = [stamp_ns(m.header.stamp) for m in ctrl.joints]
-    assert stamps and max(stamps) <= now - 2 * PERIOD_NS  # delivered 20 ms after sampling
-    n_samples = now // PERIOD_NS + 1
-    assert len(ctrl.imu) < n_samples  # some were dropped
-    assert sim.cfg.sensors.drop_probability == 0.5
+    assert max(stamps) <= t - 2 * PERIOD_NS  # delivered 20 ms after sampling
+    assert 0 < len(ctrl.imu) - n_imu < 20  # about half were dropped
 
 
 def test_duration_ends_the_run_with_a_summary(ros):
