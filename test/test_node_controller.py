@@ -150,6 +150,24 @@ def test_configure_fails_on_invalid_parameters_and_node_stays(ros):
     assert ctrl.lifecycle_state() == "unconfigured"
 
 
+def test_diagnostics_about_once_per_second(rig, ros):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from wheelarm_control.qos import DIAGNOSTICS_QOS
+
+    _ctrl, robot = rig
+    diags: list = []
+    robot.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, DIAGNOSTICS_QOS)
+    for k in range(4, 105):  # 1 s of sim time at 100 Hz
+        robot.tick(k * PERIOD_NS)
+    assert ros.spin_until(lambda: len(diags) >= 1)
+    assert len(diags) == 1
+    (status,) = diags[0].status
+    assert status.level == DiagnosticStatus.OK
+    keys = {kv.key for kv in status.values}
+    assert {"mode", "ticks", "wheel_left_minus_right_rad", "gamma"} <= keys
+
+
 # ---------------------------------------------------------------- parameters
 
 

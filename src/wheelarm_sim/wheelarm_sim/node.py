@@ -348,6 +348,7 @@ class SimulatorNode(Node):
         self.command_timeouts = 0
         self.late_commands = 0
         self.bad_commands = 0
+        self.realtime_overruns = 0
         self.max_abs_q2 = 0.0
         self._wall_live: float | None = None
 
@@ -502,8 +503,9 @@ class SimulatorNode(Node):
                 return
             target = int((time.monotonic() - self._wall0) * 1e9) // self.cfg.dt_ns
             if target - self._j > 100:
-                # fell behind (machine busy): skip time rather than spiral
-                self.late_commands += 0
+                # fell behind (machine busy): skip wall time rather than spiral, and count it
+                self.realtime_overruns += 1
+                self._wall0 += (target - self._j - 100) * self.cfg.dt_ns * 1e-9
                 target = self._j + 100
             if target > self._j:
                 self._advance_to(target)
