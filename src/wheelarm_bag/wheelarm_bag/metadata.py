@@ -7,7 +7,6 @@ every closed split, ``topics_with_message_count`` sums over them.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -15,6 +14,8 @@ from typing import Any, NamedTuple
 import yaml
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9
+
+from wheelarm_control.files import write_text_atomic
 
 METADATA_NAME = "metadata.yaml"
 VERSION = 9
@@ -108,11 +109,7 @@ def bag_metadata(
 
 def write_metadata(bag: Path, metadata: Mapping[str, Any]) -> Path:
     """Write ``bag/metadata.yaml`` atomically (temporary file, then rename); return its path."""
-    path = bag / METADATA_NAME
-    tmp = bag / f".{METADATA_NAME}.tmp"
-    tmp.write_text(yaml.safe_dump(dict(metadata), sort_keys=False), encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(bag / METADATA_NAME, yaml.safe_dump(dict(metadata), sort_keys=False))
 
 
 def read_metadata(bag: Path) -> dict[str, Any] | None:

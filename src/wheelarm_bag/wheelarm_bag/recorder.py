@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import os
 import shutil
 import signal
 import sys
@@ -39,6 +38,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+
+from wheelarm_control.files import write_text_atomic
 
 from .errors import BagError
 from .metadata import TopicSpec
@@ -139,9 +140,7 @@ class Recorder(Node):
 
     def write_status(self, path: Path) -> None:
         """Write ``status()`` to ``path`` as JSON (temporary file + rename)."""
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(self.status()), encoding="utf-8")
-        os.replace(tmp, path)
+        write_text_atomic(path, json.dumps(self.status()))
 
 
 def default_output() -> Path:

@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from wheelarm_control import metrics
+from wheelarm_control.files import write_text_atomic
 from wheelarm_control.supervisor import Mode
 
 from .errors import BagError
@@ -43,20 +42,6 @@ class ReportSeries(NamedTuple):
     theta_g: np.ndarray  # (T,) rad
     mode: np.ndarray  # (T,)
     source: str
-
-
-def _write_text(path: Path, text: str) -> Path:
-    """Write text via a temporary file in the same directory, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def report_series(state: StateSeries, true: TrueSeries | None) -> ReportSeries:
@@ -210,6 +195,6 @@ def write_report(
 
     out = Path(out_dir)
     png = plot_transformation([(series.source, series)], out / "transformation.png", title=title)
-    js = _write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    md = _write_text(out / "summary.md", markdown(summary, title))
+    js = write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    md = write_text_atomic(out / "summary.md", markdown(summary, title))
     return {"figure": png, "json": js, "markdown": md}

@@ -29,7 +29,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from .errors import WheelarmError
+from .files import write_atomic, write_text_atomic
 from .params import ControllerParams, RobotParams, load_controller_params, load_robot_params
 
 __all__ = ["COMMANDS", "Command", "build_parser", "config_dir", "main"]
@@ -82,20 +82,6 @@ def _print_json(obj: dict[str, Any]) -> None:
 def _log(msg: str) -> None:
     """A line for the person at the terminal (stderr)."""
     print(msg, file=sys.stderr)
-
-
-def _write_atomic_npz(path: Path, **arrays: np.ndarray) -> Path:
-    """Write an npz via a temporary file in the same directory, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 class _Progress:
@@ -204,7 +190,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=robot.r)
     name = f"simulate_q3_{args.q3_0:g}_c{args.c:g}_{args.rate:g}hz"
     name += "_smc" if args.no_switch else ""
-    out = _write_atomic_npz(args.out / f"{name}.npz", **res._asdict())
+    out = write_atomic(args.out / f"{name}.npz", lambda fh: np.savez(fh, **res._asdict()))
     _log(f"wrote {out}")
     if args.json:
         _print_json(m.to_json())
@@ -353,7 +339,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     ]
     if args.out is not None:
         _log(f"wrote {rb.plot_robustness(res, sweep, args.out / 'robustness.png')}")
-        _write_atomic_text(args.out / "robustness.json", json.dumps(summary, indent=1) + "\n")
+        write_text_atomic(args.out / "robustness.json", json.dumps(summary, indent=1) + "\n")
     if args.json:
         _print_json(summary)
         return 0
@@ -374,20 +360,6 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_atomic_text(path: Path, text: str) -> Path:
-    """Write a text file via a temporary file in the same directory, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def _add_out_json(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", help="write the table/figure here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -402,7 +374,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     table = compare.markdown_table(cmp)
     if args.out is not None:
         _log(f"wrote {compare.plot_compare(cmp, args.out / 'compare_q2.png')}")
-        _log(f"wrote {_write_atomic_text(args.out / 'compare.md', table)}")
+        _log(f"wrote {write_text_atomic(args.out / 'compare.md', table)}")
     if args.json:
         _print_json(cmp.summary())
         return 0

@@ -13,8 +13,6 @@ never leaves a half-written PNG.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Protocol
@@ -28,10 +26,10 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
+from .files import write_atomic
 from .stability import SectionIV
 
 __all__ = [
-    "FILE_MODE",
     "TransformationSeries",
     "plot_region_e",
     "plot_transformation",
@@ -63,15 +61,11 @@ class TransformationSeries(Protocol):
     def mode(self) -> NDArray[np.integer]: ...
 
 
-#: Mode of the PNGs written (mkstemp creates 0600; outputs are world-readable).
-FILE_MODE = 0o644
-
-
 def save_png(fig: Figure, out_path: str | Path, *, dpi: int = 120) -> Path:
     """Write fig as PNG via a temporary file in the target directory, then rename.
 
     The figure is closed in any case; a failed write leaves no file behind, and the
-    final file has mode :data:`FILE_MODE` (0644).
+    final file has mode :data:`wheelarm_control.files.FILE_MODE` (0644).
 
     Parameters
     ----------
@@ -84,20 +78,10 @@ def save_png(fig: Figure, out_path: str | Path, *, dpi: int = 120) -> Path:
     -------
     Path
     """
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi)
-            os.fchmod(fh.fileno(), FILE_MODE)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        return write_atomic(out_path, lambda fh: fig.savefig(fh, format="png", dpi=dpi))
     finally:
         plt.close(fig)
-    return out
 
 
 def plot_transformation(
