@@ -257,6 +257,11 @@ def run_demo(
     return summary
 
 
+def _seconds(value: float | None) -> str:
+    """A time for the terminal line: '3.30 s', or 'n/a' when it never happened."""
+    return "n/a" if value is None else f"{value:.2f} s"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="demo",
@@ -287,8 +292,8 @@ def main(argv: list[str] | None = None) -> int:
         f"({summary['max_travel_m']:.3f} m), final distance {summary['distance_m']:.3f} m; "
         f"peak currents arm {summary['peak_arm_current_a']:.2f} A, wheel "
         f"{summary['peak_wheel_current_a']:.2f} A; switch to LQR at "
-        f"{summary['switch_time_s'] if summary['switch_time_s'] is not None else 'n/a'} s; "
-        f"settled at {summary['settle_time_s']} s; final q1 {f['q1_deg']:.2f} deg, "
+        f"{_seconds(summary['switch_time_s'])}; "
+        f"settled at {_seconds(summary['settle_time_s'])}; final q1 {f['q1_deg']:.2f} deg, "
         f"q3 {f['q3_deg']:.2f} deg; faults: {len(summary['faults'])}; "
         f"{summary['recorded_messages']} messages recorded"
     )
