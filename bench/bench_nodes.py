@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -119,6 +120,14 @@ _BASELINE = textwrap.dedent(
 def period_stats(stamps_ns: np.ndarray, period_s: float) -> dict:
     """Period error of successive stamps [ms]: mean |error|, p99 |error|, max |error|."""
     err = np.abs(np.diff(stamps_ns) * 1e-9 - period_s) * 1e3
+    if err.size == 0:
+        return {
+            "n": 0,
+            "mean_ms": math.nan,
+            "p50_ms": math.nan,
+            "p99_ms": math.nan,
+            "max_ms": math.nan,
+        }
     return {
         "n": int(err.size),
         "mean_ms": float(err.mean()),
@@ -152,22 +161,6 @@ def realtime(duration_s: float, executor: str, domain_id: int) -> dict:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    sim = subprocess.Popen(
-        [
-            str(SIMULATOR),
-            "--executor",
-            executor,
-            "--ros-args",
-            "-p",
-            "clock_mode:=realtime",
-            "-p",
-            f"duration_s:={duration_s + 30.0}",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     node = rclpy.create_node("bench_probe", context=ctx)
@@ -189,6 +182,28 @@ def realtime(duration_s: float, executor: str, domain_id: int) -> dict:
     )
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
+    subs = list(node.subscriptions)
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and not all(
+        sb.get_publisher_count() > 0 for sb in subs if sb.topic_name != "/joint_states"
+    ):
+        ex.spin_once(timeout_sec=0.05)
+    sim = subprocess.Popen(
+        [
+            str(SIMULATOR),
+            "--executor",
+            executor,
+            "--ros-args",
+            "-p",
+            "clock_mode:=realtime",
+            "-p",
+            f"duration_s:={duration_s + 30.0}",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     deadline = time.monotonic() + 60.0  # discovery and start-up
     try:
         while time.monotonic() < deadline and not cmd_stamps:
@@ -208,8 +223,10 @@ def realtime(duration_s: float, executor: str, domain_id: int) -> dict:
     idx = np.searchsorted(js, cmd, side="right") - 1
     ok = idx >= 0
     latency_ms = (cmd[ok] - js[idx[ok]]) * 1e-6
+    if latency_ms.size == 0:
+        latency_ms = np.array([math.nan])
     base_stamps = np.array(json.loads(base_out.strip().splitlines()[-1]), dtype=np.int64)
-    comp = np.array(compute) * 1e3
+    comp = np.array(compute or [math.nan]) * 1e3
     return {
         "controller_period": period_stats(cmd, 0.01),
         "baseline_period": period_stats(base_stamps, 0.01),
