@@ -33,7 +33,6 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0) -> int | N
     return proc.returncode
 
 
-@pytest.mark.skipif(not CONTROLLER.exists(), reason="run scripts/setup.sh (console scripts)")
 def test_two_processes_complete_the_transformation_in_lockstep(ros, ros_env, tmp_path):
     import rclpy
     from sensor_msgs.msg import JointState
