@@ -79,6 +79,7 @@ from .qos import (
     DIAGNOSTICS_QOS,
     SENSOR_SUB_QOS,
     STATE_QOS,
+    drop_builtin_event_handlers,
     no_events_pub,
     no_events_sub,
 )
@@ -292,6 +293,9 @@ _isfinite = math.isfinite
 def _imu_nonfinite(msg: Imu) -> str:
     """Name of the first non-finite field of an Imu message, or ''."""
     o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+    # fast path: a sum of finite values is finite unless it overflows (then look closer)
+    if _isfinite(o.x + o.y + o.z + o.w + w.x + w.y + w.z + a.x + a.y + a.z):
+        return ""
     for name, v in (
         ("orientation.x", o.x), ("orientation.y", o.y), ("orientation.z", o.z),
         ("orientation.w", o.w), ("angular_velocity.x", w.x), ("angular_velocity.y", w.y),
@@ -339,6 +343,7 @@ class ControllerNode(LifecycleNode):
         self._subs: list[Any] = []
         self._timer: Any = None
         self._clock = self.get_clock()
+        drop_builtin_event_handlers(self)  # /parameter_events, /clock: fewer waitables per spin
 
         self._cmd_msg = MotorCommand()
         self._state_msg = ControllerState()
@@ -422,6 +427,7 @@ class ControllerNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._rt = rt
         self._log_design(rt)
+        drop_builtin_event_handlers(self)  # a /clock subscription made since __init__
         self._cmd_pub = self.create_publisher(
             MotorCommand, "motor_command", COMMAND_QOS, event_callbacks=no_events_pub()
         )

@@ -9,6 +9,8 @@ reliable both ways: a lost command would stall a lockstep simulation.
 
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import (
     DurabilityPolicy,
@@ -64,6 +66,7 @@ __all__ = [
     "SENSOR_PUB_QOS",
     "SENSOR_SUB_QOS",
     "STATE_QOS",
+    "drop_builtin_event_handlers",
     "no_events_pub",
     "no_events_sub",
 ]
@@ -83,3 +86,25 @@ def no_events_pub() -> PublisherEventCallbacks:
 def no_events_sub() -> SubscriptionEventCallbacks:
     """Subscription event callbacks without rclpy's defaults (see :func:`no_events_pub`)."""
     return SubscriptionEventCallbacks(use_default_callbacks=False)
+
+
+def drop_builtin_event_handlers(node: Any) -> None:
+    """Take rclpy's default event handlers of a node's built-in entities out of its wait set.
+
+    ``/parameter_events`` (every node) and the TimeSource's ``/clock`` subscription
+    (``use_sim_time``) are created with the default incompatible-QoS/-type handlers:
+    four waitables that cost the single-threaded executor about 25 us per spin (they
+    only log a QoS or type mismatch). The handlers are destroyed, leaving the entities
+    as if created with :func:`no_events_pub` / :func:`no_events_sub`. Idempotent; call
+    it after the node is constructed.
+    """
+    waiting = list(node.waitables)
+    for entity in (*node.publishers, *node.subscriptions):
+        handlers = entity.event_handlers
+        if not handlers:
+            continue
+        for handler in handlers:
+            if handler in waiting:
+                node.remove_waitable(handler)
+            handler.destroy()
+        entity.event_handlers = []

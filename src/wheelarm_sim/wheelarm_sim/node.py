@@ -67,6 +67,7 @@ from wheelarm_control.qos import (
     CLOCK_PUB_QOS,
     COMMAND_QOS,
     SENSOR_PUB_QOS,
+    drop_builtin_event_handlers,
     no_events_pub,
     no_events_sub,
 )
@@ -365,9 +366,11 @@ class SimulatorNode(Node):
         self._gyro_msg.angular_velocity_covariance[4] = sp.gyro_noise_std_rad_s**2
         self._joint_msg = JointState()
         self._joint_msg.name = list(cfg.joint_names)
-        self._joint_pos = [0.0, 0.0, 0.0, 0.0]
+        self._joint_msg.position = [0.0, 0.0, 0.0, 0.0]  # filled in place from here on
         self._true_msg = JointState()
         self._true_msg.name = ["q1", "q2", "q3"]
+        self._true_msg.position = [0.0, 0.0, 0.0]
+        self._true_msg.velocity = [0.0, 0.0, 0.0]
         self._clock_msg = ClockMsg()
 
         self._imu_pub = self.create_publisher(
@@ -389,6 +392,7 @@ class SimulatorNode(Node):
             COMMAND_QOS,
             event_callbacks=no_events_sub(),
         )
+        drop_builtin_event_handlers(self)  # /parameter_events: fewer waitables per spin
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         period_s = cfg.steps_per_period * cfg.dt_ns * 1e-9
         if cfg.lockstep:
@@ -404,6 +408,7 @@ class SimulatorNode(Node):
             self._rt_timer = self.create_timer(cfg.dt_ns * 1e-9, self._on_realtime, clock=steady)
         self._sample(0)
         self._deliver(0)
+        self._publish_true(0)
         if cfg.lockstep:
             self._publish_clock()
         self.get_logger().info(
@@ -554,6 +559,8 @@ class SimulatorNode(Node):
             self._j = j
             self._sample(j)
             self._deliver(j)
+            if j % cfg.every_true == 0:
+                self._publish_true(j)
             if live is not None and cfg.duration_steps and j - live >= cfg.duration_steps:
                 self._finish()
                 return
@@ -570,12 +577,16 @@ class SimulatorNode(Node):
             self._gyro_q.push(t_ns, (t_ns, s.gyro_rate(x[3])))
         if j % cfg.every_joints == 0:
             self._joint_q.push(t_ns, (t_ns, s.encoder(x[1] - x[0]), s.encoder(x[2])))
-        if j % cfg.every_true == 0:
-            m = self._true_msg
-            _set_stamp(m.header.stamp, t_ns)
-            m.position = [x[0], x[1], x[2]]
-            m.velocity = [x[3], x[4], x[5]]
-            self._true_pub.publish(m)
+
+    def _publish_true(self, j: int) -> None:
+        """Publish sim/true_state at step j (after the sensors: they are on the loop's path)."""
+        x = self._x
+        m = self._true_msg
+        _set_stamp(m.header.stamp, self._t0_ns + j * self.cfg.dt_ns)
+        p, v = m.position, m.velocity
+        p[0], p[1], p[2] = x[0], x[1], x[2]
+        v[0], v[1], v[2] = x[3], x[4], x[5]
+        self._true_pub.publish(m)
 
     def _deliver(self, j: int) -> None:
         """Publish the queued samples whose latency has passed (unless dropped)."""
@@ -610,10 +621,9 @@ class SimulatorNode(Node):
     def _publish_joints(self, t_ns: int, wheel: float, arm: float) -> None:
         m = self._joint_msg
         _set_stamp(m.header.stamp, t_ns)
-        p = self._joint_pos
+        p = m.position
         p[0] = p[1] = wheel
         p[2] = p[3] = arm
-        m.position = p
         self._last_joints = (t_ns, wheel, arm)
         self._joint_pub.publish(m)
 
