@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -60,6 +61,7 @@ __all__ = [
     "integrate",
     "n_steps_of",
     "plant_constants",
+    "process_pool",
     "rk4_batch_step",
     "rk4_step",
     "rk4_steps",
@@ -730,6 +732,18 @@ def _sweep_chunk(
     return start, entered, left, np.stack(X, axis=-1)
 
 
+
+def process_pool(max_workers: int) -> ProcessPoolExecutor:
+    """A pool of worker processes started from a clean forkserver.
+
+    Never ``fork`` the caller: it may hold DDS threads (an rclpy node, a test
+    harness), and a forked copy of a threaded process can die or deadlock.
+    """
+    return ProcessPoolExecutor(
+        max_workers=max_workers, mp_context=multiprocessing.get_context("forkserver")
+    )
+
+
 def sweep(
     cfg: ControllerConfig,
     q3_0_rad: ArrayLike | None = None,
@@ -798,7 +812,7 @@ def sweep(
     if len(chunks) == 1:
         parts = [_sweep_chunk(*args(chunks[0]), progress)]
     else:
-        with ProcessPoolExecutor(max_workers=len(chunks) - 1) as pool:
+        with process_pool(len(chunks) - 1) as pool:
             futures = [pool.submit(_sweep_chunk, *args(c)) for c in chunks[1:]]
             parts = [_sweep_chunk(*args(chunks[0]), progress)]
             parts += [f.result() for f in futures]

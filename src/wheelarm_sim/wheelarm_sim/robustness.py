@@ -38,7 +38,6 @@ import math
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Any, NamedTuple
@@ -816,7 +815,7 @@ def run_study(
         if w == 1:
             parts = [run_chunk(spec, c) for c in chunks]
         else:
-            with ProcessPoolExecutor(max_workers=min(w, len(chunks))) as pool:
+            with plant.process_pool(min(w, len(chunks))) as pool:
                 parts = list(pool.map(run_chunk, [spec] * len(chunks), chunks))
     elif engine == "dask":
         parts = _run_dask(spec, chunks, w, scheduler, local_processes)
