@@ -52,12 +52,12 @@ def core_pipeline(n_periods: int, q3_0_deg: float = -120.0) -> np.ndarray:
     """The node's data path rebuilt from the core alone: RK4 1 kHz, estimator, supervisor."""
     from wheelarm_control.estimator import estimate, initial_estimator_state
     from wheelarm_control.model import model_constants
-    from wheelarm_control.node import default_robot_file
     from wheelarm_control.params import ControllerParams, load_robot_params
+    from wheelarm_control.share import config_file
     from wheelarm_control.supervisor import initial_state, make_config, step
     from wheelarm_sim.plant import rk4_steps
 
-    cfg = make_config(load_robot_params(default_robot_file()), ControllerParams.defaults())
+    cfg = make_config(load_robot_params(config_file("robot.yaml")), ControllerParams.defaults())
     k = model_constants(cfg.robot)
     x = (math.pi / 2, 0.0, q3_0_deg * DEG, 0.0, 0.0, 0.0)
     est, st, us = initial_estimator_state(), initial_state(), []
@@ -96,8 +96,8 @@ def test_commands_agree_with_the_core(ros):
        within 0.001 deg (q1, q3) and 0.2 deg (q2). Tolerances: max 0.2 A, rms 0.02 A,
        final q1, q3 within 0.01 deg, q2 within 1 deg.
     """
-    from wheelarm_control.node import default_robot_file
     from wheelarm_control.params import ControllerParams, load_robot_params
+    from wheelarm_control.share import config_file
     from wheelarm_control.supervisor import make_config
     from wheelarm_sim.plant import initial_state, simulate
 
@@ -107,7 +107,7 @@ def test_commands_agree_with_the_core(ros):
     u_core = core_pipeline(n)
     np.testing.assert_allclose(u_node[:n], u_core, rtol=0, atol=1e-9)
 
-    cfg = make_config(load_robot_params(default_robot_file()), ControllerParams.defaults())
+    cfg = make_config(load_robot_params(config_file("robot.yaml")), ControllerParams.defaults())
     res = simulate(cfg, initial_state(-120.0 * DEG), 10.0, rate_hz=100.0)
     u_sim = res.u[::10][:n]
     du = np.abs(u_node[:n] - u_sim)

@@ -32,6 +32,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from wheelarm_control import share
 from wheelarm_control.errors import WheelarmError
 
 from .errors import BagError
@@ -62,19 +63,12 @@ def executable(package: str, name: str) -> Path:
 
 def config_file(name: str, config_dir: Path | None) -> Path:
     """A parameter file: from ``config_dir`` if given, else the installed package's config/."""
-    candidates = [config_dir / name] if config_dir else []
-    package = PARAM_FILES[name]
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory(package)) / "config" / name)
-    except (ImportError, LookupError, OSError):
-        pass
-    candidates.append(Path(sys.prefix) / "share" / package / "config" / name)
-    for path in candidates:
-        if path.is_file():
-            return path
-    raise BagError(f"{name}: not found in {[str(c) for c in candidates]}")
+    if config_dir is not None:
+        path = config_dir / name
+        if not path.is_file():
+            raise BagError(f"{path}: no such parameter file")
+        return path
+    return share.config_file(name, PARAM_FILES[name])
 
 
 def child_env(domain_id: int) -> dict[str, str]:

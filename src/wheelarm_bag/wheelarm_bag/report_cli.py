@@ -10,8 +10,8 @@ from pathlib import Path
 import yaml
 
 from wheelarm_control.errors import WheelarmError
-from wheelarm_control.node import default_robot_file
 from wheelarm_control.params import RobotParams, load_robot_params
+from wheelarm_control.share import config_file
 
 from .errors import BagError
 from .report import report_series, summarize, write_report
@@ -26,7 +26,7 @@ def run_robot(run: BagRun) -> RobotParams:
             return RobotParams.from_mapping(yaml.safe_load(text))
         except yaml.YAMLError as err:
             raise BagError(f"robot.yaml stored with the bag: {err}") from None
-    return load_robot_params(default_robot_file())
+    return load_robot_params(config_file("robot.yaml"))
 
 
 def make_report(bag: Path, out_dir: Path) -> tuple[dict, dict[str, Path]]:

@@ -7,20 +7,17 @@ the bag stores the definitions and type hashes ROS itself computes.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from wheelarm_control import share
+from wheelarm_control.errors import WheelarmError
+
 from .errors import BagError
 
 OWN_PACKAGES = ("wheelarm_msgs",)
-
-
-def _src_dir() -> Path:
-    """The workspace's src/ directory (this file is src/wheelarm_bag/wheelarm_bag/typestore.py)."""
-    return Path(__file__).resolve().parents[2]
 
 
 def msg_dir(package: str) -> Path:
@@ -29,24 +26,12 @@ def msg_dir(package: str) -> Path:
     Raises
     ------
     BagError
-        Neither the installed share directory nor ``src/<package>/msg`` exists.
+        The package's msg directory exists nowhere.
     """
-    candidates = []
     try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory(package)) / "msg")
-    except (ImportError, LookupError, OSError):
-        # not installed, or AMENT_PREFIX_PATH unset: the venv prefix is the ament prefix here
-        pass
-    candidates.append(Path(sys.prefix) / "share" / package / "msg")
-    for share in candidates:
-        if share.is_dir():
-            return share
-    src = _src_dir() / package / "msg"
-    if src.is_dir():
-        return src
-    raise BagError(f"{package}: no msg directory (not installed, and no {src})")
+        return share.share_path(package, "msg")
+    except WheelarmError as err:
+        raise BagError(str(err)) from None
 
 
 def register_package(ts: Typestore, package: str) -> list[str]:

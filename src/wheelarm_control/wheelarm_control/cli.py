@@ -39,38 +39,18 @@ import numpy as np
 from .errors import WheelarmError
 from .files import write_atomic, write_text_atomic
 from .params import ControllerParams, RobotParams, load_controller_params, load_robot_params
+from .share import config_file
 
-__all__ = ["COMMANDS", "Command", "build_parser", "config_dir", "main"]
+__all__ = ["COMMANDS", "Command", "build_parser", "main"]
 
 
 # ------------------------------------------------------------------ shared helpers
 
 
-def config_dir() -> Path:
-    """The directory of robot.yaml and controller.yaml: the installed share dir, else the
-    source tree."""
-    try:
-        from ament_index_python.packages import (
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
-
-        try:
-            share = Path(get_package_share_directory("wheelarm_control")) / "config"
-            if (share / "robot.yaml").is_file():
-                return share
-        except (PackageNotFoundError, OSError, ValueError, KeyError):  # no ament index
-            pass
-    except ImportError:
-        pass
-    return Path(__file__).resolve().parents[1] / "config"
-
-
 def _load(args: argparse.Namespace) -> tuple[RobotParams, ControllerParams]:
     """Robot and controller parameters from --robot and --controller."""
-    cdir = config_dir()
-    robot = load_robot_params(args.robot or cdir / "robot.yaml")
-    ctrl = load_controller_params(args.controller or cdir / "controller.yaml")
+    robot = load_robot_params(args.robot or config_file("robot.yaml"))
+    ctrl = load_controller_params(args.controller or config_file("controller.yaml"))
     return robot, ctrl
 
 

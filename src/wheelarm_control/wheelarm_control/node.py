@@ -47,24 +47,20 @@ restarts the transformation when active; ``~/stop`` deactivates (zero current);
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
-import signal
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
@@ -83,6 +79,8 @@ from .qos import (
     no_events_pub,
     no_events_sub,
 )
+from .share import config_file
+from .spin import make_executor, parse_node_args, spin_until_signal
 from .supervisor import ControllerConfig, Mode, SupervisorState, fault, initial_state, make_config
 from .supervisor import step as supervisor_step
 
@@ -90,11 +88,7 @@ __all__ = [
     "ControllerNode",
     "Runtime",
     "build_runtime",
-    "default_robot_file",
     "main",
-    "make_executor",
-    "parse_node_args",
-    "spin_until_signal",
 ]
 
 #: |quaternion norm - 1| beyond this is "not a unit quaternion".
@@ -138,25 +132,6 @@ _DESCRIPTIONS: dict[str, str] = {
 _READ_ONLY = frozenset({"rate_hz"})
 
 _MODE_NAMES = {int(m): m.name for m in Mode}
-
-
-def default_robot_file() -> Path:
-    """config/robot.yaml as installed with wheelarm_control (ament index, venv prefix, source)."""
-    candidates = []
-    if os.environ.get("AMENT_PREFIX_PATH"):
-        try:
-            from ament_index_python.packages import get_package_share_directory
-
-            candidates.append(Path(get_package_share_directory("wheelarm_control")))
-        except (LookupError, OSError, ValueError):
-            pass
-    candidates.append(Path(sys.prefix) / "share" / "wheelarm_control")
-    candidates.append(Path(__file__).resolve().parents[1])  # src/wheelarm_control
-    for base in candidates:
-        path = base / "config" / "robot.yaml"
-        if path.is_file():
-            return path
-    return candidates[-1] / "config" / "robot.yaml"
 
 
 # ------------------------------------------------------------------ the runtime config
@@ -243,7 +218,7 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
         Naming the key, the value and the rule (Proposition 1, a sign, a size, a name).
     """
     ctrl = ControllerParams.from_mapping({k: _plain(values[k]) for k in CONTROLLER_KEYS})
-    robot_file = str(values["robot_params_file"]) or str(default_robot_file())
+    robot_file = str(values["robot_params_file"]) or str(config_file("robot.yaml"))
     robot = _load_robot(robot_file)
     cfg = make_config(robot, ctrl)
     wheels = _joint_pair("wheel_joints", values["wheel_joints"])
@@ -866,52 +841,6 @@ class ControllerNode(LifecycleNode):
         except Exception as err:
             response.success, response.message = False, f"reset failed: {err!r}"
         return response
-
-
-def parse_node_args(prog: str, argv: list[str] | None) -> argparse.Namespace:
-    """Parse the non-ROS arguments of a node executable (``--executor``)."""
-    parser = argparse.ArgumentParser(prog=prog, description="(ROS arguments go after --ros-args)")
-    parser.add_argument(
-        "--executor",
-        choices=("single", "events"),
-        default=os.environ.get("WHEELARM_EXECUTOR", "single"),
-        help="single: rclpy's SingleThreadedExecutor; events: rclpy's experimental "
-        "EventsExecutor (also one thread, less overhead per callback: about 1.7x the "
-        "lockstep speed). Default: $WHEELARM_EXECUTOR, else single.",
-    )
-    return parser.parse_args(remove_ros_args(sys.argv if argv is None else argv)[1:])
-
-
-def make_executor(kind: str, context: Any = None) -> Any:
-    """A single-threaded executor: ``single`` (SingleThreadedExecutor) or ``events``."""
-    if kind == "events":
-        from rclpy.experimental.events_executor import EventsExecutor
-
-        return EventsExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
-
-
-def spin_until_signal(executor: Any, done: Any = None) -> str | None:
-    """Spin until SIGINT/SIGTERM or ``done()`` is true; return the signal's name or None.
-
-    rclpy must be initialised with ``SignalHandlerOptions.NO``: the context then stays
-    valid after the signal, so the caller can still command zero current before it
-    shuts down. ``spin_once`` with a timeout keeps the Python handlers responsive
-    (and avoids the experimental EventsExecutor's ``spin()``).
-    """
-    requested: list[int] = []
-
-    def handler(signum: int, frame: Any) -> None:
-        requested.append(signum)
-
-    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        while not requested and (done is None or not done()):
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        for sig, prev in old.items():
-            signal.signal(sig, prev)
-    return signal.Signals(requested[0]).name if requested else None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -56,12 +56,6 @@ from sensor_msgs.msg import Imu, JointState
 
 from wheelarm_control.errors import ParamError
 from wheelarm_control.model import model_constants
-from wheelarm_control.node import (
-    default_robot_file,
-    make_executor,
-    parse_node_args,
-    spin_until_signal,
-)
 from wheelarm_control.params import ROBOT_KEYS, RobotParams, load_robot_params
 from wheelarm_control.qos import (
     CLOCK_PUB_QOS,
@@ -71,6 +65,8 @@ from wheelarm_control.qos import (
     no_events_pub,
     no_events_sub,
 )
+from wheelarm_control.share import config_file
+from wheelarm_control.spin import make_executor, parse_node_args, spin_until_signal
 from wheelarm_msgs.msg import MotorCommand
 
 from .plant import rk4_steps
@@ -217,7 +213,7 @@ def sim_config(values: dict[str, Any]) -> SimConfig:
     if unknown:
         raise ParamError(f"simulator: unknown key(s) {', '.join(unknown)}")
     v = {**SIM_DEFAULTS, **values}
-    path = str(v["robot_params_file"]) or str(default_robot_file())
+    path = str(v["robot_params_file"]) or str(config_file("robot.yaml"))
     robot = load_robot_params(path)
     scale = {k: _number(f"plant_scale.{k}", v[f"plant_scale.{k}"]) for k in ROBOT_KEYS}
     robot = robot.scaled({k: f for k, f in scale.items() if f != 1.0})

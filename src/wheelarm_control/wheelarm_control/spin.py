@@ -1,0 +1,66 @@
+"""How the stack's node executables run: their own arguments, the executor, and a
+spin loop that ends on SIGINT or SIGTERM without tearing the context down first.
+
+Shared by ``controller`` and ``simulator`` (and usable by any other node of the
+stack), so both shut down the same way: the node still gets to command zero
+current after the signal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+from typing import Any
+
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.utilities import remove_ros_args
+
+__all__ = ["make_executor", "parse_node_args", "spin_until_signal"]
+
+
+def parse_node_args(prog: str, argv: list[str] | None) -> argparse.Namespace:
+    """Parse the non-ROS arguments of a node executable (``--executor``)."""
+    parser = argparse.ArgumentParser(prog=prog, description="(ROS arguments go after --ros-args)")
+    parser.add_argument(
+        "--executor",
+        choices=("single", "events"),
+        default=os.environ.get("WHEELARM_EXECUTOR", "single"),
+        help="single: rclpy's SingleThreadedExecutor; events: rclpy's experimental "
+        "EventsExecutor (also one thread, less overhead per callback: about 1.7x the "
+        "lockstep speed). Default: $WHEELARM_EXECUTOR, else single.",
+    )
+    return parser.parse_args(remove_ros_args(sys.argv if argv is None else argv)[1:])
+
+
+def make_executor(kind: str, context: Any = None) -> Any:
+    """A single-threaded executor: ``single`` (SingleThreadedExecutor) or ``events``."""
+    if kind == "events":
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_signal(executor: Any, done: Any = None) -> str | None:
+    """Spin until SIGINT/SIGTERM or ``done()`` is true; return the signal's name or None.
+
+    rclpy must be initialised with ``SignalHandlerOptions.NO``: the context then stays
+    valid after the signal, so the caller can still command zero current before it
+    shuts down. ``spin_once`` with a timeout keeps the Python handlers responsive
+    (and avoids the experimental EventsExecutor's ``spin()``).
+    """
+    requested: list[int] = []
+
+    def handler(signum: int, frame: Any) -> None:
+        requested.append(signum)
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        while not requested and (done is None or not done()):
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        for sig, prev in old.items():
+            signal.signal(sig, prev)
+    return signal.Signals(requested[0]).name if requested else None
