@@ -8,4 +8,5 @@ venv="$root/.venv"
 export AMENT_PREFIX_PATH="$venv" ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 cd "$root"
 "$venv/bin/ruff" check .
+"$venv/bin/ruff" format --check .
 "$venv/bin/python" -m pytest "$@"

@@ -732,7 +732,6 @@ def _sweep_chunk(
     return start, entered, left, np.stack(X, axis=-1)
 
 
-
 def process_pool(max_workers: int) -> ProcessPoolExecutor:
     """A pool of worker processes started from a clean forkserver.
 
