@@ -30,7 +30,8 @@ from wheelarm_bag.topics import DEFAULT_TOPICS, message_class
 
 TOPICS = [t for t in DEFAULT_TOPICS if t.name in ("imu/data", "gyro/data", "joint_states",
                                                   "motor_command", "controller/state")]  # fmt: skip
-NEEDED = 600 * 5  # msg/s: (5 topics x 100 Hz + /clock 100 Hz) x lockstep speed-up ~5
+LOCKSTEP_TARGET = 20  # sim s per wall s: the lockstep target of the nodes (bench_nodes.py)
+NEEDED = 600 * LOCKSTEP_TARGET  # msg/s: (5 topics x 100 Hz + /clock 100 Hz) x speed-up
 
 
 def run(rate_msgs_s: float, seconds: float, domain: int) -> tuple[int, int, float]:
@@ -72,7 +73,7 @@ def run(rate_msgs_s: float, seconds: float, domain: int) -> tuple[int, int, floa
 
 def main() -> int:
     domain = 150 + os.getpid() % 50
-    print(f"needed: ~{NEEDED} msg/s (600 msg per sim-second x 5 lockstep speed-up)")
+    print(f"needed: ~{NEEDED} msg/s (600 msg per sim-second x {LOCKSTEP_TARGET}x lockstep)")
     print(f"{'target msg/s':>12} {'published':>10} {'in bag':>8} {'achieved msg/s':>15} lost")
     for rate in (1000, 3000, 6000, 10000, 20000):
         sent, got, elapsed = run(rate, 3.0, domain)
