@@ -57,6 +57,7 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -90,6 +91,9 @@ __all__ = [
     "build_runtime",
     "main",
 ]
+
+#: At exit, how long the last zero-current command may wait for its acknowledgements [s].
+EXIT_ACK_TIMEOUT_S = 1.0
 
 #: |quaternion norm - 1| beyond this is "not a unit quaternion".
 QUATERNION_NORM_TOL = 1e-3
@@ -738,8 +742,12 @@ class ControllerNode(LifecycleNode):
         if self._ticks % max(1, round(rt.cfg.ctrl.rate_hz)) == 0:
             self._publish_diagnostics(rt, mode, now_ns)
 
-    def send_zero(self, mode: Mode) -> None:
-        """Publish one zero-current command now (deactivate, error, shutdown, faults)."""
+    def send_zero(self, mode: Mode, wait_acked_s: float = 0.0) -> None:
+        """Publish one zero-current command now (deactivate, error, shutdown, faults).
+
+        With ``wait_acked_s`` > 0 (at process exit) wait up to that long [s, wall] until
+        every reliable subscriber has acknowledged it, so it is not lost with the process.
+        """
         pub = self._cmd_pub
         if pub is None:
             return
@@ -750,6 +758,8 @@ class ControllerNode(LifecycleNode):
             cmd.wheel_current_a = 0.0
             cmd.mode = int(mode)
             pub.publish(cmd)
+            if wait_acked_s > 0.0 and not pub.wait_for_all_acked(Duration(seconds=wait_acked_s)):
+                self.get_logger().warn("zero current not acknowledged by every subscriber")
         except Exception as err:
             self.get_logger().warn(f"could not send zero current: {err!r}")
 
@@ -861,7 +871,7 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         if node is not None:
-            node.send_zero(Mode.IDLE)
+            node.send_zero(Mode.IDLE, wait_acked_s=EXIT_ACK_TIMEOUT_S)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
