@@ -248,7 +248,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--realtime-s", type=float, default=5.0, help="real-time run length (0 = skip)"
     )
-    parser.add_argument("--executors", default="single")
+    parser.add_argument(
+        "--executors", default="events,single", help="comma-separated, compared in one run"
+    )
     parser.add_argument("--repeat", type=int, default=1, help="lockstep runs per executor")
     parser.add_argument("--domain-id", type=int, default=150 + os.getpid() % 50)
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")

@@ -64,12 +64,14 @@ class RosWorld:
 @pytest.fixture
 def ros() -> Iterator[RosWorld]:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+
+    from wheelarm_control.spin import default_executor, make_executor
 
     context = rclpy.Context()
     domain_id = next_domain_id()
     rclpy.init(context=context, domain_id=domain_id)
-    executor = SingleThreadedExecutor(context=context)
+    # the executor the node executables use ($WHEELARM_EXECUTOR, else their default)
+    executor = make_executor(default_executor(), context=context)
     world = RosWorld(context=context, domain_id=domain_id, executor=executor)
     try:
         yield world

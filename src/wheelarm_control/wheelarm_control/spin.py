@@ -17,7 +17,24 @@ from typing import Any
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.utilities import remove_ros_args
 
-__all__ = ["make_executor", "parse_node_args", "spin_until_signal"]
+__all__ = ["EXECUTORS", "default_executor", "make_executor", "parse_node_args", "spin_until_signal"]
+
+#: The executors a node executable can run on, both single-threaded (no locks needed).
+EXECUTORS = ("events", "single")
+
+
+def default_executor() -> str:
+    """``$WHEELARM_EXECUTOR`` if set, else ``events``.
+
+    rclpy's EventsExecutor (experimental in Jazzy) costs far less per callback than the
+    SingleThreadedExecutor, which rebuilds its wait set on every pass: the two-process
+    lockstep loop runs at about 20x real time on it against about 14x. The whole test
+    suite runs on it; ``single`` stays available.
+    """
+    kind = os.environ.get("WHEELARM_EXECUTOR", "events")
+    if kind not in EXECUTORS:
+        raise ValueError(f"WHEELARM_EXECUTOR = {kind!r}: must be one of {EXECUTORS}")
+    return kind
 
 
 def parse_node_args(prog: str, argv: list[str] | None) -> argparse.Namespace:
@@ -25,11 +42,11 @@ def parse_node_args(prog: str, argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog=prog, description="(ROS arguments go after --ros-args)")
     parser.add_argument(
         "--executor",
-        choices=("single", "events"),
-        default=os.environ.get("WHEELARM_EXECUTOR", "single"),
-        help="single: rclpy's SingleThreadedExecutor; events: rclpy's experimental "
-        "EventsExecutor (also one thread, less overhead per callback: about 1.7x the "
-        "lockstep speed). Default: $WHEELARM_EXECUTOR, else single.",
+        choices=EXECUTORS,
+        default=default_executor(),
+        help="events: rclpy's EventsExecutor (experimental in Jazzy; one thread, far less "
+        "overhead per callback: about 1.5x the lockstep speed); single: rclpy's "
+        "SingleThreadedExecutor. Default: $WHEELARM_EXECUTOR, else events.",
     )
     return parser.parse_args(remove_ros_args(sys.argv if argv is None else argv)[1:])
 
