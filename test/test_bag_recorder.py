@@ -101,7 +101,7 @@ def test_every_message_recorded_and_bag_closed_on(sig, ros, ros_env, tmp_path):
 
 def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path):
     bag = tmp_path / "bag"
-    proc = start_recorder(ros, ros_env, bag, "--split-period-s", "1.0")
+    proc = start_recorder(ros, ros_env, bag)  # default split period
     try:
         _, pubs = make_publisher(ros)
         n = 350
@@ -121,8 +121,7 @@ def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path):
     kept = min(len(v) for v in numbers.values())
     for topic, got in numbers.items():
         assert got == list(range(len(got))), topic
-    # lost: at most what was published in the last split period (1 s) plus the time a
-    # split takes to close (generous margin: 0.5 s) before the kill
-    recent = sum(1 for t in stamps if t > stamps[-1] - 1.5)
+    # lost: at most what was published in the last second before the kill
+    recent = sum(1 for t in stamps if t > stamps[-1] - 1.0)
     print(f"SIGKILL lost {n - kept} of {n} steps ({(n - kept) / 100:.2f} s at 100 Hz)")
     assert n - kept <= recent, (n, kept, recent)

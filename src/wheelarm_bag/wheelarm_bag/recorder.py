@@ -45,7 +45,7 @@ from .errors import BagError
 from .metadata import TopicSpec
 from .topics import DEFAULT_TOPICS, TopicType, message_class, parse_topic
 from .typestore import make_typestore, msgdef_and_hash
-from .writer import SplitWriter
+from .writer import DEFAULT_SPLIT_PERIOD_S, SplitWriter
 
 #: What the recorder asks for: reliable (matches the stack's reliable publishers and
 #: makes them resend), KEEP_ALL so a lagging recorder drops nothing, volatile
@@ -151,7 +151,7 @@ def default_output() -> Path:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="recorder",
-        description="Record wheelarm topics to a rosbag2 bag (MCAP, split every second).",
+        description="Record wheelarm topics to a rosbag2 bag (MCAP, split every half second).",
     )
     p.add_argument("-o", "--output", type=Path, default=None, help="bag directory (must not exist)")
     p.add_argument(
@@ -166,8 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--split-period-s",
         type=float,
-        default=1.0,
-        help="wall time per file; bounds what a hard kill loses (default 1 s)",
+        default=DEFAULT_SPLIT_PERIOD_S,
+        help="wall time per file [s]; bounds what a hard kill loses (default %(default)s)",
     )
     p.add_argument(
         "--params-file",

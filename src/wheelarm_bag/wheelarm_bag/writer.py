@@ -32,6 +32,9 @@ from .errors import BagError
 from .metadata import FileInfo, TopicSpec, bag_metadata, write_metadata
 
 PARTIAL_DIR = ".partial"
+#: Wall time per file [s]: a hard kill loses at most this plus the time a close takes,
+#: which keeps the loss under one second.
+DEFAULT_SPLIT_PERIOD_S = 0.5
 STORAGES: dict[str, tuple[StoragePlugin, str]] = {
     "mcap": (StoragePlugin.MCAP, ".mcap"),
     "sqlite3": (StoragePlugin.SQLITE3, ".db3"),
@@ -88,7 +91,7 @@ class SplitWriter:
         path: Path | str,
         *,
         storage: str = "mcap",
-        split_period_s: float = 1.0,
+        split_period_s: float = DEFAULT_SPLIT_PERIOD_S,
         custom_data: Mapping[str, str] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
