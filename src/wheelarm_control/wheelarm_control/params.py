@@ -90,8 +90,8 @@ _CONTROLLER_DEFAULTS: dict[str, Any] = {
 }
 
 
-def _check_keys(section: str, values: Mapping[str, Any], keys: tuple[str, ...]) -> None:
-    """Reject unknown and missing keys, naming them."""
+def check_keys(section: str, values: Mapping[str, Any], keys: tuple[str, ...]) -> None:
+    """Reject a non-mapping, unknown keys and missing keys, naming them (ParamError)."""
     if not isinstance(values, Mapping):
         kind = type(values).__name__
         raise ParamError(f"{section}: expected a mapping of parameters, got {kind}")
@@ -103,8 +103,8 @@ def _check_keys(section: str, values: Mapping[str, Any], keys: tuple[str, ...]) 
         raise ParamError(f"{section}: missing key(s) {', '.join(missing)}")
 
 
-def _float(section: str, key: str, value: Any) -> float:
-    """Return value as a finite float, or raise ParamError naming the key."""
+def finite_float(section: str, key: str, value: Any) -> float:
+    """Return value as a finite float, or raise ParamError naming ``section.key``."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ParamError(f"{section}.{key} = {value!r}: must be a number")
     out = float(value)
@@ -121,7 +121,7 @@ def _floats(section: str, key: str, value: Any, size: int) -> tuple[float, ...]:
         raise ParamError(
             f"{section}.{key} = {list(value)!r}: must have {size} elements, got {len(value)}"
         )
-    return tuple(_float(section, f"{key}[{i}]", v) for i, v in enumerate(value))
+    return tuple(finite_float(section, f"{key}[{i}]", v) for i, v in enumerate(value))
 
 
 def _rule(ok: bool, section: str, key: str, value: Any, rule: str) -> None:
@@ -191,10 +191,10 @@ class RobotParams:
         ParamError
             On an unknown or missing key, a non-number, or a value that is not > 0.
         """
-        _check_keys("robot", values, ROBOT_KEYS)
+        check_keys("robot", values, ROBOT_KEYS)
         out: dict[str, float] = {}
         for key in ROBOT_KEYS:
-            v = _float("robot", key, values[key])
+            v = finite_float("robot", key, values[key])
             _rule(v > 0.0, "robot", key, values[key], "must be > 0")
             out[key] = v
         return cls(**out)
@@ -221,7 +221,7 @@ class RobotParams:
             raise ParamError(f"robot: unknown key(s) to scale {', '.join(map(str, unknown))}")
         values = self.to_mapping()
         for key, factor in factors.items():
-            values[key] = values[key] * _float("robot.scale", key, factor)
+            values[key] = values[key] * finite_float("robot.scale", key, factor)
         return RobotParams.from_mapping(values)
 
     @property
@@ -304,9 +304,9 @@ class ControllerParams:
             On an unknown or missing key, a wrong type or size, or a value out of range.
         """
         sec = "controller"
-        _check_keys(sec, values, CONTROLLER_KEYS)
+        check_keys(sec, values, CONTROLLER_KEYS)
         v = values
-        f = {k: _float(sec, k, v[k]) for k in CONTROLLER_KEYS if k not in _NON_SCALAR}
+        f = {k: finite_float(sec, k, v[k]) for k in CONTROLLER_KEYS if k not in _NON_SCALAR}
 
         def positive(key: str) -> None:
             _rule(f[key] > 0.0, sec, key, v[key], "must be > 0")

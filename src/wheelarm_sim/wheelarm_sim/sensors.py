@@ -27,6 +27,7 @@ from typing import Any, Generic, Self, TypeVar
 import numpy as np
 
 from wheelarm_control.errors import ParamError
+from wheelarm_control.params import check_keys, finite_float
 
 __all__ = ["SENSOR_KEYS", "DelayLine", "SensorModel", "SensorParams", "quantize"]
 
@@ -71,17 +72,10 @@ class SensorParams:
         ParamError
             On an unknown or missing key, a non-number or a value out of range.
         """
-        unknown = sorted(set(values) - set(SENSOR_KEYS))
-        if unknown:
-            raise ParamError(f"sensors: unknown key(s) {', '.join(map(str, unknown))}")
-        missing = [k for k in SENSOR_KEYS if k not in values]
-        if missing:
-            raise ParamError(f"sensors: missing key(s) {', '.join(missing)}")
+        check_keys("sensors", values, SENSOR_KEYS)
         out: dict[str, Any] = {}
         for key in SENSOR_KEYS:
-            v = values[key]
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ParamError(f"sensors.{key} = {v!r}: must be a finite number")
+            v = finite_float("sensors", key, values[key])
             if key == "encoder_counts_per_rev":
                 if int(v) != v or v < 0:
                     raise ParamError(f"sensors.{key} = {v!r}: must be an integer >= 0")
