@@ -1,4 +1,5 @@
-"""The recorder as a separate OS process: nothing lost at 100 Hz; SIGINT, SIGTERM, SIGKILL."""
+"""The recorder as a separate OS process: nothing lost at 100 Hz; SIGINT, SIGTERM, SIGKILL;
+the publishers' QoS in metadata.yaml; a full disk; a start that fails leaves nothing."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from wheelarm_bag.errors import BagError
+from wheelarm_bag.metadata import read_metadata
 from wheelarm_bag.reader import iter_raw, read_messages
 from wheelarm_bag.recover import recover
 from wheelarm_bag.topics import DEFAULT_TOPICS
@@ -96,12 +99,39 @@ def test_every_message_recorded_and_bag_closed_on(sig, ros, ros_env, tmp_path):
     for topic, got in numbers.items():
         assert got == list(range(n)), topic  # all of them, in order
     assert not (bag / PARTIAL_DIR).exists()  # closed properly
+    assert sorted(p.name for p in bag.glob("*.mcap")) == ["bag_0.mcap"]  # one file
     assert (bag / "params" / "controller.yaml").read_text() == params.read_text()
+    # rosbag2 v9 topic metadata: the publishers' offered QoS and the type hash
+    meta = read_metadata(bag)["rosbag2_bagfile_information"]
+    for t in meta["topics_with_message_count"]:
+        tm = t["topic_metadata"]
+        (offered,) = tm["offered_qos_profiles"]  # one publisher per topic
+        assert offered["reliability"] == "reliable", tm["name"]
+        assert offered["durability"] == "volatile", tm["name"]
+        assert offered["history"] in {"keep_last", "unknown"}, tm["name"]
+        assert tm["type_description_hash"].startswith("RIHS01_")
+    # the one file decodes on its own (what Foxglove does), with rosbag2's channel metadata
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    hashes = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+        for t in meta["topics_with_message_count"]
+    }
+    with (bag / "bag_0.mcap").open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        decoded = Counter(ch.topic for _, ch, _, _ in reader.iter_decoded_messages())
+        channels = reader.get_summary().channels.values()
+    assert set(decoded.values()) == {n}
+    for ch in channels:
+        assert ch.metadata["topic_type_hash"] == hashes[ch.topic]
+        assert "reliability: reliable" in ch.metadata["offered_qos_profiles"]
 
 
-def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path):
+@pytest.mark.parametrize("extra", [(), ("--split-period-s", "0.5")], ids=["one-file", "split"])
+def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path, extra):
     bag = tmp_path / "bag"
-    proc = start_recorder(ros, ros_env, bag)  # default split period
+    proc = start_recorder(ros, ros_env, bag, *extra)  # default: one file, 0.5 s checkpoints
     try:
         _, pubs = make_publisher(ros)
         n = 350
@@ -111,12 +141,18 @@ def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path):
     finally:
         proc.kill()
         proc.wait()
-    # readable as it is (metadata.yaml lists the closed splits) ...
-    before = Counter(r.topic for r in iter_raw(bag))
-    # ... and recover rebuilds metadata.yaml from the files present
+    # metadata.yaml lists every file with what its last checkpoint held; the open file
+    # has no footer yet, so rosbags refuses the bag (and says to recover it) ...
+    listed = read_metadata(bag)["rosbag2_bagfile_information"]["message_count"]
+    if not extra:
+        assert sorted(p.name for p in bag.glob("*.mcap")) == ["bag_0.mcap"]
+        with pytest.raises(BagError, match="recover"):
+            Counter(r.topic for r in iter_raw(bag))
+    # ... recover salvages the complete chunks and rebuilds metadata.yaml
     result = recover(bag)
+    assert result.data_lost and any(r.status == "unfinished" for r in result.reports)
     numbers = topic_numbers(bag)
-    assert sum(before.values()) <= result.message_count == sum(len(v) for v in numbers.values())
+    assert listed <= result.message_count == sum(len(v) for v in numbers.values())
     # what is there is a gap-free prefix of what was published, on every topic
     kept = min(len(v) for v in numbers.values())
     for topic, got in numbers.items():

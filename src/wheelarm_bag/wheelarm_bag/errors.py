@@ -10,3 +10,7 @@ class BagError(WheelarmError):
     ``"runs/x/bag: exists already, not overwriting"``. Errors of rosbags and of
     the ``mcap`` package are translated into this class at the boundary.
     """
+
+
+class DiskFullError(BagError):
+    """The file system holding the bag has no space left (ENOSPC, EDQUOT, SQLITE_FULL)."""

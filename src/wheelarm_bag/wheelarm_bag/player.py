@@ -1,18 +1,23 @@
 """The player: publish a bag's serialized messages at their recorded timing.
 
-``player BAG [--rate R] [--clock] [--topics T ...] [--sensors]``. Messages are
-published from the stored CDR bytes (no deserialisation), in bag order, each at
-``t0 + (stamp - stamp0) / rate`` of wall time. With ``--clock`` the player
-publishes ``/clock`` itself at each message's stamp (before the message) and
-leaves a recorded ``/clock`` out; so a controller with ``use_sim_time`` runs on
-the bag's time line. ``--sensors`` selects the sensor stream the controller
-consumes (imu/data, gyro/data, joint_states), which with ``--clock`` lets the
-controller be fed a recorded run.
+``player BAG [--rate R] [--clock | --include-clock] [--topics T ...] [--sensors]``.
+Messages are published from the stored CDR bytes (no deserialisation), in bag order,
+each at ``t0 + (stamp - stamp0) / rate`` of wall time.
+
+There is never more than one clock source: a recorded ``/clock`` is *not* replayed
+unless asked for (``--include-clock``, or ``/clock`` named in ``--topics``), and
+``--clock`` (the player publishes ``/clock`` itself at each message's stamp, before
+the message, so a controller with ``use_sim_time`` runs on the bag's time line)
+cannot be combined with replaying the recorded one. ``--sensors`` selects the sensor
+stream the controller consumes (imu/data, gyro/data, joint_states), which with
+``--clock`` lets the controller be fed a recorded run.
+
+Errors are one line on stderr and exit 1 (tool.py), before any ROS set-up when the
+bag is unreadable.
 """
 
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
 import time
@@ -28,6 +33,7 @@ from rosgraph_msgs.msg import Clock
 
 from .errors import BagError
 from .reader import RawRecord, iter_raw, topic_types
+from .tool import EXIT_USAGE, OneLineParser, fail, run
 from .topics import SENSOR_TOPICS, message_class
 
 #: Reliable so subscribers of either reliability match; a deep queue so a burst is kept.
@@ -38,6 +44,7 @@ PLAY_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 CLOCK_TOPIC = "/clock"
+PROG = "player"
 
 
 class Player(Node):
@@ -133,13 +140,52 @@ def select_topics(available: Mapping[str, str], wanted: Iterable[str] | None) ->
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Play a bag; exit 0 when done or stopped by SIGINT/SIGTERM, 1 on a bag error."""
-    args_all = sys.argv if argv is None else ["player", *argv]
-    p = argparse.ArgumentParser(prog="player", description="Play a rosbag2 bag from raw bytes.")
+def playable_topics(
+    available: Mapping[str, str],
+    wanted: Iterable[str] | None = None,
+    *,
+    include_clock: bool = False,
+    publish_clock: bool = False,
+) -> dict[str, str]:
+    """The topics to replay: ``wanted`` (all when None) without a recorded ``/clock``
+    unless it is asked for (``include_clock``, or ``/clock`` named in ``wanted``).
+
+    Raises
+    ------
+    BagError
+        A topic is not in the bag, or the recorded ``/clock`` is asked for together
+        with ``publish_clock`` (two clock sources).
+    """
+    wanted = None if wanted is None else list(wanted)
+    topics = select_topics(available, wanted)
+    named = wanted is not None and CLOCK_TOPIC in {"/" + w.lstrip("/") for w in wanted}
+    if include_clock or named:
+        if publish_clock:
+            raise BagError(
+                "--clock publishes /clock itself; replaying the recorded /clock too would "
+                "make two clock sources (use one of them)"
+            )
+        if CLOCK_TOPIC not in available:
+            raise BagError(f"topic {CLOCK_TOPIC}: not in the bag ({', '.join(sorted(available))})")
+        topics[CLOCK_TOPIC] = available[CLOCK_TOPIC]
+    else:
+        topics.pop(CLOCK_TOPIC, None)
+    return topics
+
+
+def build_parser() -> OneLineParser:
+    p = OneLineParser(prog=PROG, description="Play a rosbag2 bag from raw bytes.")
     p.add_argument("bag", type=Path)
     p.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor (default 1)")
-    p.add_argument("--clock", action="store_true", help="publish /clock at the bag's stamps")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument(
+        "--clock", action="store_true", help="publish /clock at the bag's stamps (the player's own)"
+    )
+    clock.add_argument(
+        "--include-clock",
+        action="store_true",
+        help="replay the recorded /clock topic too (left out by default)",
+    )
     p.add_argument("-t", "--topics", nargs="+", default=None, help="topics to play")
     p.add_argument("--sensors", action="store_true", help="play the controller's sensor topics")
     p.add_argument(
@@ -148,7 +194,21 @@ def main(argv: list[str] | None = None) -> int:
         default=0.0,
         help="wait up to this long (wall) until every topic has a subscriber",
     )
-    args = p.parse_args(rclpy.utilities.remove_ros_args(args_all)[1:])
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Play a bag; exit 0 when done or stopped by SIGINT/SIGTERM, 1 on an error (one line)."""
+    args_all = sys.argv if argv is None else [PROG, *argv]
+    try:
+        own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
+    except Exception as err:  # rclpy's RCLInvalidROSArgsError
+        return fail(PROG, f"--ros-args: {err}", EXIT_USAGE)
+    args = build_parser().parse_args(own_args)
+    return run(PROG, lambda: _play(args, args_all))
+
+
+def _play(args: Any, args_all: list[str]) -> int:
     stop = {"signal": 0}
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -156,15 +216,16 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if not args.rate > 0 or args.rate == float("inf"):
+        raise BagError(f"--rate {args.rate}: must be a positive number")
+    wanted = list(SENSOR_TOPICS) if args.sensors else args.topics
+    topics = playable_topics(
+        topic_types(args.bag), wanted, include_clock=args.include_clock, publish_clock=args.clock
+    )
     try:
-        wanted = list(SENSOR_TOPICS) if args.sensors else args.topics
-        topics = select_topics(topic_types(args.bag), wanted)
-        if args.clock:
-            topics.pop(CLOCK_TOPIC, None)
-    except BagError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:
+        raise BagError(f"cannot start ROS: {type(err).__name__}: {err}") from None
     node = None
     try:
         node = Player(topics, publish_clock=args.clock)
@@ -176,9 +237,6 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(f"player: {n} messages from {args.bag}", file=sys.stderr)
         return 0
-    except BagError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
     finally:
         if node is not None:
             node.destroy_node()

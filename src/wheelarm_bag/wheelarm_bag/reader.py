@@ -10,6 +10,7 @@ from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys.store import Typestore
 
 from .errors import BagError
+from .metadata import METADATA_NAME
 from .typestore import make_typestore
 
 
@@ -26,13 +27,38 @@ def _norm(topic: str) -> str:
     return "/" + topic.lstrip("/")
 
 
+def check_bag_dir(bag: Path | str) -> Path:
+    """``bag`` as a Path if it is a directory holding ``metadata.yaml``; else a BagError
+    that says what it is instead (missing, a file, a directory without metadata)."""
+    path = Path(bag)
+    if not path.exists():
+        raise BagError(f"{bag}: no such bag (nothing at that path)")
+    if not path.is_dir():
+        raise BagError(
+            f"{bag}: not a bag directory (a rosbag2 bag is the directory holding {METADATA_NAME})"
+        )
+    if not (path / METADATA_NAME).is_file():
+        raise BagError(f"{bag}: not a bag: no {METADATA_NAME} (`recover {bag}` rebuilds it)")
+    return path
+
+
+def _bag_error(bag: Path | str, err: BaseException) -> BagError:
+    """A BagError for anything rosbags raised reading ``bag`` (its errors, or the
+    KeyError/TypeError/struct.error a malformed file gives it)."""
+    text = str(err).rstrip(".") or type(err).__name__
+    if not isinstance(err, ReaderError | OSError):
+        text = f"unreadable ({type(err).__name__}: {text})"
+    return BagError(f"{bag}: {text} (a bag left by a killed recorder: `recover {bag}`)")
+
+
 def topic_types(bag: Path | str) -> dict[str, str]:
     """Topic -> message type of every topic in ``bag``."""
+    path = check_bag_dir(bag)
     try:
-        with Reader(Path(bag)) as reader:
+        with Reader(path) as reader:
             return {c.topic: c.msgtype for c in reader.connections}
-    except ReaderError as err:
-        raise BagError(f"{bag}: {err}") from None
+    except Exception as err:  # a foreign file: whatever rosbags raises is a bag error
+        raise _bag_error(bag, err) from None
 
 
 def iter_raw(bag: Path | str, topics: Iterable[str] | None = None) -> Iterator[RawRecord]:
@@ -48,15 +74,16 @@ def iter_raw(bag: Path | str, topics: Iterable[str] | None = None) -> Iterator[R
         (``recover`` repairs a bag left by a killed recorder).
     """
     wanted = None if topics is None else {_norm(t) for t in topics}
+    path = check_bag_dir(bag)
     try:
-        with Reader(Path(bag)) as reader:
+        with Reader(path) as reader:
             conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
             if not conns:
                 return
             for conn, timestamp, data in reader.messages(connections=conns):
                 yield RawRecord(conn.topic, conn.msgtype, timestamp, bytes(data))
-    except ReaderError as err:
-        raise BagError(f"{bag}: {err}") from None
+    except Exception as err:  # a foreign file: whatever rosbags raises is a bag error
+        raise _bag_error(bag, err) from None
 
 
 def decode(typestore: Typestore, record: RawRecord) -> Any:

@@ -1,4 +1,4 @@
-"""The recorder node: raw subscriptions straight into a SplitWriter.
+"""The recorder node: raw subscriptions straight into a BagWriter.
 
 Hot path: the subscription callback gets the serialized CDR bytes (``raw=True``),
 stamps them with the node clock and hands them to the writer; nothing is
@@ -13,15 +13,23 @@ The message's own ``header.stamp`` is kept inside the data for exact analysis.
 
 Nothing is lost: subscriptions are RELIABLE with KEEP_ALL history, so the recorder
 may lag behind the publishers; on SIGINT/SIGTERM it stops, drains what DDS still
-holds (until no message arrived for ``drain_idle_s``), then closes the bag. Files
-split every ``split_period_s`` of wall time (see writer.py) bound what SIGKILL loses.
+holds (until no message arrived for ``drain_idle_s``), then closes the bag. One
+storage file per run, checkpointed every ``flush_period_s`` of wall time (see
+writer.py), bounds what a SIGKILL loses; ``--split-period-s`` splits files as an
+option. The publishers' QoS (``get_publishers_info_by_topic``) is stored per topic
+as ``offered_qos_profiles``, as rosbag2 does: looked up when the subscription is
+made and again at the topic's first message (its channel is made then).
+
+Errors are one line on stderr and a non-zero exit (tool.py); a recorder that fails
+while starting removes the bag directory it made, and ``--force`` puts back what it
+was to replace.
 """
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
+import os
 import shutil
 import signal
 import sys
@@ -38,14 +46,23 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 
 from wheelarm_control.files import write_text_atomic
 
-from .errors import BagError
-from .metadata import TopicSpec
+from .errors import BagError, DiskFullError
+from .metadata import METADATA_NAME, TopicSpec
+from .tool import EXIT_USAGE, OneLineParser, fail, run
 from .topics import DEFAULT_TOPICS, TopicType, message_class, parse_topic
 from .typestore import make_typestore, msgdef_and_hash
-from .writer import DEFAULT_SPLIT_PERIOD_S, SplitWriter
+from .writer import DEFAULT_FLUSH_PERIOD_S, STORAGES, BagWriter
 
 #: What the recorder asks for: reliable (matches the stack's reliable publishers and
 #: makes them resend), KEEP_ALL so a lagging recorder drops nothing, volatile
@@ -57,18 +74,64 @@ RECORD_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 PARAMS_DIR = "params"
+PROG = "recorder"
+
+
+def _qos_time(duration: Any) -> QosTime:
+    return QosTime(*divmod(int(duration.nanoseconds), 1_000_000_000))
+
+
+def qos_from_rclpy(profile: QoSProfile) -> Qos:
+    """An rclpy QoSProfile (e.g. a publisher's, from ``get_publishers_info_by_topic``) as
+    rosbags' Qos, which metadata.yaml stores as rosbag2 does (infinite durations as
+    ``sec: 9223372036, nsec: 854775807``, depth 0 as DDS reports it)."""
+    return Qos(
+        QosHistory[profile.history.name],
+        int(profile.depth),
+        QosReliability[profile.reliability.name],
+        QosDurability[profile.durability.name],
+        _qos_time(profile.deadline),
+        _qos_time(profile.lifespan),
+        QosLiveliness[profile.liveliness.name],
+        _qos_time(profile.liveliness_lease_duration),
+        bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def topic_specs(topics: Sequence[TopicType]) -> list[tuple[TopicType, Any, str, str]]:
+    """(topic, message class, definition, type hash) of each topic; checks them all.
+
+    Raises
+    ------
+    BagError
+        A type has no importable message class or no definition (checked before the
+        recorder creates anything).
+    """
+    classes = []
+    for topic in topics:
+        try:
+            classes.append(message_class(topic.msgtype))
+        except BagError as err:
+            raise BagError(f"topic {topic.name}: {err}") from None
+    typestore = make_typestore(tuple(t.msgtype for t in topics))
+    out = []
+    for topic, cls in zip(topics, classes, strict=True):
+        msgdef, rihs01 = msgdef_and_hash(typestore, topic.msgtype)
+        out.append((topic, cls, msgdef, rihs01))
+    return out
 
 
 class Recorder(Node):
     """Subscribe to ``topics`` (raw) and write every message to ``writer``.
 
     The writer is opened and closed by the caller; the node only writes to it and
-    calls ``writer.poll()`` from a wall-clock timer so an idle split is closed in time.
+    calls ``writer.poll()`` from a wall-clock timer, so an idle recorder checkpoints
+    (and closes a due split) in time.
     """
 
     def __init__(
         self,
-        writer: SplitWriter,
+        writer: BagWriter,
         topics: Sequence[TopicType],
         *,
         qos: QoSProfile = RECORD_QOS,
@@ -82,27 +145,35 @@ class Recorder(Node):
         self.received = 0
         self.last_receive_s = time.monotonic()
         self.error: BagError | None = None
-        msgtypes = tuple(t.msgtype for t in topics)
-        typestore = make_typestore(msgtypes)
-        self._subs = []
-        for topic in topics:
-            cls = message_class(topic.msgtype)
+        self._subs: list[Any] = []
+        self._qos_known: list[bool] = []
+        for topic, cls, msgdef, rihs01 in topic_specs(topics):
             name = self.resolve_topic_name(topic.name)
-            msgdef, rihs01 = msgdef_and_hash(typestore, topic.msgtype)
             index = writer.add_topic(TopicSpec(name, topic.msgtype, msgdef, rihs01))
             self._subs.append(
                 self.create_subscription(
                     cls, name, functools.partial(self._on_message, index), qos, raw=True
                 )
             )
+            self._qos_known.append(False)
+            self._discover_qos(index)
         self._poll_timer = self.create_timer(
             poll_period_s, self._on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
+
+    def _discover_qos(self, index: int) -> None:
+        """Store the offered QoS of the topic's publishers (once some are known)."""
+        infos = self.get_publishers_info_by_topic(self._subs[index].topic_name)
+        if infos:
+            self._writer.set_qos(index, [qos_from_rclpy(i.qos_profile) for i in infos])
+            self._qos_known[index] = True
 
     def _on_message(self, index: int, data: bytes) -> None:
         if self.error is not None:
             return
         try:
+            if not self._qos_known[index] and not self._writer.has_channel(index):
+                self._discover_qos(index)  # before its channel is made
             self._writer.write(index, self.get_clock().now().nanoseconds, data)
         except BagError as err:  # no exception may escape a callback; main() stops on it
             self.error = err
@@ -114,6 +185,9 @@ class Recorder(Node):
         if self.error is not None:
             return
         try:
+            for index, known in enumerate(self._qos_known):
+                if not known:
+                    self._discover_qos(index)
             self._writer.poll()
             if self._status_path is not None:
                 self.write_status(self._status_path)
@@ -128,7 +202,7 @@ class Recorder(Node):
         return {
             "bag": str(self._writer.path),
             "messages": self._writer.message_count,
-            "files": len(self._writer.files),
+            "files": len(self._writer.file_names),
             "topics": {
                 sub.topic_name: {
                     "publishers": sub.get_publisher_count(),
@@ -148,12 +222,30 @@ def default_output() -> Path:
     return Path("bags") / datetime.now().strftime("%Y%m%d-%H%M%S")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="recorder",
-        description="Record wheelarm topics to a rosbag2 bag (MCAP, split every half second).",
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(text) from None
+    if not value > 0 or value == float("inf"):
+        raise ValueError(text)
+    return value
+
+
+_positive.__name__ = "positive number"  # argparse: "invalid positive number value: '0'"
+
+
+def build_parser() -> OneLineParser:
+    p = OneLineParser(
+        prog=PROG,
+        description="Record wheelarm topics to a rosbag2 bag (one MCAP file, crash-safe).",
     )
     p.add_argument("-o", "--output", type=Path, default=None, help="bag directory (must not exist)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --output (a file, an empty directory or a bag directory)",
+    )
     p.add_argument(
         "-t",
         "--topics",
@@ -162,12 +254,21 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="TOPIC[:pkg/msg/Type]",
         help="topics to record (default: everything in docs/CONTRACTS.md)",
     )
-    p.add_argument("-s", "--storage", choices=["mcap", "sqlite3"], default="mcap")
+    p.add_argument("-s", "--storage", choices=sorted(STORAGES), default="mcap")
     p.add_argument(
         "--split-period-s",
-        type=float,
-        default=DEFAULT_SPLIT_PERIOD_S,
-        help="wall time per file [s]; bounds what a hard kill loses (default %(default)s)",
+        type=_positive,
+        default=None,
+        metavar="S",
+        help="start a new storage file every S seconds of wall time (default: one file)",
+    )
+    p.add_argument(
+        "--flush-period-s",
+        type=_positive,
+        default=DEFAULT_FLUSH_PERIOD_S,
+        metavar="S",
+        help="wall time between checkpoints [s]; bounds what a hard kill loses "
+        "(default %(default)s)",
     )
     p.add_argument(
         "--params-file",
@@ -198,21 +299,71 @@ def _copy_params(bag: Path, files: Sequence[Path]) -> dict[str, str]:
     if not files:
         return custom
     dest = bag / PARAMS_DIR
-    dest.mkdir(exist_ok=True)
     for src in files:
         try:
+            dest.mkdir(exist_ok=True)
             shutil.copyfile(src, dest / src.name)
         except OSError as err:
-            raise BagError(f"params file {src}: {err}") from err
+            raise BagError(f"params file {src}: {err.strerror or err}") from None
         custom[f"wheelarm.params.{src.name}"] = f"{PARAMS_DIR}/{src.name}"
     return custom
 
 
+def make_room(output: Path, *, force: bool) -> Path | None:
+    """Refuse an existing ``output`` unless ``force``; with it, move ``output`` aside.
+
+    Returns the place it was moved to (``restore`` puts it back if the start fails,
+    ``shutil.rmtree`` deletes it once recording runs), or None when nothing was there.
+    Even with ``force``, a non-empty directory that is not a bag is never replaced.
+    """
+    if not (output.exists() or output.is_symlink()):
+        return None
+    if not force:
+        raise BagError(f"{output}: exists already; not overwriting it (--force replaces it)")
+    if output.is_dir() and not output.is_symlink():
+        try:
+            entries = list(output.iterdir())
+        except OSError as err:
+            raise BagError(f"{output}: {err.strerror or err}") from None
+        if entries and not (output / METADATA_NAME).is_file():
+            raise BagError(
+                f"{output}: a non-empty directory without {METADATA_NAME} is not a bag; "
+                "not replacing it, even with --force"
+            )
+    aside = output.with_name(f".{output.name}.replaced-{os.getpid()}")
+    try:
+        output.rename(aside)
+    except OSError as err:
+        raise BagError(f"{output}: cannot replace it: {err.strerror or err}") from None
+    return aside
+
+
+def _restore(aside: Path | None, output: Path) -> None:
+    if aside is not None and not output.exists():
+        aside.rename(output)
+
+
+def _remove(path: Path | None) -> None:
+    if path is None:
+        return
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Record until SIGINT or SIGTERM; exit 0 on a clean close, 1 on a bag error."""
-    args_all = sys.argv if argv is None else ["recorder", *argv]
-    ros_argv = rclpy.utilities.remove_ros_args(args_all)[1:]
-    args = build_parser().parse_args(ros_argv)
+    """Record until SIGINT or SIGTERM; exit 0 on a clean close, 1 on an error (one line)."""
+    args_all = sys.argv if argv is None else [PROG, *argv]
+    try:
+        own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
+    except Exception as err:  # rclpy's RCLInvalidROSArgsError
+        return fail(PROG, f"--ros-args: {err}", EXIT_USAGE)
+    args = build_parser().parse_args(own_args)
+    return run(PROG, lambda: _record(args, args_all))
+
+
+def _record(args: Any, args_all: list[str]) -> int:
     stop = {"signal": 0}
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -221,22 +372,27 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
 
-    try:
-        topics = [parse_topic(t) for t in args.topics] if args.topics else list(DEFAULT_TOPICS)
-        for path in args.params_file:
-            if not path.is_file():
-                raise BagError(f"params file {path}: not a file")
-    except BagError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+    # everything that can be checked is checked before anything is created
+    topics = [parse_topic(t) for t in args.topics] if args.topics else list(DEFAULT_TOPICS)
+    topic_specs(topics)
+    for path in args.params_file:
+        if not path.is_file():
+            raise BagError(f"params file {path}: not a file")
     output = args.output or default_output()
-
-    rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
+    aside = make_room(output, force=args.force)
+    writer = BagWriter(
+        output,
+        storage=args.storage,
+        split_period_s=args.split_period_s,
+        flush_period_s=args.flush_period_s,
+    )
     node = None
-    executor = SingleThreadedExecutor()
-    writer = SplitWriter(output, storage=args.storage, split_period_s=args.split_period_s)
+    executor = None
     try:
-        with writer:
+        try:
+            rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
+            executor = SingleThreadedExecutor()
+            writer.open()
             writer.custom_data.update(_copy_params(output, args.params_file))
             node = Recorder(
                 writer,
@@ -245,28 +401,52 @@ def main(argv: list[str] | None = None) -> int:
                 parameter_overrides=[Parameter("use_sim_time", value=args.use_sim_time)],
             )
             executor.add_node(node)
-            while not stop["signal"] and node.error is None:
-                executor.spin_once(timeout_sec=0.05)
-            # drain: what DDS delivered before the stop is still to be taken
-            while node.error is None and time.monotonic() - node.last_receive_s < args.drain_idle_s:
-                executor.spin_once(timeout_sec=0.02)
-            if node.error is not None:
-                raise node.error
-            if args.status_file is not None:
-                node.write_status(args.status_file)
-        print(f"recorder: {writer.message_count} messages in {output}", file=sys.stderr)
-        return 0
-    except BagError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    except ExternalShutdownException:
-        return 0
+        except BaseException as err:  # a failed start leaves nothing behind
+            writer.discard()
+            _restore(aside, output)
+            if isinstance(err, BagError | KeyboardInterrupt):
+                raise
+            raise BagError(f"cannot start: {type(err).__name__}: {err}") from None
+        _remove(aside)
+        return _spin(node, executor, writer, args, stop)
     finally:
-        if node is not None:
+        if node is not None and executor is not None:
             executor.remove_node(node)
             node.destroy_node()
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
+
+
+def _spin(node: Recorder, executor: Any, writer: BagWriter, args: Any, stop: dict) -> int:
+    """Record until a signal or an error; close the bag (at its last checkpoint on error)."""
+    output = writer.path
+    try:
+        while not stop["signal"] and node.error is None:
+            executor.spin_once(timeout_sec=0.05)
+        # drain: what DDS delivered before the stop is still to be taken
+        while node.error is None and time.monotonic() - node.last_receive_s < args.drain_idle_s:
+            executor.spin_once(timeout_sec=0.02)
+        if node.error is not None:
+            raise node.error
+        if args.status_file is not None:
+            node.write_status(args.status_file)
+        writer.close()
+    except ExternalShutdownException:
+        writer.abort()
+        return 0
+    except BaseException as err:
+        writer.abort()
+        kept = f"kept {writer.durable_count} messages in {output}"
+        if writer.dropped:
+            kept += f", dropped the last {writer.dropped} (not yet on disk)"
+        if isinstance(err, DiskFullError):
+            raise DiskFullError(f"{err}; stopped recording, {kept}") from None
+        if isinstance(err, BagError):
+            raise BagError(f"{err}; {kept}") from None
+        raise
+    print(f"recorder: {writer.message_count} messages in {output}", file=sys.stderr)
+    return 0
 
 
 if __name__ == "__main__":

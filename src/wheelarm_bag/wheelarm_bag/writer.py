@@ -1,89 +1,152 @@
-"""A rosbag2 writer that splits the bag into a new file every ``split_period_s`` (wall).
+"""A rosbag2 writer that keeps one storage file per run and survives a hard kill.
 
-Crash safety by design. rosbags' MCAP writer keeps its current chunk (up to 1 MiB,
-about 9 s of this stack's data) in memory, and its sqlite3 writer commits only on
-close; both write ``metadata.yaml`` only on close. So this writer:
+**One file per run** (the default): ``<bag>/<name>_0.mcap`` is the whole run, so tools
+that open a single file (Foxglove, PlotJuggler, ``mcap`` readers) get all of it.
+Splitting into a new file every ``split_period_s`` of wall time stays an option.
 
-* writes each split with a rosbags ``Writer`` into ``<bag>/.partial/<name>_<i>/``;
-* every ``split_period_s`` of wall time (checked on each write, and by ``poll()``
-  which the recorder calls from a wall timer) closes that writer, moves the finished
-  ``<name>_<i>.mcap`` into ``<bag>/`` and rewrites ``<bag>/metadata.yaml`` (temporary
-  file + rename) listing every closed split.
+**Crash safety without closing the file.** rosbags' MCAP writer keeps its current
+chunk (up to 1 MiB, about 9 s of this stack's data) in memory and its sqlite3 writer
+commits only on close; both write ``metadata.yaml`` only on close. So every
+``flush_period_s`` of wall time (checked on each write, and by ``poll()``, which the
+recorder calls from a wall timer) this writer makes a *checkpoint*
+(``storage.McapStorage.checkpoint``): the pending chunk is written as a complete MCAP
+chunk and flushed to the OS (sqlite3: a commit), and ``metadata.yaml`` is rewritten
+(temporary file + rename) listing every file with what it held at that checkpoint.
+A SIGKILL at any moment thus loses at most the messages since the last checkpoint
+(one period plus the time a flush takes); the open file lacks only its summary and
+footer, which ``recover`` rebuilds from the complete chunks.
 
-A process killed at any moment therefore leaves a bag that rosbag2 tools read up to
-the last closed split: it loses at most the open split (one period plus the time a
-close takes). ``recover`` salvages what is on disk of the open split and rebuilds
-``metadata.yaml`` from the files present.
+**A full disk** (``DiskFullError``): the writer stops, cuts the open file back to its
+last checkpoint and closes it there (summary and footer written into the space of a
+small reserve file it keeps in ``<bag>/.partial/`` for this), so every message up to
+that checkpoint stays in a bag any reader opens.
+
+Layout while recording: the storage files in ``<bag>/``, rosbags' per-file working
+directories (and the reserve) in ``<bag>/.partial/``, removed by ``close``.
 """
 
 from __future__ import annotations
 
+import errno
+import os
 import shutil
+import sqlite3
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from types import TracebackType
 from typing import Literal, Self
 
-from rosbags.interfaces import Connection
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+import yaml
+from rosbags.interfaces import Connection, Qos
+from rosbags.rosbag2 import StoragePlugin, WriterError
 
-from .errors import BagError
-from .metadata import FileInfo, TopicSpec, bag_metadata, write_metadata
+from .errors import BagError, DiskFullError
+from .metadata import VERSION, FileInfo, TopicSpec, bag_metadata, write_metadata
+from .storage import McapStorage, RosbagWriter, Sqlite3Storage
 
 PARTIAL_DIR = ".partial"
-#: Wall time per file [s]: a hard kill loses at most this plus the time a close takes,
-#: which keeps the loss under one second.
+RESERVE_NAME = "disk-reserve"
+#: Wall time between checkpoints [s]: a hard kill loses at most this plus a flush.
+DEFAULT_FLUSH_PERIOD_S = 0.5
+#: Kept for callers of the split-file writer: the split period they used to get.
 DEFAULT_SPLIT_PERIOD_S = 0.5
+#: Disk space held back for closing the bag when the disk fills up [bytes].
+DEFAULT_RESERVE_BYTES = 256 * 1024
 STORAGES: dict[str, tuple[StoragePlugin, str]] = {
     "mcap": (StoragePlugin.MCAP, ".mcap"),
     "sqlite3": (StoragePlugin.SQLITE3, ".db3"),
 }
+_NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
 
 
-class _Split:
-    """The open split: its rosbags writer, connections and statistics."""
+def is_disk_full(err: BaseException) -> bool:
+    """True for the errors a full file system gives (ENOSPC, EDQUOT, SQLITE_FULL)."""
+    if isinstance(err, OSError):
+        return err.errno in _NO_SPACE
+    if isinstance(err, sqlite3.Error):
+        return getattr(err, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL
+    return False
+
+
+class _File:
+    """The open storage file: its rosbags writer, connections, counts and checkpoint."""
 
     __slots__ = (
         "connections",
         "count",
         "counts",
+        "cp_count",
+        "cp_counts",
+        "cp_end_ns",
+        "cp_start_ns",
+        "cp_wall_s",
         "end_ns",
-        "index",
+        "name",
         "opened_s",
         "start_ns",
         "writer",
     )
 
-    def __init__(self, index: int, writer: Writer, opened_s: float) -> None:
-        self.index = index
+    def __init__(self, name: str, writer: RosbagWriter, opened_s: float, ntopics: int) -> None:
+        self.name = name
         self.writer = writer
         self.opened_s = opened_s
-        self.connections: list[Connection] = []
-        self.counts: list[int] = []
+        self.connections: list[Connection | None] = [None] * ntopics
+        self.counts = [0] * ntopics
         self.count = 0
         self.start_ns = 2**63 - 1
         self.end_ns = 0
+        self.cp_wall_s = opened_s
+        self.cp_count = 0
+        self.cp_counts = [0] * ntopics
+        self.cp_start_ns = 2**63 - 1
+        self.cp_end_ns = 0
+
+    @property
+    def storage(self) -> McapStorage | Sqlite3Storage:
+        return self.writer.storage  # type: ignore[return-value]
+
+    def mark_checkpoint(self, now: float) -> None:
+        self.cp_wall_s = now
+        self.cp_count = self.count
+        self.cp_counts = list(self.counts)
+        self.cp_start_ns, self.cp_end_ns = self.start_ns, self.end_ns
+
+    def checkpoint_info(self) -> FileInfo:
+        """The file as the last checkpoint left it on disk."""
+        if not self.cp_count:
+            return FileInfo(self.name, 0, 0, 0)
+        return FileInfo(
+            self.name, self.cp_start_ns, self.cp_end_ns - self.cp_start_ns, self.cp_count
+        )
 
 
-class SplitWriter:
-    """Write a rosbag2 bag as a sequence of closed files, one per ``split_period_s``.
+class BagWriter:
+    """Write a rosbag2 bag: one storage file (or one per ``split_period_s``), checkpointed.
 
-    Use as a context manager: ``__exit__`` closes the bag on success and aborts it on
-    an exception (the open split is then left for ``recover``; closed ones stay listed).
+    Use as a context manager: ``__exit__`` closes the bag on success; on an exception it
+    calls ``abort()`` (a normal close if the storage is healthy, else the open file is
+    closed at its last checkpoint).
 
     Parameters
     ----------
     path : Path or str
         The bag directory; it must not exist.
     storage : {"mcap", "sqlite3"}
-        Storage plugin of every split.
-    split_period_s : float
-        Wall time after which the open split is closed and a new one started (> 0).
+        Storage plugin of every file.
+    split_period_s : float, optional
+        Start a new file when the open one is this old (wall time, > 0); None (the
+        default) keeps one file for the whole run.
+    flush_period_s : float
+        Wall time between checkpoints (> 0): what a hard kill can lose.
     custom_data : mapping of str to str, optional
         Stored in ``metadata.yaml`` (``custom_data``), e.g. the run's parameters.
     clock : callable returning float seconds, optional
-        The wall clock used for splitting (default ``time.monotonic``).
+        The wall clock for splitting and checkpoints (default ``time.monotonic``).
+    reserve_bytes : int
+        Disk space held back (a file in ``.partial/``) to close the bag on a full disk.
     """
 
     def __init__(
@@ -91,56 +154,104 @@ class SplitWriter:
         path: Path | str,
         *,
         storage: str = "mcap",
-        split_period_s: float = DEFAULT_SPLIT_PERIOD_S,
+        split_period_s: float | None = None,
+        flush_period_s: float = DEFAULT_FLUSH_PERIOD_S,
         custom_data: Mapping[str, str] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        reserve_bytes: int = DEFAULT_RESERVE_BYTES,
     ) -> None:
         self.path = Path(path)
         if storage not in STORAGES:
             raise BagError(f"storage {storage!r}: expected one of {sorted(STORAGES)}")
-        if not split_period_s > 0:
-            raise BagError(f"split_period_s = {split_period_s}: must be > 0")
+        if split_period_s is not None and not split_period_s > 0:
+            raise BagError(f"split_period_s = {split_period_s}: must be > 0 (or None: one file)")
+        if not flush_period_s > 0:
+            raise BagError(f"flush_period_s = {flush_period_s}: must be > 0")
         self.storage = storage
-        self.split_period_s = float(split_period_s)
+        self.split_period_s = None if split_period_s is None else float(split_period_s)
+        self.flush_period_s = float(flush_period_s)
         self.custom_data = dict(custom_data or {})
         self._clock = clock
         self._plugin, self._suffix = STORAGES[storage]
+        self._reserve_base = int(reserve_bytes)
+        self._reserve_size = 0
         self.topics: list[TopicSpec] = []
-        self.counts: list[int] = []
-        self.files: list[FileInfo] = []
-        self._split: _Split | None = None
+        self.counts: list[int] = []  # per topic, in closed files
+        self.files: list[FileInfo] = []  # closed files
+        self._file: _File | None = None
+        self._left_open: _File | None = None  # could not be closed even at its checkpoint
         self._next_index = 0
         self._open = False
+        self._created = False
+        self._broken = False
+        self._meta_dirty = False
+        self.dropped = 0  # messages written to the writer but not kept (after abort)
 
     # -- lifecycle ---------------------------------------------------------------
 
     def open(self) -> None:
-        """Create the bag directory and an empty metadata.yaml."""
-        if self.path.exists():
+        """Create the bag directory, the first storage file and metadata.yaml."""
+        if self.path.exists() or self.path.is_symlink():
             raise BagError(f"{self.path}: exists already, not overwriting")
         try:
             (self.path / PARTIAL_DIR).mkdir(parents=True)
         except OSError as err:
-            raise BagError(f"{self.path}: cannot create bag directory: {err}") from err
+            raise BagError(
+                f"{self.path}: cannot create the bag directory: {_reason(err)}"
+            ) from None
+        self._created = True
         self._open = True
+        self._ensure_reserve()
+        self._start_file(self._clock())
         self._write_metadata()
 
     def close(self) -> None:
-        """Close the open split and write the final metadata.yaml."""
+        """Close the open file and write the final metadata.yaml."""
         self._check_open()
-        self._close_split()
+        if self._broken:
+            raise BagError(f"{self.path}: the writer failed earlier; abort() keeps what is safe")
+        self._release_reserve()  # its space is for this close
+        self._close_file()
         self._open = False
         self._write_metadata()
         shutil.rmtree(self.path / PARTIAL_DIR, ignore_errors=True)
 
     def abort(self) -> None:
-        """Stop without closing the open split (left in .partial/ for ``recover``)."""
-        split, self._split = self._split, None
-        if split is not None:
-            split.writer.abort()
-        if self._open:
-            self._open = False
+        """Stop after an error, keeping what is safe; never raises.
+
+        A healthy writer is closed normally (every message kept). After a storage error
+        (e.g. a full disk) the open file is closed at its last checkpoint: what came
+        after it is dropped (counted in ``dropped``), everything before stays readable.
+        If even that fails, the file is left as a crash would leave it, for ``recover``.
+        """
+        if not self._open:
+            return
+        total = self.message_count
+        if not self._broken:
+            with suppress(BagError):
+                self.close()
+                return
+        self._release_reserve()
+        f, self._file = self._file, None
+        if f is not None:
+            self._finish_at_checkpoint(f)
+        self._open = False
+        self.dropped = total - self.message_count
+        with suppress(BagError):
             self._write_metadata()
+        if self._left_open is None:
+            shutil.rmtree(self.path / PARTIAL_DIR, ignore_errors=True)
+
+    def discard(self) -> None:
+        """Remove the bag directory this writer created (a start-up that failed)."""
+        f, self._file = self._file, None
+        if f is not None:
+            with suppress(Exception):
+                f.writer.abort()
+        self._open = False
+        if self._created:
+            shutil.rmtree(self.path, ignore_errors=True)
+            self._created = False
 
     def __enter__(self) -> Self:
         self.open()
@@ -161,67 +272,140 @@ class SplitWriter:
     # -- writing -----------------------------------------------------------------
 
     def add_topic(self, spec: TopicSpec) -> int:
-        """Add a topic; return the index to pass to ``write``."""
+        """Add a topic; return the index to pass to ``write``.
+
+        Its channel in the storage file is made at its first message (or at close), so
+        ``set_qos`` before that reaches the file too.
+        """
         self._check_open()
         if any(t.topic == spec.topic for t in self.topics):
             raise BagError(f"topic {spec.topic}: added twice")
         self.topics.append(spec)
         self.counts.append(0)
-        if self._split is not None:
-            self._add_connection(self._split, spec)
+        if self._file is not None:
+            self._file.connections.append(None)
+            self._file.counts.append(0)
+            self._file.cp_counts.append(0)
+        self._meta_dirty = True
         return len(self.topics) - 1
+
+    def set_qos(self, index: int, qos: Sequence[Qos]) -> None:
+        """Set the offered QoS profiles of topic ``index`` (its publishers' QoS)."""
+        qos = tuple(qos)
+        if self.topics[index].qos != qos:
+            self.topics[index] = self.topics[index]._replace(qos=qos)
+            self._meta_dirty = True
+
+    def has_channel(self, index: int) -> bool:
+        """True when topic ``index`` has its channel in the open file."""
+        return self._file is not None and self._file.connections[index] is not None
 
     def write(self, index: int, timestamp_ns: int, data: bytes | memoryview) -> None:
         """Write one serialized message of topic ``index`` at ``timestamp_ns`` (receive time, ns).
 
-        Starts a split when none is open and closes the open one first when it is older
-        than ``split_period_s``.
+        Raises
+        ------
+        DiskFullError
+            No space left; call ``abort()`` (the context manager does).
+        BagError
+            Any other storage error.
         """
-        split = self._split
+        if self._broken:
+            raise BagError(f"{self.path}: the writer failed earlier")
+        f = self._file
         now = self._clock()
-        if split is not None and now - split.opened_s >= self.split_period_s:
-            self._close_split()
-            split = None
-        if split is None:
-            split = self._start_split(now)
-        split.writer.write(split.connections[index], timestamp_ns, data)
-        split.counts[index] += 1
-        split.count += 1
-        split.start_ns = min(split.start_ns, timestamp_ns)
-        split.end_ns = max(split.end_ns, timestamp_ns)
+        if f is not None and self.split_period_s and now - f.opened_s >= self.split_period_s:
+            self._close_file()
+            f = None
+        if f is None:
+            f = self._start_file(now)
+        conn = f.connections[index]
+        if conn is None:
+            conn = self._connect(f, index)
+        try:
+            f.writer.write(conn, timestamp_ns, data)
+        except (OSError, sqlite3.Error, WriterError) as err:
+            raise self._failed("writing a message", err) from None
+        f.counts[index] += 1
+        f.count += 1
+        if timestamp_ns < f.start_ns:
+            f.start_ns = timestamp_ns
+        if timestamp_ns > f.end_ns:
+            f.end_ns = timestamp_ns
+        if now - f.cp_wall_s >= self.flush_period_s:
+            self._checkpoint(f, now)
 
     def poll(self) -> bool:
-        """Close the open split if it is due (call from a wall timer); True if one was closed."""
-        split = self._split
-        if split is not None and self._clock() - split.opened_s >= self.split_period_s:
-            self._close_split()
+        """Close a split that is due, or make a checkpoint that is due (call from a wall
+        timer, so an idle recorder is durable too); True if anything was done."""
+        f = self._file
+        if f is None or self._broken or not self._open:
+            return False
+        now = self._clock()
+        if self.split_period_s and f.count and now - f.opened_s >= self.split_period_s:
+            self._close_file()
             return True
+        if now - f.cp_wall_s >= self.flush_period_s:
+            return self._checkpoint(f, now)
         return False
+
+    def checkpoint(self) -> None:
+        """Make a checkpoint now."""
+        if self._file is not None and not self._broken:
+            self._checkpoint(self._file, self._clock(), force=True)
 
     @property
     def message_count(self) -> int:
-        """Messages written so far, closed and open splits together."""
-        return sum(self.counts) + (self._split.count if self._split else 0)
+        """Messages written so far (all files, including the unflushed part)."""
+        return sum(self.counts) + sum(f.count for f in self._unclosed())
+
+    @property
+    def durable_count(self) -> int:
+        """Messages safe on disk: closed files and the open file's last checkpoint."""
+        return sum(self.counts) + sum(f.cp_count for f in self._unclosed())
+
+    @property
+    def file_names(self) -> list[str]:
+        """Every storage file of the bag, closed and open, in order."""
+        return [f.name for f in self._metadata_files()]
 
     def topic_counts(self) -> dict[str, int]:
         """Messages written so far per topic."""
-        open_counts = self._split.counts if self._split else [0] * len(self.topics)
+        open_counts = self._file.counts if self._file else [0] * len(self.topics)
         return {
             t.topic: c + o for t, c, o in zip(self.topics, self.counts, open_counts, strict=True)
         }
 
     # -- internals ---------------------------------------------------------------
 
+    def _unclosed(self) -> list[_File]:
+        return [f for f in (self._file, self._left_open) if f is not None]
+
     def _check_open(self) -> None:
         if not self._open:
             raise BagError(f"{self.path}: bag is not open")
 
-    def _split_name(self, index: int) -> str:
+    def _failed(self, what: str, err: BaseException) -> BagError:
+        """Mark the writer broken; the error to raise for ``err`` while doing ``what``."""
+        self._broken = True
+        if is_disk_full(err):
+            return DiskFullError(f"{self.path}: disk full while {what}")
+        return BagError(f"{self.path}: {what}: {_reason(err)}")
+
+    @contextmanager
+    def _guard(self, what: str) -> Iterator[None]:
+        try:
+            yield
+        except (OSError, sqlite3.Error, WriterError) as err:
+            raise self._failed(what, err) from None
+
+    def _file_name(self, index: int) -> str:
         return f"{self.path.name}_{index}"
 
-    def _add_connection(self, split: _Split, spec: TopicSpec) -> None:
-        try:
-            conn = split.writer.add_connection(
+    def _connect(self, f: _File, index: int) -> Connection:
+        spec = self.topics[index]
+        with self._guard(f"adding topic {spec.topic}"):
+            conn = f.writer.add_connection(
                 spec.topic,
                 spec.msgtype,
                 msgdef=spec.msgdef,
@@ -229,55 +413,138 @@ class SplitWriter:
                 serialization_format=spec.serialization_format,
                 offered_qos_profiles=list(spec.qos),
             )
-        except WriterError as err:
-            raise BagError(f"{self.path}: topic {spec.topic}: {err}") from err
-        split.connections.append(conn)
-        split.counts.append(0)
+        f.connections[index] = conn
+        return conn
 
-    def _start_split(self, now: float) -> _Split:
+    def _start_file(self, now: float) -> _File:
         self._check_open()
-        index = self._next_index
+        name = self._file_name(self._next_index)
         self._next_index += 1
-        writer = Writer(
-            self.path / PARTIAL_DIR / self._split_name(index),
-            version=9,
-            storage_plugin=self._plugin,
+        writer = RosbagWriter(
+            self.path / PARTIAL_DIR / name, version=VERSION, storage_plugin=self._plugin
         )
-        try:
+        with self._guard(f"creating {name}{self._suffix}"):
             writer.open()
-        except WriterError as err:
-            raise BagError(f"{self.path}: cannot open split {index}: {err}") from err
-        split = _Split(index, writer, now)
-        for spec in self.topics:
-            self._add_connection(split, spec)
-        self._split = split
-        return split
+        f = _File(f"{name}{self._suffix}", writer, now, len(self.topics))
+        self._file = f
+        self._meta_dirty = True
+        return f
 
-    def _close_split(self) -> None:
-        split, self._split = self._split, None
-        if split is None:
+    def _checkpoint(self, f: _File, now: float, *, force: bool = False) -> bool:
+        f.cp_wall_s = now
+        if f.count == f.cp_count and not self._meta_dirty and not force:
+            return False
+        with self._guard(f"flushing {f.name}"):
+            f.storage.checkpoint()
+        f.mark_checkpoint(now)
+        self._ensure_reserve()
+        self._write_metadata()
+        return True
+
+    def _close_file(self) -> None:
+        f = self._file
+        if f is None:
             return
-        name = self._split_name(split.index)
-        tmp_dir = self.path / PARTIAL_DIR / name
-        try:
-            split.writer.close()
-        except (WriterError, OSError) as err:
-            raise BagError(f"{self.path}: cannot close split {name}: {err}") from err
-        final = self.path / f"{name}{self._suffix}"
-        (tmp_dir / final.name).replace(final)
-        shutil.rmtree(tmp_dir, ignore_errors=True)
-        self.files.append(
-            FileInfo(final.name, split.start_ns, split.end_ns - split.start_ns, split.count)
+        for index, conn in enumerate(f.connections):  # every topic has its channel
+            if conn is None:
+                self._connect(f, index)
+        with self._guard(f"closing {f.name}"):
+            f.writer.close()
+        self._file = None
+        shutil.rmtree(f.writer.path, ignore_errors=True)
+        self._file_closed(f, f.count, f.counts, f.start_ns, f.end_ns)
+
+    def _file_closed(
+        self, f: _File, count: int, counts: Sequence[int], start_ns: int, end_ns: int
+    ) -> None:
+        info = (
+            FileInfo(f.name, start_ns, end_ns - start_ns, count)
+            if count
+            else FileInfo(f.name, 0, 0, 0)
         )
-        for i, count in enumerate(split.counts):
-            self.counts[i] += count
+        self.files.append(info)
+        for i, n in enumerate(counts):
+            self.counts[i] += n
+        self._meta_dirty = True
         self._write_metadata()
 
-    def _write_metadata(self) -> None:
+    def _finish_at_checkpoint(self, f: _File) -> None:
+        """Close ``f`` as its last checkpoint left it (after a storage error)."""
+        storage = f.storage
+        if storage is None:
+            return
         meta = bag_metadata(
             self.storage,
-            self.files,
-            list(zip(self.topics, self.counts, strict=True)),
+            [f.checkpoint_info()],
+            list(zip(self.topics, f.cp_counts, strict=True)),
+            self.custom_data,
+        )["rosbag2_bagfile_information"]
+        try:
+            storage.finish_at_checkpoint(VERSION, yaml.safe_dump(meta, sort_keys=False).strip())
+        except (OSError, sqlite3.Error, WriterError):
+            self._left_open = f  # listed at its checkpoint; recover salvages it
+            return
+        finally:
+            f.writer.storage = None
+        shutil.rmtree(f.writer.path, ignore_errors=True)
+        self._file_closed(f, f.cp_count, f.cp_counts, f.cp_start_ns, f.cp_end_ns)
+
+    def _metadata_files(self) -> list[FileInfo]:
+        """Closed files, then the unclosed one as its last checkpoint left it."""
+        return [*self.files, *(f.checkpoint_info() for f in self._unclosed())]
+
+    def _write_metadata(self) -> None:
+        counts = list(self.counts)
+        for f in self._unclosed():
+            counts = [c + n for c, n in zip(counts, f.cp_counts, strict=True)]
+        meta = bag_metadata(
+            self.storage,
+            self._metadata_files(),
+            list(zip(self.topics, counts, strict=True)),
             self.custom_data,
         )
-        write_metadata(self.path, meta)
+        with self._guard("writing metadata.yaml"):
+            write_metadata(self.path, meta)
+        self._meta_dirty = False
+
+    # -- the disk-space reserve ----------------------------------------------------
+
+    def _reserve_needed(self) -> int:
+        """Space a close needs: summary (schemas, channels, chunk index) and metadata."""
+        need = self._reserve_base
+        storage = self._file.storage if self._file is not None else None
+        if isinstance(storage, McapStorage):
+            need += 2 * sum(len(s.data) + 64 for s in storage.schemas)
+            need += 2 * sum(len(c.metadata) + 64 for c in storage.channels)
+            need += 200 * len(storage.chunks)
+        return need
+
+    def _ensure_reserve(self) -> None:
+        need = self._reserve_needed()
+        if need <= self._reserve_size:
+            return
+        size = 2 * need if self._reserve_size else need
+        path = self.path / PARTIAL_DIR / RESERVE_NAME
+        with self._guard("reserving disk space"):
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+            try:
+                os.posix_fallocate(fd, 0, size)
+            finally:
+                os.close(fd)
+        self._reserve_size = size
+
+    def _release_reserve(self) -> None:
+        with suppress(OSError):
+            (self.path / PARTIAL_DIR / RESERVE_NAME).unlink()
+        self._reserve_size = 0
+
+
+def _reason(err: BaseException) -> str:
+    """A short reason: the strerror of an OSError (without the path), else the message."""
+    if isinstance(err, OSError) and err.strerror:
+        return err.strerror
+    return str(err) or type(err).__name__
+
+
+#: The old name (the writer used to split every half second by default).
+SplitWriter = BagWriter

@@ -1,0 +1,53 @@
+"""What the bag tools (recorder, player, recover) share at their command-line boundary.
+
+A user error is one line on stderr (``<tool>: error: <what is wrong>``) and a non-zero
+exit, never a traceback: argparse's usage block is replaced by one line, a
+``BagError`` is printed as it is, and anything unexpected is reported as an internal
+error in one line too (``WHEELARM_DEBUG=1`` re-raises it, with its traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable
+from typing import NoReturn
+
+from .errors import BagError
+
+#: Exit codes: 0 done, 1 error (nothing done, or stopped by it), 2 usage error;
+#: ``recover`` also exits with DATA_LOST when it repaired a bag that had lost data.
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+EXIT_DATA_LOST = 3
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (``prog: error: ...``), exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def fail(prog: str, message: str, code: int = EXIT_ERROR) -> int:
+    """Print ``prog: error: message`` as one line on stderr; return ``code``."""
+    one_line = " ".join(str(message).split())
+    print(f"{prog}: error: {one_line}", file=sys.stderr)
+    return code
+
+
+def run(prog: str, body: Callable[[], int]) -> int:
+    """Call ``body()``; turn a BagError or an unexpected exception into one stderr line."""
+    try:
+        return body()
+    except BagError as err:
+        return fail(prog, str(err))
+    except KeyboardInterrupt:
+        return fail(prog, "interrupted", 130)
+    except Exception as err:
+        if os.environ.get("WHEELARM_DEBUG"):
+            raise
+        return fail(
+            prog, f"internal error: {type(err).__name__}: {err} (WHEELARM_DEBUG=1 shows more)"
+        )
