@@ -53,7 +53,12 @@ if [ "$(cat "$venv/.wheelarm-build" 2>/dev/null)" != "$want_build" ]; then
   for pkg in "$root"/src/*/setup.py; do
     printf '%s\n' "$root/build/$(basename "$(dirname "$pkg")")"
   done > "$site/wheelarm_workspace.pth"
-  # the wheelarm command on the venv's PATH too (ros2 run finds it in lib/wheelarm_control)
-  ln -sf "$venv/lib/wheelarm_control/wheelarm" "$venv/bin/wheelarm"
+  # the wheelarm command on the venv's PATH too (ros2 run finds it in lib/wheelarm_tools)
+  ln -sf "$venv/lib/wheelarm_tools/wheelarm" "$venv/bin/wheelarm"
   echo "$want_build" > "$venv/.wheelarm-build"
 fi
+
+# Console scripts that moved to wheelarm_tools: a build from before the move left them
+# behind in lib/<old package>/, where they fail on start (colcon never removes them).
+rm -f "$venv/lib/wheelarm_control/wheelarm" "$venv/lib/wheelarm_bag/report" \
+  "$venv/lib/wheelarm_bag/demo"

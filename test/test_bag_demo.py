@@ -19,9 +19,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from wheelarm_bag.player import Player, play, select_topics
 from wheelarm_bag.reader import iter_raw, topic_types
-from wheelarm_bag.report_cli import run_robot
 from wheelarm_bag.rerun import analyse, run_params
-from wheelarm_bag.series import load_run
+from wheelarm_bag.series import load_run, run_robot
 from wheelarm_bag.topics import SENSOR_TOPICS
 
 DURATION_S = 10.0
@@ -33,7 +32,7 @@ def demo_run(tmp_path_factory):
     from conftest import next_domain_id
 
     out = subprocess.run(
-        [str(Path(sys.prefix) / "lib" / "wheelarm_bag" / "demo"), "--duration-s", str(DURATION_S),
+        [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "demo"), "--duration-s", str(DURATION_S),
          "--runs-dir", str(runs), "--domain-id", str(next_domain_id()), "--json"],
         capture_output=True, timeout=240, check=False,
     )  # fmt: skip

@@ -11,7 +11,7 @@ from wheelarm_control.errors import ShapeError
 from wheelarm_control.params import ControllerParams, load_robot_params
 from wheelarm_control.supervisor import Mode, SupervisorState, initial_state, make_config
 from wheelarm_sim import plant
-from wheelarm_sim.robustness import closed_loop
+from wheelarm_tools.robustness import closed_loop
 
 ROBOT = load_robot_params(Path(__file__).resolve().parents[1] / "config" / "robot.yaml")
 CFG = make_config(ROBOT, ControllerParams.defaults())

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wheelarm_control.cli import COMMANDS, main
+from wheelarm_tools.cli import COMMANDS, main
 
 
 def run_json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:

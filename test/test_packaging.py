@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import ast
 import importlib.metadata
 import math
 import os
@@ -30,6 +31,7 @@ def console_scripts() -> list[tuple[str, str]]:
 
 def test_every_package_is_format_3_with_a_build_type() -> None:
     assert {"wheelarm_msgs", "wheelarm_control", "wheelarm_sim"} <= set(PACKAGES)
+    assert {"wheelarm_bag", "wheelarm_tools"} <= set(PACKAGES)
     for pkg in PACKAGES:
         root = ET.parse(REPO_ROOT / "src" / pkg / "package.xml").getroot()
         assert root.get("format") == "3", pkg
@@ -50,6 +52,94 @@ def test_package_is_in_the_ament_index(pkg: str) -> None:
 def test_python_packages_declare_console_scripts() -> None:
     names = {exe for _, exe in console_scripts()}
     assert {"wheelarm", "simulator"} <= names
+
+
+def test_console_scripts_are_in_their_packages() -> None:
+    # the commands that make figures or run studies live in the package on top
+    found = set(console_scripts())
+    assert {
+        ("wheelarm_tools", "wheelarm"),
+        ("wheelarm_tools", "report"),
+        ("wheelarm_tools", "demo"),
+        ("wheelarm_control", "controller"),
+        ("wheelarm_sim", "simulator"),
+        ("wheelarm_bag", "recorder"),
+        ("wheelarm_bag", "player"),
+        ("wheelarm_bag", "rerun"),
+        ("wheelarm_bag", "recover"),
+    } <= found
+    moved = {"wheelarm", "report", "demo"}
+    assert {(p, e) for p, e in found if e in moved} == {("wheelarm_tools", e) for e in moved}
+
+
+@pytest.mark.parametrize("pkg", PYTHON_PACKAGES)
+def test_lib_dir_holds_only_declared_executables(pkg: str) -> None:
+    # (a script left behind by a package that no longer declares it fails on start)
+    from ament_index_python.packages import get_package_prefix
+
+    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    lib = Path(get_package_prefix(pkg)) / "lib" / pkg
+    declared = {exe for p, exe in console_scripts() if p == pkg}
+    assert {f.name for f in lib.iterdir() if f.is_file()} == declared
+
+
+# The packages depend one way: msgs < control < sim < bag < tools. Each may import only
+# the wheelarm packages listed here (besides itself), anywhere in its modules.
+ALLOWED_IMPORTS = {
+    "wheelarm_control": {"wheelarm_msgs"},
+    "wheelarm_sim": {"wheelarm_msgs", "wheelarm_control"},
+    "wheelarm_bag": {"wheelarm_msgs", "wheelarm_control", "wheelarm_sim"},
+    "wheelarm_tools": {"wheelarm_msgs", "wheelarm_control", "wheelarm_sim", "wheelarm_bag"},
+}
+
+
+def imported_top_levels(pkg: str) -> dict[str, set[str]]:
+    """Top-level module -> the files of ``pkg`` importing it (absolute imports, any depth)."""
+    found: dict[str, set[str]] = {}
+    for path in sorted((REPO_ROOT / "src" / pkg / pkg).rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                found.setdefault(name.split(".")[0], set()).add(path.name)
+    return found
+
+
+def exec_depends(pkg: str) -> set[str]:
+    root = ET.parse(REPO_ROOT / "src" / pkg / "package.xml").getroot()
+    return {e.text.strip() for e in root.iter("exec_depend") if e.text}
+
+
+def test_every_python_package_has_a_place_in_the_dependency_order() -> None:
+    assert set(PYTHON_PACKAGES) == set(ALLOWED_IMPORTS)
+
+
+@pytest.mark.parametrize("pkg", sorted(ALLOWED_IMPORTS))
+def test_packages_import_only_the_packages_below_them(pkg: str) -> None:
+    imported = imported_top_levels(pkg)
+    wheelarm = {m for m in imported if m.startswith("wheelarm_") and m != pkg}
+    upward = wheelarm - ALLOWED_IMPORTS[pkg]
+    assert not upward, {m: sorted(imported[m]) for m in upward}
+
+
+@pytest.mark.parametrize("pkg", sorted(ALLOWED_IMPORTS))
+def test_package_xml_declares_the_wheelarm_packages_it_imports(pkg: str) -> None:
+    imported = {m for m in imported_top_levels(pkg) if m.startswith("wheelarm_") and m != pkg}
+    deps = exec_depends(pkg)
+    assert imported <= deps, sorted(imported - deps)
+    assert {d for d in deps if d.startswith("wheelarm_")} <= ALLOWED_IMPORTS[pkg]
+
+
+def test_tools_depend_on_the_whole_stack_and_matplotlib_only_where_imported() -> None:
+    assert {"wheelarm_control", "wheelarm_sim", "wheelarm_bag"} <= exec_depends("wheelarm_tools")
+    for pkg in ALLOWED_IMPORTS:
+        uses = "matplotlib" in imported_top_levels(pkg)
+        assert uses == ("python3-matplotlib" in exec_depends(pkg)), pkg
+    assert "matplotlib" not in imported_top_levels("wheelarm_control")
 
 
 @pytest.mark.parametrize(("pkg", "exe"), console_scripts())

@@ -132,7 +132,7 @@ def test_plant_options_per_run_robots(cfg, robot) -> None:
 
 def test_simulate_runs_the_baseline(cfg) -> None:
     """controller="baseline" is the baseline's batched step in the same loop."""
-    from wheelarm_sim.robustness import closed_loop
+    from wheelarm_tools.robustness import closed_loop
 
     x0 = plant.initial_state(np.radians([-120.0, -60.0]))
     sim = plant.simulate(cfg, x0, 2.0, controller="baseline")

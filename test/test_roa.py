@@ -1,4 +1,4 @@
-"""Tests of wheelarm_sim.roa and wheelarm_sim.compare, and their CLI subcommands."""
+"""Tests of wheelarm_tools.roa and wheelarm_tools.compare, and their CLI subcommands."""
 
 import json
 import math
@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from wheelarm_control import model, stability
-from wheelarm_control.cli import main
 from wheelarm_control.errors import ParamError
 from wheelarm_control.params import ControllerParams, load_robot_params
-from wheelarm_sim import roa
-from wheelarm_sim.robustness import Outcome
+from wheelarm_tools import roa
+from wheelarm_tools.cli import main
+from wheelarm_tools.robustness import Outcome
 
 ROBOT = load_robot_params(Path(__file__).resolve().parents[1] / "config" / "robot.yaml")
 CTRL = ControllerParams.defaults()
@@ -69,7 +69,7 @@ def test_figures_are_written_world_readable(tmp_path):
 
     import matplotlib.pyplot as plt
 
-    from wheelarm_control.plots import save_png
+    from wheelarm_tools.plots import save_png
 
     fig, ax = plt.subplots()
     ax.plot([0, 1], [0, 1])

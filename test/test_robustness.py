@@ -1,4 +1,4 @@
-"""Tests of wheelarm_sim.robustness: success criterion, CI, mismatch, sensors, engines."""
+"""Tests of wheelarm_tools.robustness: success criterion, CI, mismatch, sensors, engines."""
 
 import math
 from pathlib import Path
@@ -9,8 +9,10 @@ import pytest
 from wheelarm_control.errors import ParamError
 from wheelarm_control.params import ControllerParams, load_robot_params
 from wheelarm_control.supervisor import Mode, make_config
-from wheelarm_sim import plant, robustness
-from wheelarm_sim.robustness import (
+from wheelarm_sim import plant
+from wheelarm_sim.sensors import SensorParams, quantize
+from wheelarm_tools import robustness
+from wheelarm_tools.robustness import (
     Outcome,
     StudySpec,
     SuccessCriterion,
@@ -20,7 +22,6 @@ from wheelarm_sim.robustness import (
     evaluate_trajectory,
     run_study,
 )
-from wheelarm_sim.sensors import SensorParams, quantize
 
 ROBOT = load_robot_params(Path(__file__).resolve().parents[1] / "config" / "robot.yaml")
 CTRL = ControllerParams.defaults()

@@ -3,7 +3,7 @@
 <package format="3">
   <name>wheelarm_bag</name>
   <version>0.1.0</version>
-  <description>Runs of the wheelarm stack recorded to rosbag2 (MCAP, split every second for crash safety) with rosbags, replayed, re-run offline through the controller core, and reported (Fig. 5/6-style figures, JSON and Markdown summary); the end-to-end demo.</description>
+  <description>Runs of the wheelarm stack recorded to rosbag2 (MCAP, split every second for crash safety) with rosbags, replayed, re-run offline through the controller core, recovered after a hard kill, and decoded to arrays (the report and the end-to-end demo are in wheelarm_tools).</description>
   <maintainer email="dev@example.com">wheelarm developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -20,7 +20,6 @@
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-mcap-ros2-support</test_depend>

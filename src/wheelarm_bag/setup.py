@@ -15,7 +15,7 @@ setup(
     zip_safe=True,
     maintainer="wheelarm developers",
     maintainer_email="dev@example.com",
-    description="Record, replay, re-run and report wheelarm runs (rosbag2 via rosbags).",
+    description="Record, replay, re-run and recover wheelarm runs (rosbag2 via rosbags).",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
@@ -23,8 +23,6 @@ setup(
             "player = wheelarm_bag.player:main",
             "recover = wheelarm_bag.recover:main",
             "rerun = wheelarm_bag.rerun:main",
-            "report = wheelarm_bag.report_cli:main",
-            "demo = wheelarm_bag.demo:main",
         ],
     },
 )

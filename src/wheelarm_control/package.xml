@@ -3,7 +3,7 @@
 <package format="3">
   <name>wheelarm_control</name>
   <version>0.1.0</version>
-  <description>Sliding-mode transformation controller (four-wheeled mode to inverted pendulum mode) with LQR switch for a mobile robot with wheel-arms: numpy core, lifecycle node and the wheelarm command.</description>
+  <description>Sliding-mode transformation controller (four-wheeled mode to inverted pendulum mode) with LQR switch for a mobile robot with wheel-arms: numpy core, lifecycle node.</description>
   <maintainer email="dev@example.com">wheelarm developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -18,7 +18,6 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -19,7 +19,6 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "wheelarm = wheelarm_control.cli:main",
             "controller = wheelarm_control.node:main",
         ],
     },

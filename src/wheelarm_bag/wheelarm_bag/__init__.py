@@ -1,4 +1,4 @@
-"""wheelarm_bag: record, replay, re-run and report runs of the wheelarm stack.
+"""wheelarm_bag: record, replay, re-run and recover runs of the wheelarm stack.
 
 Bags are standard rosbag2 directories (metadata.yaml version 9 and MCAP files,
 or sqlite3 as an option) written with rosbags. The writer starts a new file

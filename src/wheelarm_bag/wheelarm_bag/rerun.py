@@ -42,8 +42,7 @@ from wheelarm_control.supervisor import ControllerConfig, Mode, initial_state, m
 from wheelarm_control.supervisor import step as supervisor_step
 
 from .errors import BagError
-from .report_cli import run_robot
-from .series import BagRun, SensorSeries, StateSeries, load_run
+from .series import BagRun, SensorSeries, StateSeries, load_run, run_robot
 
 
 class RerunResult(NamedTuple):

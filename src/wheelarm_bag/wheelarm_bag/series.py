@@ -13,7 +13,11 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+import yaml
 from numpy.typing import NDArray
+
+from wheelarm_control.params import RobotParams, load_robot_params
+from wheelarm_control.share import config_file
 
 from .errors import BagError
 from .metadata import read_metadata
@@ -34,7 +38,7 @@ JOINT_TOPIC = "/joint_states"
 class StateSeries(NamedTuple):
     """``controller/state`` as arrays: what the controller estimated and commanded.
 
-    Satisfies ``wheelarm_control.plots.TransformationSeries`` (t, q, u, s, theta_g, mode).
+    Satisfies ``wheelarm_tools.plots.TransformationSeries`` (t, q, u, s, theta_g, mode).
     """
 
     stamp_ns: I64  # (T,) tick times [ns]
@@ -222,3 +226,14 @@ def load_run(
             np.array([m.velocity[:3] for m in tr], dtype=np.float64).reshape(-1, 3),
         )
     return BagRun(t0, state, command, true, _sensors(msgs, joint_names), _params(bag))
+
+
+def run_robot(run: BagRun) -> RobotParams:
+    """The robot of the run: ``robot.yaml`` stored with the bag, else the installed default."""
+    text = run.params.get("robot.yaml")
+    if text is not None:
+        try:
+            return RobotParams.from_mapping(yaml.safe_load(text))
+        except yaml.YAMLError as err:
+            raise BagError(f"robot.yaml stored with the bag: {err}") from None
+    return load_robot_params(config_file("robot.yaml"))

@@ -36,10 +36,15 @@ from typing import Any
 
 import numpy as np
 
-from .errors import WheelarmError
-from .files import write_atomic, write_text_atomic
-from .params import ControllerParams, RobotParams, load_controller_params, load_robot_params
-from .share import config_file
+from wheelarm_control.errors import WheelarmError
+from wheelarm_control.files import write_atomic, write_text_atomic
+from wheelarm_control.params import (
+    ControllerParams,
+    RobotParams,
+    load_controller_params,
+    load_robot_params,
+)
+from wheelarm_control.share import config_file
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main"]
 
@@ -92,7 +97,7 @@ def _add_stability(p: argparse.ArgumentParser) -> None:
 
 def cmd_stability(args: argparse.Namespace) -> int:
     """Proposition 1, Assumption 1, gamma and the boundary of E on the q3(0) axis."""
-    from . import smc, stability
+    from wheelarm_control import smc, stability
 
     robot, ctrl = _load(args)
     sec = stability.section4(robot, ctrl)
@@ -157,9 +162,8 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """One transformation from (pi/2, 0, q3(0)); writes the time series, prints metrics."""
+    from wheelarm_control import metrics, supervisor
     from wheelarm_sim import plant
-
-    from . import metrics, supervisor
 
     robot, ctrl = _load(args)
     ctrl = ctrl.replace(c=args.c, switch_enabled=not args.no_switch)
@@ -242,9 +246,10 @@ def _add_plot(p: argparse.ArgumentParser) -> None:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Fig. 4 (E and two trajectories), Fig. 5 (c = 1 and 50), and the LQR-switch run."""
+    from wheelarm_control import stability, supervisor
     from wheelarm_sim import plant
 
-    from . import plots, stability, supervisor
+    from . import plots
 
     robot, ctrl = _load(args)
     sec = stability.section4(robot, ctrl)
@@ -303,7 +308,7 @@ def _add_robustness(p: argparse.ArgumentParser) -> None:
 
 def cmd_robustness(args: argparse.Namespace) -> int:
     """Monte Carlo: success rate under plant mismatch, sensor noise and random q3(0)."""
-    from wheelarm_sim import robustness as rb
+    from . import robustness as rb
 
     robot, ctrl = _load(args)
     kw = {"n_runs": args.n, "mismatch": args.mismatch, "seed": args.seed}
@@ -347,7 +352,7 @@ def _add_out_json(p: argparse.ArgumentParser) -> None:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Fig. 7 in simulation: wheel travel of the SMC and of the two-level baseline."""
-    from wheelarm_sim import compare
+    from . import compare
 
     robot, ctrl = _load(args)
     cmp = compare.compare(robot, ctrl)
@@ -364,7 +369,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_roa(args: argparse.Namespace) -> int:
     """Region of attraction over (q3(0), dq1(0)): SMC, + switch, + current limits, vs E."""
-    from wheelarm_sim import roa
+    from . import roa
 
     robot, ctrl = _load(args)
     res = roa.region_of_attraction(robot, ctrl)

@@ -18,8 +18,8 @@ from numpy.typing import NDArray
 
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import make_config
+from wheelarm_sim.plant import initial_state
 
-from .plant import initial_state
 from .robustness import Outcome, SuccessCriterion, closed_loop, evaluate
 
 __all__ = ["PAPER_TRAVEL_DEG", "Comparison", "compare", "markdown_table", "plot_compare"]
@@ -153,7 +153,7 @@ def plot_compare(cmp: Comparison, path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from wheelarm_control.plots import save_png
+    from .plots import save_png
 
     fig, ax = plt.subplots(figsize=(7.0, 3.9))
     colors = {"smc": "#377eb8", "baseline": "#e41a1c"}

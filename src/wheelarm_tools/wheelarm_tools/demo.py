@@ -32,10 +32,10 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from wheelarm_bag.errors import BagError
 from wheelarm_control import share
 from wheelarm_control.errors import WheelarmError
 
-from .errors import BagError
 from .report_cli import make_report
 
 SIM_TOPICS = ("/imu/data", "/gyro/data", "/joint_states", "/sim/true_state", "/clock")

@@ -26,8 +26,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
-from .files import write_atomic
-from .stability import SectionIV
+from wheelarm_control.files import write_atomic
+from wheelarm_control.stability import SectionIV
 
 __all__ = [
     "TransformationSeries",

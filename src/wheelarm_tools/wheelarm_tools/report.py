@@ -2,7 +2,7 @@
 
 ``summarize(state, true, r_m)`` takes the decoded series of ``series.load_run`` (no
 bag, no ROS) and returns a JSON-able dict; ``markdown(summary)`` renders it;
-``write_report`` adds the Fig. 5/6-style figure (``wheelarm_control.plots``) and
+``write_report`` adds the Fig. 5/6-style figure (``wheelarm_tools.plots``) and
 writes the three files (each via a temporary file and rename).
 
 The transformation starts at the first control tick whose mode is not IDLE (the
@@ -21,12 +21,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from wheelarm_bag.errors import BagError
+from wheelarm_bag.series import StateSeries, TrueSeries
 from wheelarm_control import metrics
 from wheelarm_control.files import write_text_atomic
 from wheelarm_control.supervisor import Mode
-
-from .errors import BagError
-from .series import StateSeries, TrueSeries
 
 _HALF_DEG = math.radians(0.5)
 
@@ -191,7 +190,7 @@ def write_report(
     series: ReportSeries, summary: dict[str, Any], out_dir: Path | str, title: str = "wheelarm run"
 ) -> dict[str, Path]:
     """Write ``transformation.png``, ``summary.json`` and ``summary.md`` into ``out_dir``."""
-    from wheelarm_control.plots import plot_transformation
+    from .plots import plot_transformation
 
     out = Path(out_dir)
     png = plot_transformation([(series.source, series)], out / "transformation.png", title=title)

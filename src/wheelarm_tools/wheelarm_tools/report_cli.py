@@ -7,26 +7,11 @@ import json
 import sys
 from pathlib import Path
 
-import yaml
-
+from wheelarm_bag.errors import BagError
+from wheelarm_bag.series import load_run, run_robot
 from wheelarm_control.errors import WheelarmError
-from wheelarm_control.params import RobotParams, load_robot_params
-from wheelarm_control.share import config_file
 
-from .errors import BagError
 from .report import report_series, summarize, write_report
-from .series import BagRun, load_run
-
-
-def run_robot(run: BagRun) -> RobotParams:
-    """The robot of the run: ``robot.yaml`` stored with the bag, else the installed default."""
-    text = run.params.get("robot.yaml")
-    if text is not None:
-        try:
-            return RobotParams.from_mapping(yaml.safe_load(text))
-        except yaml.YAMLError as err:
-            raise BagError(f"robot.yaml stored with the bag: {err}") from None
-    return load_robot_params(config_file("robot.yaml"))
 
 
 def make_report(bag: Path, out_dir: Path) -> tuple[dict, dict[str, Path]]:

@@ -11,7 +11,7 @@ controller bring upright and to rest by the deadline? Three variants:
 * ``smc+switch+limits``: the same with the configured current limits (commands
   are clipped; clipping is allowed here, the question is only whether it gets up).
 
-Success is :class:`wheelarm_sim.robustness.SuccessCriterion` on the true state with
+Success is :class:`wheelarm_tools.robustness.SuccessCriterion` on the true state with
 ``allow_clipping=True``. The initial state is compared with E through
 :func:`wheelarm_control.stability.in_E` at ``(theta_g(0), dtheta_g(0))``.
 """
@@ -191,7 +191,7 @@ def plot_roa(res: RoaResult, robot: RobotParams, ctrl: ControllerParams, path: s
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    from wheelarm_control.plots import save_png
+    from .plots import save_png
 
     sec = stability.section4(robot, ctrl)
     q3d = np.degrees(res.q3_0_rad)

@@ -50,9 +50,8 @@ from wheelarm_control import model
 from wheelarm_control.errors import ParamError, WheelarmError
 from wheelarm_control.params import ROBOT_KEYS, ControllerParams, RobotParams
 from wheelarm_control.supervisor import ControllerConfig, Mode, make_config
-
-from . import batch_control, plant
-from .sensors import SensorParams
+from wheelarm_sim import batch_control, plant
+from wheelarm_sim.sensors import SensorParams
 
 __all__ = [
     "CONTROLLERS",
@@ -895,7 +894,7 @@ def plot_robustness(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from wheelarm_control.plots import save_png
+    from .plots import save_png
 
     fig, (ax1, ax2) = plt.subplots(
         1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.0, 1.5]}
