@@ -25,7 +25,7 @@ from scipy.integrate import solve_ivp
 
 from wheelarm_control import model, supervisor
 from wheelarm_control.params import ControllerParams, load_robot_params
-from wheelarm_sim import plant
+from wheelarm_sim import plant, sweep
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
@@ -80,12 +80,12 @@ def main() -> None:
 
     robot = load_robot_params(CONFIG / "robot.yaml")
     ctrl = ControllerParams.defaults()
-    cfg5 = plant.section5_config(robot, ctrl)
+    cfg5 = sweep.section5_config(robot, ctrl)
 
     print("== Section V sweep: 1801 runs x 10 s, 1 kHz RK4, 100 Hz controller, E checked at 1 kHz")
-    res2 = plant.sweep(cfg5, workers=2)
+    res2 = sweep.sweep(cfg5, workers=2)
     print(f"batched, 2 processes     {res2.wall_s:8.2f} s   counts {res2.counts()}")
-    res1 = plant.sweep(cfg5, workers=1)
+    res1 = sweep.sweep(cfg5, workers=1)
     print(f"batched, 1 process       {res1.wall_s:8.2f} s")
 
     q3s = np.radians(np.linspace(-170.0, -10.0, args.ivp_runs))

@@ -1,14 +1,19 @@
-"""Shared pytest fixtures: an isolated ROS 2 world per test.
+"""Shared pytest fixtures: an isolated ROS 2 world per test, and the reference parameters.
 
 Each test that asks for `ros` gets its own rclpy Context on a domain id of its
 own, and a single-threaded executor, all torn down afterwards, so tests do not
 cross-talk over DDS. Math tests never ask for it and never import rclpy.
+
+`robot`, `ctrl`, `cfg` and `cfg_baseline` are the reference robot (config/robot.yaml),
+the default controller parameters and the controller configurations made from them,
+built once per session (all frozen, so sharing them is safe).
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,14 +56,97 @@ class RosWorld:
         self, predicate: Callable[[], bool], timeout_s: float = 10.0, step_s: float = 0.01
     ) -> bool:
         """Spin the executor until predicate() is true or timeout_s (wall) passes."""
-        import time
-
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if predicate():
                 return True
             self.executor.spin_once(timeout_sec=step_s)
         return predicate()
+
+    def wait_for(
+        self,
+        predicate: Callable[[], bool],
+        timeout_s: float,
+        what: str | Callable[[], str],
+        step_s: float = 0.01,
+    ) -> None:
+        """Spin until predicate() is true; else fail naming `what` and the timeout.
+
+        `what` may be a callable, evaluated at the timeout, to report what did arrive
+        (e.g. ``lambda: f"3 commands (got {len(cmds)})"``).
+        """
+        if not self.spin_until(predicate, timeout_s, step_s):
+            text = what() if callable(what) else what
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {text}")
+
+    def settle(self, count: Callable[[], int], quiet_s: float, timeout_s: float, what: str) -> int:
+        """Spin until count() has not changed for quiet_s (wall); return it.
+
+        For a stream with no known last message (a replay that may skip ticks): waits on
+        "nothing new for quiet_s", bounded by timeout_s, and fails if it never goes quiet.
+        """
+        deadline = time.monotonic() + timeout_s
+        last, since = count(), time.monotonic()
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+            now = count()
+            if now != last:
+                last, since = now, time.monotonic()
+            elif time.monotonic() - since >= quiet_s:
+                return now
+        raise AssertionError(
+            f"{what} still arriving after {timeout_s:g} s (no {quiet_s:g} s without one)"
+        )
+
+    def spin_for(self, window_s: float) -> None:
+        """Spin for a fixed window. Only for asserting that nothing arrives within it:
+        to wait for something, use wait_for."""
+        deadline = time.monotonic() + window_s
+        while (left := deadline - time.monotonic()) > 0:
+            self.executor.spin_once(timeout_sec=min(0.01, left))
+
+
+# ------------------------------------------------------------ reference parameters
+
+
+def reference_robot() -> Any:
+    """The robot of config/robot.yaml (for module-level use, e.g. parametrize lists)."""
+    from wheelarm_control.params import load_robot_params
+
+    return load_robot_params(CONFIG_DIR / "robot.yaml")
+
+
+@pytest.fixture(scope="session")
+def robot() -> Any:
+    """wheelarm_control.params.RobotParams of config/robot.yaml."""
+    return reference_robot()
+
+
+@pytest.fixture(scope="session")
+def ctrl() -> Any:
+    """wheelarm_control.params.ControllerParams.defaults() (= config/controller.yaml)."""
+    from wheelarm_control.params import ControllerParams
+
+    return ControllerParams.defaults()
+
+
+@pytest.fixture(scope="session")
+def cfg(robot: Any, ctrl: Any) -> Any:
+    """The SMC + LQR controller configuration: make_config(robot, ctrl)."""
+    from wheelarm_control.supervisor import make_config
+
+    return make_config(robot, ctrl)
+
+
+@pytest.fixture(scope="session")
+def cfg_baseline(robot: Any, ctrl: Any) -> Any:
+    """The baseline law with the same design: make_config(robot, ctrl, law="baseline")."""
+    from wheelarm_control.supervisor import make_config
+
+    return make_config(robot, ctrl, law="baseline")
+
+
+# ------------------------------------------------------------ ROS
 
 
 @pytest.fixture

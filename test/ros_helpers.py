@@ -12,12 +12,16 @@ import math
 from typing import Any
 
 from conftest import RosWorld
+from wheelarm_control.conventions import (
+    pitch_quaternion,
+    set_stamp,
+    stamp_ns,
+    wheel_encoder_from_q2,
+)
+
+__all__ = ["PERIOD_NS", "ScriptedRobot", "call", "stamp_ns"]
 
 PERIOD_NS = 10_000_000
-
-
-def stamp_ns(stamp: Any) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def call(ros: RosWorld, node: Any, srv_type: Any, name: str, request: Any, timeout_s=10.0) -> Any:
@@ -64,28 +68,28 @@ class ScriptedRobot:
 
     def imu(self, t_ns: int, q1: float, quat: tuple | None = None) -> None:
         m = self.Imu()
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
-        x, y, z, w = quat if quat is not None else (0.0, math.sin(q1 / 2), 0.0, math.cos(q1 / 2))
+        set_stamp(m.header.stamp, t_ns)
+        x, y, z, w = quat if quat is not None else pitch_quaternion(q1)
         m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w = x, y, z, w
         self.imu_pub.publish(m)
 
     def gyro(self, t_ns: int, dq1: float) -> None:
         m = self.Imu()
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        set_stamp(m.header.stamp, t_ns)
         m.orientation_covariance[0] = -1.0
         m.angular_velocity.y = dq1
         self.gyro_pub.publish(m)
 
     def joints(self, t_ns: int, wheel: float, arm: float, names=None, position=None) -> None:
         m = self.JointState()
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        set_stamp(m.header.stamp, t_ns)
         m.name = list(names) if names is not None else self.names
         m.position = position if position is not None else [wheel, wheel, arm, arm]
         self.joint_pub.publish(m)
 
     def clock(self, t_ns: int) -> None:
         m = self.Clock()
-        m.clock.sec, m.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        set_stamp(m.clock, t_ns)
         self.clock_pub.publish(m)
 
     # ----------------------------------------------------------- driving
@@ -114,7 +118,7 @@ class ScriptedRobot:
         if "gyro" in sensors:
             self.gyro(t_ns, dq1)
         if "joints" in sensors:
-            self.joints(t_ns, q2 - q1, q3)
+            self.joints(t_ns, wheel_encoder_from_q2(q2, q1), q3)
         return self.advance(t_ns, timeout_s)
 
     def advance(self, t_ns: int, timeout_s: float = 10.0) -> Any:

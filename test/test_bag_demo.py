@@ -72,7 +72,8 @@ def test_demo_bag_counts_match_the_simulator(demo_run):
 
 def test_report_agrees_with_the_core_simulation(demo_run):
     from wheelarm_control.supervisor import make_config
-    from wheelarm_sim.plant import initial_state, simulate
+    from wheelarm_sim.closed_loop import simulate
+    from wheelarm_sim.plant import initial_state
 
     bag = Path(demo_run["files"]["bag"])
     run = load_run(bag)
@@ -139,8 +140,10 @@ def test_replay_drives_the_controller_to_the_recorded_commands(demo_run, ros, ro
             MotorCommand, "motor_command", on_cmd,
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
         )  # fmt: skip
-        assert ros.spin_until(
-            lambda: player.matched() and sink.count_publishers("/motor_command") > 0, 30.0
+        ros.wait_for(
+            lambda: player.matched() and sink.count_publishers("/motor_command") > 0,
+            30.0,
+            "the player and the controller process to be matched",
         )
         # spin the sink while playing: play one record at a time
         # from just before the first command: what was recorded before the recorder's first
@@ -164,7 +167,9 @@ def test_replay_drives_the_controller_to_the_recorded_commands(demo_run, ros, ro
             while _time.monotonic() < due:
                 ros.executor.spin_once(timeout_sec=max(0.0, min(0.005, due - _time.monotonic())))
             play(player, [rec], rate=rate)
-        ros.spin_until(lambda: False, 1.0)
+        # the replay is not lockstep and may skip ticks, so there is no known last command:
+        # wait until the controller's commands stop arriving (0.5 s without one)
+        ros.settle(lambda: len(got), quiet_s=0.5, timeout_s=10.0, what="motor_command")
     finally:
         ctl.terminate()
         ctl.wait(timeout=20)

@@ -15,6 +15,10 @@ import pytest
 DEG = math.pi / 180.0
 
 
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
 def run_loop(ros, duration_s=10.0, sim_params=None, ctrl_params=None):
     """Run controller + simulator until the simulator's duration; return (sim, ctrl, commands)."""
     import rclpy
@@ -42,8 +46,18 @@ def run_loop(ros, duration_s=10.0, sim_params=None, ctrl_params=None):
             + [Parameter(k, value=v) for k, v in (sim_params or {}).items()],
         )
     )
-    assert ros.spin_until(lambda: sim.done, timeout_s=120.0), "lockstep run did not finish"
-    ros.spin_until(lambda: False, timeout_s=0.05)  # the last command in flight
+    ros.wait_for(lambda: sim.done, 120.0, "the lockstep run to finish")
+    # the command of the controller's last tick may still be on its way to the probe: it is
+    # stamped with the controller's clock, which /clock no longer advances once the run is done
+    last_tick_ns = ctrl.get_clock().now().nanoseconds
+    ros.wait_for(
+        lambda: bool(commands) and _stamp_ns(commands[-1]) >= last_tick_ns,
+        10.0,
+        lambda: (
+            f"the command of the last tick (t = {last_tick_ns} ns), last received "
+            f"{_stamp_ns(commands[-1]) if commands else None} ns"
+        ),
+    )
     live = [(c.arm_current_a, c.wheel_current_a) for c in commands if c.mode in (1, 2)]
     return sim, ctrl, np.array(live)
 
@@ -89,7 +103,7 @@ def test_commands_agree_with_the_core(ros):
        difference-quotient estimator, supervisor): the same arithmetic, so they agree to
        rounding (the quaternion round trip q1 -> (sin, cos) -> atan2 and the wheel
        encoder's q2 - q1 + q1 cost ~1e-16 rad): tolerance 1e-9 A.
-    2. Against ``plant.simulate`` (the batched closed loop, which feeds the controller the
+    2. Against ``closed_loop.simulate`` (the batched closed loop, which feeds the controller the
        true state): the node's dq2, dq3 are 10 ms backward differences of the encoder
        angles, as on the robot, so they lag the true velocities by about 5 ms. Measured:
        max |du| about 0.08 A on commands up to 8.6 A, rms under 0.01 A, final angles
@@ -99,7 +113,8 @@ def test_commands_agree_with_the_core(ros):
     from wheelarm_control.params import ControllerParams, load_robot_params
     from wheelarm_control.share import config_file
     from wheelarm_control.supervisor import make_config
-    from wheelarm_sim.plant import initial_state, simulate
+    from wheelarm_sim.closed_loop import simulate
+    from wheelarm_sim.plant import initial_state
 
     sim, _ctrl, u_node = run_loop(ros, 10.0)
     n = min(len(u_node), 1000)

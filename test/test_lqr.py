@@ -1,45 +1,41 @@
 """Tests of wheelarm_control.lqr: linearisation and the LQR gain of Eq. (27)-(28)."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from wheelarm_control import lqr, model
 from wheelarm_control.errors import ShapeError
-from wheelarm_control.params import load_robot_params
 
-ROBOT = load_robot_params(Path(__file__).resolve().parents[1] / "config" / "robot.yaml")
 Q_LQ = np.diag([5.0, 8.0, 3.0, 5.0, 1.0, 1.0])
 R_LQ = np.diag([20.0, 10.0])
 
 
-def rhs(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    return np.concatenate([x[3:], model.forward_dynamics(ROBOT, x[:3], x[3:], u)])
+def rhs(robot, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    return np.concatenate([x[3:], model.forward_dynamics(robot, x[:3], x[3:], u)])
 
 
-def test_linearization_matches_finite_differences():
-    A_bar, B_bar = lqr.linearize(ROBOT)
+def test_linearization_matches_finite_differences(robot):
+    A_bar, B_bar = lqr.linearize(robot)
     h = 1e-6
     A_fd = np.empty((6, 6))
     B_fd = np.empty((6, 2))
     for j in range(6):
         e = np.zeros(6)
         e[j] = h
-        A_fd[:, j] = (rhs(e, np.zeros(2)) - rhs(-e, np.zeros(2))) / (2 * h)
+        A_fd[:, j] = (rhs(robot, e, np.zeros(2)) - rhs(robot, -e, np.zeros(2))) / (2 * h)
     for j in range(2):
         e = np.zeros(2)
         e[j] = h
-        B_fd[:, j] = (rhs(np.zeros(6), e) - rhs(np.zeros(6), -e)) / (2 * h)
+        B_fd[:, j] = (rhs(robot, np.zeros(6), e) - rhs(robot, np.zeros(6), -e)) / (2 * h)
     np.testing.assert_allclose(A_bar, A_fd, atol=1e-7)
     np.testing.assert_allclose(B_bar, B_fd, atol=1e-7)
     # q2 does not enter: the linearisation at xr = [0, q2(ts), 0, ...] is the same
     xr = np.array([0.0, 3.0, 0.0, 0.0, 0.0, 0.0])
-    np.testing.assert_allclose(rhs(xr, np.zeros(2)), 0.0, atol=1e-15)
+    np.testing.assert_allclose(rhs(robot, xr, np.zeros(2)), 0.0, atol=1e-15)
 
 
-def test_lqr_closed_loop_stable_and_riccati_residual_small():
-    A_bar, B_bar = lqr.linearize(ROBOT)
+def test_lqr_closed_loop_stable_and_riccati_residual_small(robot):
+    A_bar, B_bar = lqr.linearize(robot)
     res = lqr.lqr(A_bar, B_bar, Q_LQ, R_LQ)
     assert res.K.shape == (2, 6)
     S = res.S
@@ -50,7 +46,7 @@ def test_lqr_closed_loop_stable_and_riccati_residual_small():
     closed = np.linalg.eigvals(A_bar - B_bar @ res.K)
     assert np.all(closed.real < 0)
     np.testing.assert_allclose(np.sort_complex(closed), np.sort_complex(res.E))
-    np.testing.assert_allclose(lqr.lqr_gain(ROBOT, Q_LQ, R_LQ), res.K)
+    np.testing.assert_allclose(lqr.lqr_gain(robot, Q_LQ, R_LQ), res.K)
 
 
 def test_scalar_lqr_closed_form():
@@ -60,8 +56,8 @@ def test_scalar_lqr_closed_form():
     assert res.K[0, 0] == pytest.approx((a + np.sqrt(a * a + b * b * q / r)) / b)
 
 
-def test_lqr_shape_errors():
-    A_bar, B_bar = lqr.linearize(ROBOT)
+def test_lqr_shape_errors(robot):
+    A_bar, B_bar = lqr.linearize(robot)
     with pytest.raises(ShapeError, match=r"Q: expected \(6, 6\), got \(5, 5\)"):
         lqr.lqr(A_bar, B_bar, np.eye(5), R_LQ)
     with pytest.raises(ShapeError, match="R: must be symmetric"):

@@ -12,7 +12,7 @@ import math
 
 import pytest
 import yaml
-from ros_helpers import PERIOD_NS, ScriptedRobot, call
+from ros_helpers import PERIOD_NS, ScriptedRobot, call, stamp_ns
 
 from conftest import CONFIG_DIR
 
@@ -42,17 +42,30 @@ def rig(ros):
     return ctrl, robot
 
 
+def command_at(robot, t_ns, timeout_s=5.0):
+    """The motor_command stamped t_ns, waited for with a message if it does not come."""
+    robot.ros.wait_for(
+        lambda: any(stamp_ns(c.header.stamp) == t_ns for c in robot.commands),
+        timeout_s,
+        lambda: (
+            f"motor_command at t = {t_ns} ns (last ones at "
+            f"{[stamp_ns(c.header.stamp) for c in robot.commands[-3:]]} ns)"
+        ),
+    )
+    return robot.last_command(t_ns)
+
+
 def assert_fault_zero_alive(ctrl, robot, t_ns, *, tick_sensors=True):
     """FAULT with a reason and zero current, and the node still ticking afterwards."""
     st = robot.tick(t_ns) if tick_sensors else robot.advance(t_ns)
-    cmd = robot.last_command(t_ns)
+    cmd = command_at(robot, t_ns)
     assert st.mode == FAULT and cmd.mode == FAULT
     assert st.fault_reason
     assert cmd.arm_current_a == 0.0 and cmd.wheel_current_a == 0.0
     assert st.arm_current_a == 0.0 and st.wheel_current_a == 0.0
     # latched: good data does not recover it ...
     st2 = robot.tick(t_ns + PERIOD_NS)
-    assert st2.mode == FAULT and robot.last_command(t_ns + PERIOD_NS).wheel_current_a == 0.0
+    assert st2.mode == FAULT and command_at(robot, t_ns + PERIOD_NS).wheel_current_a == 0.0
     assert ctrl.lifecycle_state() == "active"
     return st
 
@@ -73,7 +86,7 @@ def reset_recovers(ros, ctrl, robot, t_ns):
 def test_commands_from_fresh_measurements_in_smc(rig):
     _ctrl, robot = rig
     st = robot.tick(4 * PERIOD_NS)
-    cmd = robot.last_command(4 * PERIOD_NS)
+    cmd = command_at(robot, 4 * PERIOD_NS)
     assert st.mode == SMC and cmd.mode == SMC
     assert math.isfinite(st.s1) and math.isfinite(st.det_b) and st.det_b > 0
     assert (cmd.arm_current_a, cmd.wheel_current_a) == (st.arm_current_a, st.wheel_current_a)
@@ -90,7 +103,7 @@ def test_idle_until_all_sensors_arrive(ros):
     robot.wait_connected()
     st = robot.tick(PERIOD_NS, sensors=("imu", "gyro"))  # no joint_states yet
     assert st.mode == IDLE
-    assert robot.last_command(PERIOD_NS).wheel_current_a == 0.0
+    assert command_at(robot, PERIOD_NS).wheel_current_a == 0.0
     assert robot.tick(2 * PERIOD_NS).mode == SMC
 
 
@@ -107,14 +120,20 @@ def test_lifecycle_transitions_and_zero_on_deactivate(ros):
     robot.wait_connected()
     robot.tick(PERIOD_NS)
     assert robot.tick(2 * PERIOD_NS).mode == SMC
+    command_at(robot, 2 * PERIOD_NS)  # the last tick's command is in before counting
     n = len(robot.commands)
     assert ctrl.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
-    assert ros.spin_until(lambda: len(robot.commands) > n)
+    ros.wait_for(lambda: len(robot.commands) > n, 10.0, "the zero command of deactivate")
     zero = robot.commands[-1]
     assert (zero.arm_current_a, zero.wheel_current_a, zero.mode) == (0.0, 0.0, IDLE)
     # inactive: the clock advances but no command flows
     robot.clock(3 * PERIOD_NS)
-    ros.spin_until(lambda: False, timeout_s=0.3)
+    ros.wait_for(
+        lambda: ctrl.get_clock().now().nanoseconds >= 3 * PERIOD_NS,
+        10.0,
+        "the inactive controller's clock to reach t = 3 periods",
+    )
+    ros.spin_for(0.3)  # a bounded window on purpose: nothing may arrive within it
     assert len(robot.commands) == n + 1
     assert ctrl.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
     assert ctrl.lifecycle_state() == "unconfigured" and ctrl.runtime is None
@@ -131,8 +150,12 @@ def test_start_stop_reset_services(ros):
     robot.wait_connected()
     robot.tick(PERIOD_NS)
     assert robot.tick(2 * PERIOD_NS).mode == SMC
+    command_at(robot, 2 * PERIOD_NS)  # the last tick's command is in before counting
+    n = len(robot.commands)
     stop = call(ros, robot.node, Trigger, "/controller/stop", Trigger.Request())
     assert stop.success and ctrl.lifecycle_state() == "inactive"
+    # the service reply and the zero command travel on different topics: either may be first
+    ros.wait_for(lambda: len(robot.commands) > n, 10.0, "the zero command of ~/stop")
     assert robot.commands[-1].wheel_current_a == 0.0
     assert not call(ros, robot.node, Trigger, "/controller/stop", Trigger.Request()).success
     assert call(ros, robot.node, Trigger, "/controller/start", Trigger.Request()).success
@@ -160,7 +183,7 @@ def test_diagnostics_about_once_per_second(rig, ros):
     robot.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, DIAGNOSTICS_QOS)
     for k in range(4, 105):  # 1 s of sim time at 100 Hz
         robot.tick(k * PERIOD_NS)
-    assert ros.spin_until(lambda: len(diags) >= 1)
+    ros.wait_for(lambda: len(diags) >= 1, 10.0, "/diagnostics after 1 s of sim time")
     assert len(diags) == 1
     (status,) = diags[0].status
     assert status.level == DiagnosticStatus.OK
@@ -354,9 +377,8 @@ def test_singular_B_faults(ros, tmp_path):
 def test_exception_in_callback_does_not_escape(rig, ros):
     ctrl, robot = rig
     # a malformed message type on a topic is impossible over DDS; break the runtime instead
-    rt = ctrl.runtime
-    object.__setattr__(rt, "joint_slot", None)  # joint mapping now raises inside the callback
-    ctrl._joint_names_seen = None
+    ctrl._joints.slot = None  # joint mapping now raises inside the callback
+    ctrl._joints._seen = None
     t = 4 * PERIOD_NS
     st = robot.tick(t)
     assert st.mode == FAULT

@@ -9,7 +9,9 @@ from __future__ import annotations
 import math
 
 import pytest
-from ros_helpers import PERIOD_NS, stamp_ns
+from ros_helpers import PERIOD_NS
+
+from wheelarm_control.conventions import set_stamp, stamp_ns
 
 
 class FakeController:
@@ -41,7 +43,7 @@ class FakeController:
 
     def send(self, t_ns, arm=0.0, wheel=0.0, mode=1):
         m = self.MotorCommand()
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        set_stamp(m.header.stamp, t_ns)
         m.arm_current_a, m.wheel_current_a, m.mode = arm, wheel, mode
         self.pub.publish(m)
 

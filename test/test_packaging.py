@@ -204,7 +204,7 @@ def test_motor_command_crosses_fast_dds_intact(ros) -> None:
     received: list[MotorCommand] = []
     listener.create_subscription(MotorCommand, "motor_command", received.append, qos)
     pub = talker.create_publisher(MotorCommand, "motor_command", qos)
-    assert ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    ros.wait_for(lambda: pub.get_subscription_count() > 0, 10.0, "the listener to match")
 
     sent = MotorCommand()
     sent.header.stamp.sec = 1234
@@ -214,7 +214,8 @@ def test_motor_command_crosses_fast_dds_intact(ros) -> None:
     sent.wheel_current_a = math.pi
     sent.mode = MotorCommand.MODE_LQR
     pub.publish(sent)
-    assert ros.spin_until(lambda: len(received) == 1, 10.0)
+    ros.wait_for(lambda: len(received) >= 1, 10.0, "the MotorCommand to arrive")
+    assert len(received) == 1
     got = received[0]
     assert got is not sent
     assert got == sent  # rosidl messages compare field by field

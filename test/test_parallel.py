@@ -6,22 +6,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from conftest import CONFIG_DIR
-from wheelarm_control.params import ControllerParams, load_robot_params
-from wheelarm_sim import plant
+from wheelarm_sim import sweep
 
 
-def test_sweep_workers_beside_a_live_ros_context(ros) -> None:
+def test_sweep_workers_beside_a_live_ros_context(ros, robot, ctrl) -> None:
     import rclpy
 
     ros.add(rclpy.create_node("busy_neighbour", context=ros.context))
     ros.executor.spin_once(timeout_sec=0.01)  # DDS threads are up in this process
-    cfg = plant.section5_config(
-        load_robot_params(CONFIG_DIR / "robot.yaml"), ControllerParams.defaults()
-    )
+    cfg = sweep.section5_config(robot, ctrl)
     q3 = np.radians([-120.0, -100.0, -76.0, -30.0])
-    inline = plant.sweep(cfg, q3, duration_s=1.0, workers=1)
-    pooled = plant.sweep(cfg, q3, duration_s=1.0, workers=2)
+    inline = sweep.sweep(cfg, q3, duration_s=1.0, workers=1)
+    pooled = sweep.sweep(cfg, q3, duration_s=1.0, workers=2)
     assert inline.counts()["runs"] == pooled.counts()["runs"] == 4
     for field in ("start_in_e", "entered_e", "left_e_after_entry"):
         np.testing.assert_array_equal(getattr(inline, field), getattr(pooled, field))

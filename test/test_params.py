@@ -47,8 +47,7 @@ def test_controller_yaml_equals_defaults():
     assert set(controller_mapping()) == set(CONTROLLER_KEYS)
 
 
-def test_controller_deg_keys_become_rad():
-    ctrl = ControllerParams.defaults()
+def test_controller_deg_keys_become_rad(ctrl):
     assert ctrl.switch_theta_g_rad == pytest.approx(math.radians(10.0))
     assert ctrl.switch_dq2_rad_s == pytest.approx(math.radians(10.0))
     assert ctrl.q1_limit_rad == pytest.approx(math.radians(100.0))
@@ -85,8 +84,7 @@ def test_robot_unknown_and_missing_keys():
     assert len(ROBOT_KEYS) == 17
 
 
-def test_robot_scaled():
-    robot = load_robot_params(CONFIG / "robot.yaml")
+def test_robot_scaled(robot):
     heavier = robot.scaled({"m1": 1.1})
     assert heavier.m1 == pytest.approx(1.1 * robot.m1)
     assert heavier.m2 == robot.m2
@@ -138,8 +136,7 @@ def test_controller_unknown_and_missing_keys():
         ControllerParams.from_mapping([1, 2])  # type: ignore[arg-type]
 
 
-def test_replace_validates():
-    ctrl = ControllerParams.defaults()
+def test_replace_validates(ctrl):
     assert ctrl.replace(c=50.0).c == 50.0
     with pytest.raises(ParamError, match="lambda2"):
         ctrl.replace(lambda2=1.0)

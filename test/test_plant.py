@@ -8,30 +8,23 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from conftest import CONFIG_DIR
 from wheelarm_control import model, supervisor
 from wheelarm_control.errors import ParamError, ShapeError
-from wheelarm_control.params import ControllerParams, RobotParams, load_robot_params
+from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import Mode
-from wheelarm_sim import batch_control, plant
+from wheelarm_sim import plant, sweep
+from wheelarm_sim.closed_loop import SimResult, closed_loop, simulate
 from wheelarm_sim.plant import PlantOptions
 
 HALF_DEG = math.radians(0.5)
 
 
-@pytest.fixture(scope="module")
-def robot() -> RobotParams:
-    return load_robot_params(CONFIG_DIR / "robot.yaml")
+# robot, ctrl, cfg: the session fixtures of conftest.py
 
 
 @pytest.fixture(scope="module")
-def cfg(robot: RobotParams) -> supervisor.ControllerConfig:
-    return supervisor.make_config(robot, ControllerParams.defaults())
-
-
-@pytest.fixture(scope="module")
-def cfg_smc(robot: RobotParams) -> supervisor.ControllerConfig:
-    return supervisor.make_config(robot, ControllerParams.defaults().replace(switch_enabled=False))
+def cfg_smc(robot: RobotParams, ctrl: ControllerParams) -> supervisor.ControllerConfig:
+    return supervisor.make_config(robot, ctrl.replace(switch_enabled=False))
 
 
 def random_states(n: int, seed: int = 1) -> np.ndarray:
@@ -108,15 +101,15 @@ def test_batch_step_with_per_run_constants_matches_lean_twin(robot: RobotParams)
 def test_plant_options_per_run_robots(cfg, robot) -> None:
     x0 = plant.initial_state(np.radians([-120.0, -90.0]))
     fat = robot.scaled({"m1": 1.2})
-    both = plant.simulate(cfg, x0, 0.5, plant=PlantOptions(robot=[robot, fat]))
+    both = simulate(cfg, x0, 0.5, plant=PlantOptions(robot=[robot, fat]))
     for i, r in enumerate((robot, fat)):
-        one = plant.simulate(cfg, x0[i], 0.5, plant=PlantOptions(robot=r))
+        one = simulate(cfg, x0[i], 0.5, plant=PlantOptions(robot=r))
         np.testing.assert_allclose(both.q[i], one.q, rtol=0, atol=1e-12)
     with pytest.raises(ParamError, match=r"plant\.robot: expected 2 robots"):
-        plant.simulate(cfg, x0, 0.5, plant=PlantOptions(robot=[robot]))
+        simulate(cfg, x0, 0.5, plant=PlantOptions(robot=[robot]))
     with pytest.raises(ParamError, match=r"plant\.robot"):
         PlantOptions(robot=[])
-    sw = plant.sweep(
+    sw = sweep.sweep(
         cfg,
         np.radians([-120.0, -90.0]),
         duration_s=0.5,
@@ -125,25 +118,25 @@ def test_plant_options_per_run_robots(cfg, robot) -> None:
     )
     np.testing.assert_allclose(
         sw.final_x[1, :3],
-        plant.simulate(cfg, x0[1], 0.5, plant=PlantOptions(robot=fat)).q[-1],
+        simulate(cfg, x0[1], 0.5, plant=PlantOptions(robot=fat)).q[-1],
         atol=1e-12,
     )
 
 
 def test_simulate_runs_the_baseline(cfg) -> None:
     """controller="baseline" is the baseline's batched step in the same loop."""
-    from wheelarm_tools.robustness import closed_loop
-
     x0 = plant.initial_state(np.radians([-120.0, -60.0]))
-    sim = plant.simulate(cfg, x0, 2.0, controller="baseline")
+    sim = simulate(cfg, x0, 2.0, controller="baseline")
     ref = closed_loop(cfg, x0, 2.0, controller="baseline", plant_i_max_a=(np.inf, np.inf))
     np.testing.assert_array_equal(sim.q[:, -1], ref.final_x[:, :3])
-    smc = plant.simulate(cfg, x0, 2.0)
+    smc = simulate(cfg, x0, 2.0)
     assert np.max(np.abs(sim.q[:, -1] - smc.q[:, -1])) > 1e-3
-    with pytest.raises(ParamError, match="no continuous law"):
-        plant.simulate(cfg, x0, 0.1, rate_hz=None, controller="baseline")
-    with pytest.raises(ParamError, match="controller = 'pid'"):
-        plant.simulate(cfg, x0, 0.1, controller="pid")
+    # one mode machine: the baseline has a continuous form too, close to 1 kHz sampling
+    cont = simulate(cfg, x0, 0.1, rate_hz=None, controller="baseline")
+    fast = simulate(cfg, x0, 0.1, rate_hz=1000.0, controller="baseline")
+    np.testing.assert_allclose(cont.q[:, -1], fast.q[:, -1], atol=1e-4)
+    with pytest.raises(ParamError, match="law = 'pid'"):
+        simulate(cfg, x0, 0.1, controller="pid")
 
 
 def test_rk4_fourth_order_against_solve_ivp(robot: RobotParams) -> None:
@@ -175,8 +168,8 @@ def test_batch_step_matches_supervisor_step(cfg: supervisor.ControllerConfig) ->
     modes = rng.choice([Mode.SMC, Mode.LQR, Mode.FAULT, Mode.IDLE], size=60, p=[0.6, 0.2, 0.1, 0.1])
     modes[:12] = Mode.SMC
     q2_ref = np.where(modes == Mode.LQR, rng.uniform(-1, 1, 60), np.nan)
-    state = batch_control.BatchState(modes.astype(np.int8), q2_ref, np.full(60, np.nan))
-    out = batch_control.step(batch_control.prepare(cfg), state, x, 1.25)
+    state = supervisor.BatchState(modes.astype(np.int8), q2_ref, np.full(60, np.nan))
+    out = supervisor.step_batch(cfg, state, x, 1.25)
     for i in range(60):
         si = supervisor.SupervisorState(Mode(int(modes[i])), q2_ref[i])
         ref = supervisor.step(cfg, si, tuple(x[i]), 1.25)
@@ -193,9 +186,9 @@ def test_batch_step_matches_supervisor_step(cfg: supervisor.ControllerConfig) ->
 
 
 @pytest.fixture(scope="module")
-def nominal(cfg, cfg_smc) -> dict[str, plant.SimResult]:
+def nominal(cfg, cfg_smc) -> dict[str, SimResult]:
     x0 = plant.initial_state(math.radians(-120.0))
-    return {"switch": plant.simulate(cfg, x0), "smc": plant.simulate(cfg_smc, x0)}
+    return {"switch": simulate(cfg, x0), "smc": simulate(cfg_smc, x0)}
 
 
 @pytest.mark.parametrize("which", ["switch", "smc"])
@@ -224,7 +217,7 @@ def test_sdot_follows_the_reaching_law_with_continuous_control(
     cfg_smc: supervisor.ControllerConfig,
 ) -> None:
     ctrl = cfg_smc.ctrl
-    r = plant.simulate(cfg_smc, plant.initial_state(math.radians(-120.0)), 2.0, rate_hz=None)
+    r = simulate(cfg_smc, plant.initial_state(math.radians(-120.0)), 2.0, rate_hz=None)
     assert not np.any(r.saturated)
     dt = r.t[1] - r.t[0]
     sdot = (r.s[2:] - r.s[:-2]) / (2.0 * dt)
@@ -235,10 +228,10 @@ def test_sdot_follows_the_reaching_law_with_continuous_control(
 
 def test_simulate_batched_equals_single(cfg: supervisor.ControllerConfig) -> None:
     q30 = np.radians([-150.0, -120.0, -60.0])
-    batch = plant.simulate(cfg, plant.initial_state(q30), 2.0)
+    batch = simulate(cfg, plant.initial_state(q30), 2.0)
     assert batch.q.shape == (3, 2001, 3) and batch.mode.shape == (3, 2001)
     for i in range(3):
-        one = plant.simulate(cfg, plant.initial_state(q30[i]), 2.0)
+        one = simulate(cfg, plant.initial_state(q30[i]), 2.0)
         np.testing.assert_allclose(batch.q[i], one.q, rtol=0, atol=1e-12)
         np.testing.assert_allclose(batch.u[i], one.u, rtol=0, atol=1e-10)
         np.testing.assert_array_equal(batch.mode[i], one.mode)
@@ -246,13 +239,13 @@ def test_simulate_batched_equals_single(cfg: supervisor.ControllerConfig) -> Non
 
 def test_plant_options_mismatch_saturation_push(cfg, robot) -> None:
     x0 = plant.initial_state(math.radians(-120.0))
-    base = plant.simulate(cfg, x0, 1.0)
-    heavy = plant.simulate(cfg, x0, 1.0, plant=PlantOptions(robot=robot.scaled({"m1": 1.2})))
+    base = simulate(cfg, x0, 1.0)
+    heavy = simulate(cfg, x0, 1.0, plant=PlantOptions(robot=robot.scaled({"m1": 1.2})))
     assert np.max(np.abs(heavy.q - base.q)) > 1e-3
-    clipped = plant.simulate(cfg, x0, 1.0, plant=PlantOptions(i_max_wheel_a=1.0))
+    clipped = simulate(cfg, x0, 1.0, plant=PlantOptions(i_max_wheel_a=1.0))
     assert np.max(np.abs(clipped.q - base.q)) > 1e-3
     push = PlantOptions(push_torque_nm=20.0, push_start_s=0.5, push_duration_s=0.1)
-    pushed = plant.simulate(cfg, x0, 1.0, plant=push)
+    pushed = simulate(cfg, x0, 1.0, plant=push)
     np.testing.assert_array_equal(pushed.q[:501], base.q[:501])
     assert np.max(np.abs(pushed.q[600:] - base.q[600:])) > 1e-3
 
@@ -260,11 +253,11 @@ def test_plant_options_mismatch_saturation_push(cfg, robot) -> None:
 def test_entry_checks_name_the_argument(cfg) -> None:
     x0 = plant.initial_state(-2.0)
     with pytest.raises(ShapeError, match="x0"):
-        plant.simulate(cfg, np.zeros(4), 1.0)
+        simulate(cfg, np.zeros(4), 1.0)
     with pytest.raises(ParamError, match="rate_hz"):
-        plant.simulate(cfg, x0, 1.0, rate_hz=300.0)
+        simulate(cfg, x0, 1.0, rate_hz=300.0)
     with pytest.raises(ParamError, match="duration_s"):
-        plant.simulate(cfg, x0, 0.0005)
+        simulate(cfg, x0, 0.0005)
     with pytest.raises(ParamError, match="i_max_arm_a"):
         PlantOptions(i_max_arm_a=0.0)
 
@@ -273,15 +266,15 @@ def test_entry_checks_name_the_argument(cfg) -> None:
 
 
 def test_sweep_grid() -> None:
-    g = plant.sweep_q3_grid()
+    g = sweep.sweep_q3_grid()
     assert g.size == 1801
     assert math.degrees(g[0]) == pytest.approx(-180.0) and g[-1] == 0.0
     assert math.degrees(g[1] - g[0]) == pytest.approx(0.1)
 
 
-def test_sweep_no_run_leaves_e_after_entering(robot) -> None:
+def test_sweep_no_run_leaves_e_after_entering(robot, ctrl) -> None:
     """The paper's claim (Section V), on the full 1801-run grid."""
-    res = plant.sweep(plant.section5_config(robot, ControllerParams.defaults()), workers=2)
+    res = sweep.sweep(sweep.section5_config(robot, ctrl), workers=2)
     c = res.counts()
     assert c["runs"] == 1801
     assert c["left_e_after_entry"] == 0

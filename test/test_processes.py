@@ -66,9 +66,11 @@ def test_two_processes_complete_the_transformation_in_lockstep(ros, ros_env, tmp
         try:
             # as on a robot, the controller is up (and discovered) before the plant runs
             subs = [s for s in probe.subscriptions if s.topic_name != "/sim/true_state"]
-            assert ros.spin_until(
-                lambda: all(s.get_publisher_count() > 0 for s in subs), timeout_s=30.0
-            ), "controller not discovered"
+            ros.wait_for(
+                lambda: all(s.get_publisher_count() > 0 for s in subs),
+                30.0,
+                "the controller process to be discovered",
+            )
             with open(tmp_path / "sim.out", "w") as sout, open(tmp_path / "sim.log", "w") as slog:
                 sim = subprocess.Popen(
                     [str(SIMULATOR), "--ros-args", "-p", "duration_s:=10.0"],
@@ -87,7 +89,11 @@ def test_two_processes_complete_the_transformation_in_lockstep(ros, ros_env, tmp
             assert summary["plant_time_s"] == pytest.approx(10.0)
             assert abs(summary["q1_deg"]) < 1.0 and abs(summary["q3_deg"]) < 1.0
             # what the test saw on the wire: SMC then LQR, and the true state upright
-            ros.spin_until(lambda: 2 in modes, timeout_s=5.0)
+            ros.wait_for(
+                lambda: 2 in modes and bool(last_state),
+                5.0,
+                lambda: f"an LQR controller/state on the wire (modes seen: {sorted(modes)})",
+            )
             assert {1, 2} <= modes
             assert abs(last_state[-1].q_rad[0]) < math.radians(1.0)
             assert abs(last_state[-1].q_rad[2]) < math.radians(1.0)
@@ -97,7 +103,14 @@ def test_two_processes_complete_the_transformation_in_lockstep(ros, ros_env, tmp
             n = len(commands)
             code = _stop(ctrl, signal.SIGTERM)
             assert code == 0, (tmp_path / "controller.log").read_text()[-2000:]
-            ros.spin_until(lambda: len(commands) > n and commands[-1].mode == 0, timeout_s=5.0)
+            ros.wait_for(
+                lambda: len(commands) > n and commands[-1].mode == 0,
+                5.0,
+                lambda: (
+                    f"the IDLE command sent at SIGTERM ({len(commands) - n} commands since, "
+                    f"last mode {commands[-1].mode if commands else None})"
+                ),
+            )
             last = commands[-1]
             assert (last.arm_current_a, last.wheel_current_a, last.mode) == (0.0, 0.0, 0)
         finally:

@@ -1,31 +1,26 @@
 """Tests of wheelarm_tools.robustness: success criterion, CI, mismatch, sensors, engines."""
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from wheelarm_control.errors import ParamError
-from wheelarm_control.params import ControllerParams, load_robot_params
 from wheelarm_control.supervisor import Mode, make_config
 from wheelarm_sim import plant
-from wheelarm_sim.sensors import SensorParams, quantize
+from wheelarm_sim.closed_loop import closed_loop, simulate
+from wheelarm_sim.sensors import BatchSensorChain, SensorParams, quantize
 from wheelarm_tools import robustness
 from wheelarm_tools.robustness import (
     Outcome,
     StudySpec,
     SuccessCriterion,
-    closed_loop,
     confidence_interval,
     evaluate,
     evaluate_trajectory,
     run_study,
 )
 
-ROBOT = load_robot_params(Path(__file__).resolve().parents[1] / "config" / "robot.yaml")
-CTRL = ControllerParams.defaults()
-CFG = make_config(ROBOT, CTRL)
 CRIT = SuccessCriterion()
 DEG = math.radians(1.0)
 
@@ -125,39 +120,39 @@ def test_interval_rejects_bad_counts():
 # ------------------------------------------------------------------ the closed loop
 
 
-def test_closed_loop_without_effects_is_plant_simulate():
+def test_closed_loop_without_effects_is_plant_simulate(cfg):
     x0 = plant.initial_state(np.radians([-120.0, -90.0]))
-    ref = plant.simulate(CFG, x0, 2.0)
-    res = closed_loop(CFG, x0, 2.0)
+    ref = simulate(cfg, x0, 2.0)
+    res = closed_loop(cfg, x0, 2.0)
     np.testing.assert_array_equal(res.final_x[:, :3], ref.q[:, -1])
     np.testing.assert_array_equal(res.final_x[:, 3:], ref.dq[:, -1])
 
 
-def test_mismatch_reaches_the_plant_only():
-    fat = ROBOT.scaled({"m1": 1.1, "Kt2": 0.9})
+def test_mismatch_reaches_the_plant_only(robot, ctrl, cfg):
+    fat = robot.scaled({"m1": 1.1, "Kt2": 0.9})
     x0 = plant.initial_state(np.radians([-120.0]))
-    res = closed_loop(CFG, x0, 2.0, plant_robots=[fat])
+    res = closed_loop(cfg, x0, 2.0, plant_robots=[fat])
     # = the nominal controller driving the mismatched plant
-    ref = plant.simulate(CFG, x0, 2.0, plant=plant.PlantOptions(robot=fat))
+    ref = simulate(cfg, x0, 2.0, plant=plant.PlantOptions(robot=fat))
     np.testing.assert_allclose(res.final_x[0, :3], ref.q[0, -1], atol=1e-12)
     # != a controller that knew the true robot
-    knew = plant.simulate(make_config(fat, CTRL), x0, 2.0)
+    knew = simulate(make_config(fat, ctrl), x0, 2.0)
     assert np.max(np.abs(res.final_x[0, :3] - knew.q[0, -1])) > 1e-3
-    assert CFG.robot == ROBOT
+    assert cfg.robot == robot
 
 
-def test_study_builds_the_controller_from_the_nominal_robot(monkeypatch):
+def test_study_builds_the_controller_from_the_nominal_robot(monkeypatch, robot, ctrl):
     seen = []
     real = robustness.make_config
 
-    def spy(robot, ctrl):
-        seen.append((robot, ctrl))
-        return real(robot, ctrl)
+    def spy(r, c):
+        seen.append((r, c))
+        return real(r, c)
 
     monkeypatch.setattr(robustness, "make_config", spy)
-    spec = StudySpec(ROBOT, CTRL, n_runs=3, mismatch=0.2, duration_s=0.5, sensors=None)
+    spec = StudySpec(robot, ctrl, n_runs=3, mismatch=0.2, duration_s=0.5, sensors=None)
     res = run_study(spec, workers=1)
-    assert seen == [(ROBOT, CTRL)]
+    assert seen == [(robot, ctrl)]
     assert np.all(np.abs(res.runs.factors - 1.0) <= 0.2)
     assert np.any(np.abs(res.runs.factors - 1.0) > 0.01)
 
@@ -172,23 +167,27 @@ def test_sensor_chain_noise_drops_and_quantisation():
     )
     n, ticks = 4, 2500
     rngs = [np.random.default_rng([1, i]) for i in range(n)]
-    sens = robustness._Sensors(p, rngs, ticks, 1e-3, 0.0)
+    sens = BatchSensorChain(p, rngs, ticks, 1e-3, 0.0)
     x = np.tile([0.3, 1.23456, -0.5, 0.1, 0.0, 0.0], (n, 1))
-    hist = x[None]
-    est = np.array([sens.measure(k, k * 0.01, hist, k) for k in range(ticks)])
+    sens.observe(0, x)
+    est = np.array([sens.measure(k, k * 0.01, 0) for k in range(ticks)])
     assert np.std(est[:, :, 0] - 0.3) == pytest.approx(0.01, rel=0.05)
     held = est[1:, :, 0] == est[:-1, :, 0]  # a dropped IMU message holds the last value
     assert np.mean(held) == pytest.approx(0.2, abs=0.02)
     assert np.mean(est[:, :, 3] - 0.1) == pytest.approx(0.005, abs=0.002)
     assert np.mean(sens.drops[:, 1:]) == pytest.approx(0.2, abs=0.01)
-    assert np.all(est[:, :, 1] == quantize(1.23456, 1000))
-    assert np.all(est[:, :, 4] == 0.0)  # constant angle: zero difference quotient
+    # q2 = the wheel encoder (q2 - q1, quantised) plus the measured q1, as in the node
+    assert np.all(est[:, :, 1] == quantize(1.23456 - 0.3, 1000) + est[:, :, 0])
+    assert np.all(est[:, :, 2] == quantize(-0.5, 1000))
+    assert np.all(est[:, :, 5] == 0.0)  # constant arm angle: zero difference quotient
 
 
 # ------------------------------------------------------------------ the engines
 
 
-SMALL = StudySpec(ROBOT, CTRL, n_runs=6, mismatch=0.1, seed=3, duration_s=1.0)
+@pytest.fixture(scope="module")
+def small(robot, ctrl) -> StudySpec:
+    return StudySpec(robot, ctrl, n_runs=6, mismatch=0.1, seed=3, duration_s=1.0)
 
 
 def _same(a, b):
@@ -196,16 +195,16 @@ def _same(a, b):
         np.testing.assert_array_equal(x, y)
 
 
-def test_small_study_is_independent_of_engine_and_split():
-    inline = run_study(SMALL, workers=1, chunk_size=6)
-    procs = run_study(SMALL, engine="process", workers=2, chunk_size=2)
+def test_small_study_is_independent_of_engine_and_split(small):
+    inline = run_study(small, workers=1, chunk_size=6)
+    procs = run_study(small, engine="process", workers=2, chunk_size=2)
     _same(inline, procs)
-    dask = run_study(SMALL, engine="dask", workers=2, chunk_size=3)
+    dask = run_study(small, engine="dask", workers=2, chunk_size=3)
     _same(inline, dask)
     np.testing.assert_array_equal(inline.runs.index, np.arange(6))
-    again = run_study(SMALL, workers=1)
+    again = run_study(small, workers=1)
     _same(inline, again)
-    other = run_study(StudySpec(**{**_fields(SMALL), "seed": 4}), workers=1)
+    other = run_study(StudySpec(**{**_fields(small), "seed": 4}), workers=1)
     assert not np.array_equal(other.runs.factors, inline.runs.factors)
 
 
@@ -213,8 +212,8 @@ def _fields(spec):
     return {f: getattr(spec, f) for f in spec.__dataclass_fields__}
 
 
-def test_summary_has_stable_keys():
-    res = run_study(StudySpec(ROBOT, CTRL, n_runs=2, duration_s=0.5), workers=1)
+def test_summary_has_stable_keys(robot, ctrl):
+    res = run_study(StudySpec(robot, ctrl, n_runs=2, duration_s=0.5), workers=1)
     s = res.summary(worst=2)
     for key in ("runs", "successes", "success_rate", "ci95_wilson", "outcomes", "worst"):
         assert key in s
@@ -222,8 +221,8 @@ def test_summary_has_stable_keys():
     assert s["outcomes"]["moving"] + s["outcomes"]["not_upright"] >= 1  # 0.5 s is too short
 
 
-def test_bad_spec_is_rejected():
+def test_bad_spec_is_rejected(robot, ctrl):
     with pytest.raises(ParamError, match="mismatch"):
-        StudySpec(ROBOT, CTRL, mismatch=1.5)
+        StudySpec(robot, ctrl, mismatch=1.5)
     with pytest.raises(ParamError, match="engine"):
-        run_study(StudySpec(ROBOT, CTRL, n_runs=1, duration_s=0.1), engine="ray", workers=1)
+        run_study(StudySpec(robot, ctrl, n_runs=1, duration_s=0.1), engine="ray", workers=1)

@@ -91,3 +91,84 @@ def test_from_mapping_rejects_unknown_and_missing_keys():
         SensorParams.from_mapping({**SensorParams.off().to_mapping(), "magic": 1})
     with pytest.raises(ParamError, match="missing"):
         SensorParams.from_mapping({k: 0 for k in SENSOR_KEYS[1:]})
+
+
+class _ScriptedDraws:
+    """A generator stand-in that hands SensorModel the chain's pre-drawn values."""
+
+    def __init__(self, normals, uniforms):
+        self.normals = list(normals)
+        self.uniforms = list(uniforms)
+
+    def standard_normal(self):
+        return self.normals.pop(0)
+
+    def random(self):
+        return self.uniforms.pop(0)
+
+
+def test_batch_chain_is_sensor_model_plus_estimate_on_the_same_draws():
+    """BatchSensorChain == the simulator's SensorModel + the controller's estimate."""
+    from wheelarm_control.conventions import (
+        q2_from_wheel_encoders,
+        q3_from_arm_encoders,
+        wheel_encoder_from_q2,
+    )
+    from wheelarm_control.estimator import estimate, initial_estimator_state
+    from wheelarm_sim.sensors import BatchSensorChain
+
+    p = SensorParams(
+        imu_noise_std_rad=0.01,
+        gyro_noise_std_rad_s=0.02,
+        gyro_bias_rad_s=0.005,
+        encoder_counts_per_rev=4096,
+        imu_latency_s=0.002,
+        gyro_latency_s=0.001,
+        joint_latency_s=0.003,
+        drop_probability=0.2,
+    )
+    dt, sub, ticks, tau = 1e-3, 10, 300, 0.02
+    steps = (ticks - 1) * sub
+    t = np.arange(steps + 1) * dt
+    # a smooth trajectory of the true state (the arm lifts, the body tips, wheels roll)
+    X = np.stack(
+        [
+            0.5 * np.cos(t),
+            2.0 * np.sin(0.7 * t),
+            -2.0 + t / 3,
+            -0.5 * np.sin(t),
+            1.4 * np.cos(0.7 * t),
+            np.full_like(t, 1 / 3),
+        ],
+        axis=-1,
+    )
+    chain = BatchSensorChain(p, [np.random.default_rng(7)], ticks, dt, tau)
+    got = []
+    for i in range(steps + 1):
+        chain.observe(i, X[i][None])
+        if i % sub == 0:
+            got.append(chain.measure(i // sub, i * dt, i)[0])
+
+    normals = [v for k in range(ticks) for v in (chain.imu[0, k] / 0.01, chain.gyro[0, k] / 0.02)]
+    uniforms = [0.0 if dropped else 0.999 for dropped in chain.drops[0].ravel()]
+    model = SensorModel(p, _ScriptedDraws(normals, uniforms))
+    lat = [round(v / dt) for v in (p.imu_latency_s, p.gyro_latency_s, p.joint_latency_s)]
+    est = initial_estimator_state()
+    q1 = dq1 = wheel = arm = stamp = math.nan
+    for k in range(ticks):
+        i = k * sub
+        xi, xg, xj = (X[max(i - n, 0)] for n in lat)
+        q1_m = model.imu_pitch(xi[0])
+        dq1_m = model.gyro_rate(xg[3])
+        wheel_m = model.encoder(wheel_encoder_from_q2(xj[1], xj[0]))
+        arm_m = model.encoder(xj[2])
+        if not model.dropped():
+            q1 = q1_m
+        if not model.dropped():
+            dq1 = dq1_m
+        if not model.dropped():
+            wheel, arm, stamp = wheel_m, arm_m, k * sub * dt - p.joint_latency_s
+        q2 = q2_from_wheel_encoders(wheel, wheel, q1)
+        x, est = estimate(est, q1, dq1, q2, q3_from_arm_encoders(arm, arm), stamp, tau)
+        np.testing.assert_allclose(got[k], x, rtol=1e-12, atol=1e-12, err_msg=f"tick {k}")
+    assert np.count_nonzero(chain.drops) > 0.1 * chain.drops.size  # the drops were exercised

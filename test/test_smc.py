@@ -1,16 +1,11 @@
 """Tests of wheelarm_control.smc against the structure of Eq. (7)-(13)."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from wheelarm_control import model, smc
 from wheelarm_control.errors import ParamError, ShapeError
-from wheelarm_control.params import ControllerParams, load_robot_params
-
-ROBOT = load_robot_params(Path(__file__).resolve().parents[1] / "config" / "robot.yaml")
-CTRL = ControllerParams.defaults()
+from wheelarm_control.params import ControllerParams
 
 
 def random_x(n: int, seed: int = 3) -> np.ndarray:
@@ -23,66 +18,66 @@ def random_x(n: int, seed: int = 3) -> np.ndarray:
     return np.column_stack([q1, q2, q13 - q1, dq])
 
 
-def xdot(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    ddq = model.forward_dynamics(ROBOT, x[..., :3], x[..., 3:], u)
+def xdot(robot, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    ddq = model.forward_dynamics(robot, x[..., :3], x[..., 3:], u)
     return np.concatenate([x[..., 3:], ddq], axis=-1)
 
 
-def sdot_fd(ctrl: ControllerParams, x: np.ndarray, u: np.ndarray, h: float = 1e-6):
+def sdot_fd(robot, ctrl: ControllerParams, x: np.ndarray, u: np.ndarray, h: float = 1e-6):
     """ds/dt along the true dynamics: central difference of s(x) along dx/dt."""
-    v = xdot(x, u)
-    s_plus = smc.sliding_variables(ROBOT, ctrl, x + h * v)
-    s_minus = smc.sliding_variables(ROBOT, ctrl, x - h * v)
+    v = xdot(robot, x, u)
+    s_plus = smc.sliding_variables(robot, ctrl, x + h * v)
+    s_minus = smc.sliding_variables(robot, ctrl, x - h * v)
     return (s_plus - s_minus) / (2 * h)
 
 
-def test_sdot_equals_A_plus_Bu_for_arbitrary_u():
+def test_sdot_equals_A_plus_Bu_for_arbitrary_u(robot, ctrl):
     x = random_x(60)
     u = np.random.default_rng(4).uniform(-10, 10, (60, 2))
-    terms = smc.smc_terms(ROBOT, CTRL, x)
+    terms = smc.smc_terms(robot, ctrl, x)
     predicted = terms.A + np.einsum("nij,nj->ni", terms.B, u)
-    np.testing.assert_allclose(sdot_fd(CTRL, x, u), predicted, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(sdot_fd(robot, ctrl, x, u), predicted, rtol=1e-6, atol=1e-6)
 
 
-def test_eq13_equals_numpy_determinant():
+def test_eq13_equals_numpy_determinant(robot, ctrl):
     x = random_x(200)
     for lambda2 in (2.0, 3.5):
-        ctrl = CTRL.replace(lambda2=lambda2)
-        terms = smc.smc_terms(ROBOT, ctrl, x)
+        tuned = ctrl.replace(lambda2=lambda2)
+        terms = smc.smc_terms(robot, tuned, x)
         np.testing.assert_allclose(terms.det_B, np.linalg.det(terms.B), rtol=1e-10)
     # also outside the region of Proposition 1 (13) is an identity
     q = np.random.default_rng(5).uniform(-np.pi, np.pi, (100, 3))
-    B = smc.smc_terms(ROBOT, CTRL, np.concatenate([q, np.zeros((100, 3))], -1)).B
-    np.testing.assert_allclose(smc.det_B_eq13(ROBOT, 2.0, q), np.linalg.det(B), rtol=1e-10)
+    B = smc.smc_terms(robot, ctrl, np.concatenate([q, np.zeros((100, 3))], -1)).B
+    np.testing.assert_allclose(smc.det_B_eq13(robot, 2.0, q), np.linalg.det(B), rtol=1e-10)
 
 
-def test_det_B_positive_where_proposition1_applies():
-    assert smc.check_proposition1(ROBOT, CTRL) > 0
-    assert np.all(smc.smc_terms(ROBOT, CTRL, random_x(500)).det_B > 0)
+def test_det_B_positive_where_proposition1_applies(robot, ctrl):
+    assert smc.check_proposition1(robot, ctrl) > 0
+    assert np.all(smc.smc_terms(robot, ctrl, random_x(500)).det_B > 0)
 
 
 @pytest.mark.parametrize("c", [0.0, 1.0, 50.0])
-def test_control_law_gives_reaching_law(c):
+def test_control_law_gives_reaching_law(c, robot, ctrl):
     """With u of (11), ds/dt = -K tanh(c s) (or -K sgn(s) for c = 0), Eq. (12)."""
-    ctrl = CTRL.replace(c=c)
+    tuned = ctrl.replace(c=c)
     x = random_x(40)
-    cmd = smc.smc_control(ROBOT, ctrl, x)
+    cmd = smc.smc_control(robot, tuned, x)
     assert np.all(cmd.valid)
-    K = np.array([ctrl.k1, ctrl.k2])
+    K = np.array([tuned.k1, tuned.k2])
     s = cmd.terms.s
     expected = -K * (np.sign(s) if c == 0.0 else np.tanh(c * s))
-    np.testing.assert_allclose(sdot_fd(ctrl, x, cmd.u), expected, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(sdot_fd(robot, tuned, x, cmd.u), expected, rtol=1e-5, atol=1e-5)
 
 
-def test_lean_equals_batched():
-    k = model.model_constants(ROBOT)
+def test_lean_equals_batched(robot, ctrl):
+    k = model.model_constants(robot)
     for c in (0.0, 1.0):
-        ctrl = CTRL.replace(c=c)
-        gains = smc.smc_gains(ctrl)
+        tuned = ctrl.replace(c=c)
+        gains = smc.smc_gains(tuned)
         x = random_x(200, seed=11)
-        cmd = smc.smc_control(ROBOT, ctrl, x)
-        th = model.theta_g(ROBOT, x[:, :3])
-        dth = model.dtheta_g(ROBOT, x[:, :3], x[:, 3:])
+        cmd = smc.smc_control(robot, tuned, x)
+        th = model.theta_g(robot, x[:, :3])
+        dth = model.dtheta_g(robot, x[:, :3], x[:, 3:])
         for n in range(200):
             lean = smc.smc_lean(k, gains, tuple(float(v) for v in x[n]), 0.0)
             assert lean.reason == ""
@@ -92,26 +87,26 @@ def test_lean_equals_batched():
             np.testing.assert_allclose([lean.theta_g, lean.dtheta_g], [th[n], dth[n]], atol=1e-12)
 
 
-def test_near_singular_B_gives_no_command_and_a_reason():
+def test_near_singular_B_gives_no_command_and_a_reason(robot, ctrl):
     x = random_x(5)
-    cmd = smc.smc_control(ROBOT, CTRL, x, det_B_min=1e6)
+    cmd = smc.smc_control(robot, ctrl, x, det_B_min=1e6)
     assert not np.any(cmd.valid)
     np.testing.assert_array_equal(cmd.u, 0.0)
-    k = model.model_constants(ROBOT)
-    lean = smc.smc_lean(k, smc.smc_gains(CTRL), tuple(x[0]), 1e6)
+    k = model.model_constants(robot)
+    lean = smc.smc_lean(k, smc.smc_gains(ctrl), tuple(x[0]), 1e6)
     assert (lean.u1, lean.u2) == (0.0, 0.0)
     assert "near singular" in lean.reason
 
 
-def test_proposition1_failure_names_lambda2():
-    heavy_body = ROBOT.scaled({"J1": 20.0})
+def test_proposition1_failure_names_lambda2(robot, ctrl):
+    heavy_body = robot.scaled({"J1": 20.0})
     assert smc.proposition1_margin(heavy_body, 2.0) < 0
     with pytest.raises(ParamError, match=r"controller\.lambda2 = 2\.0.*Proposition 1"):
-        smc.check_proposition1(heavy_body, CTRL)
+        smc.check_proposition1(heavy_body, ctrl)
 
 
-def test_shape_errors():
+def test_shape_errors(robot, ctrl):
     with pytest.raises(ShapeError, match=r"x: expected \(\.\.\., 6\), got \(3,\)"):
-        smc.smc_terms(ROBOT, CTRL, [0.0, 0.0, 0.0])
+        smc.smc_terms(robot, ctrl, [0.0, 0.0, 0.0])
     with pytest.raises(ShapeError, match="x: not finite"):
-        smc.smc_control(ROBOT, CTRL, [0.0, 0.0, np.nan, 0.0, 0.0, 0.0])
+        smc.smc_control(robot, ctrl, [0.0, 0.0, np.nan, 0.0, 0.0, 0.0])

@@ -2,14 +2,12 @@
 
 import math
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from wheelarm_control import smc
 from wheelarm_control.errors import ParamError, ShapeError
-from wheelarm_control.params import ControllerParams, load_robot_params
 from wheelarm_control.supervisor import (
     Mode,
     SupervisorState,
@@ -19,15 +17,19 @@ from wheelarm_control.supervisor import (
     step,
 )
 
-ROBOT = load_robot_params(Path(__file__).resolve().parents[1] / "config" / "robot.yaml")
-CTRL = ControllerParams.defaults()
-CFG = make_config(ROBOT, CTRL)
 START = (math.pi / 2, 0.0, math.radians(-120.0), 0.0, 0.0, 0.0)
 NEAR = (0.05, 1.3, 0.02, 0.01, 0.03, -0.02)  # inside every switch threshold
 
 
 def test_mode_values_match_messages():
+    # the message definitions, not a copy of their numbers (the generated classes import
+    # no rclpy); the controller publishes int(Mode) in both messages
+    from wheelarm_msgs.msg import ControllerState, MotorCommand
+
     assert [Mode.IDLE, Mode.SMC, Mode.LQR, Mode.FAULT] == [0, 1, 2, 3]
+    for msg in (MotorCommand, ControllerState):
+        consts = {k[len("MODE_") :]: v for k, v in vars(msg).items() if k.startswith("MODE_")}
+        assert consts == {m.name: m.value for m in Mode}, msg.__name__
 
 
 def test_initial_state():
@@ -37,9 +39,9 @@ def test_initial_state():
     assert st.fault_reason == ""
 
 
-def test_smc_step_is_eq11():
-    out = step(CFG, initial_state(), START, 0.0)
-    cmd = smc.smc_control(ROBOT, CTRL, np.array(START))
+def test_smc_step_is_eq11(robot, ctrl, cfg):
+    out = step(cfg, initial_state(), START, 0.0)
+    cmd = smc.smc_control(robot, ctrl, np.array(START))
     np.testing.assert_allclose(out.u_a, cmd.u, rtol=1e-12)
     assert out.state.mode == Mode.SMC
     assert not out.saturated  # the limits of controller.yaml hold the nominal start
@@ -48,43 +50,43 @@ def test_smc_step_is_eq11():
     assert math.isfinite(out.theta_g) and out.dtheta_g == 0.0
 
 
-def test_switch_to_lqr_is_latched_and_holds_q2():
-    out = step(CFG, initial_state(), NEAR, 4.9)
+def test_switch_to_lqr_is_latched_and_holds_q2(ctrl, cfg):
+    out = step(cfg, initial_state(), NEAR, 4.9)
     st = out.state
     assert st.mode == Mode.LQR
     assert st.switch_time_s == 4.9
     assert st.q2_ref_rad == NEAR[1]
     xr = np.array([0.0, NEAR[1], 0.0, 0.0, 0.0, 0.0])
-    np.testing.assert_allclose(out.u_a, -CFG.K_lq @ (np.array(NEAR) - xr), rtol=1e-12)
+    np.testing.assert_allclose(out.u_a, -cfg.K_lq @ (np.array(NEAR) - xr), rtol=1e-12)
     assert math.isnan(out.det_B)
     # far from the target again: still LQR, same reference
     far = (0.5, 2.0, -0.5, 0.3, 1.0, 0.0)
-    out2 = step(CFG, st, far, 5.0)
+    out2 = step(cfg, st, far, 5.0)
     assert out2.state.mode == Mode.LQR
     assert out2.state.switch_time_s == 4.9
-    expected = -CFG.K_lq @ (np.array(far) - xr)
-    limits = np.array([CTRL.i_max_arm_a, CTRL.i_max_wheel_a])
+    expected = -cfg.K_lq @ (np.array(far) - xr)
+    limits = np.array([ctrl.i_max_arm_a, ctrl.i_max_wheel_a])
     np.testing.assert_allclose(out2.u_a, np.clip(expected, -limits, limits), rtol=1e-12)
 
 
 @pytest.mark.parametrize("index", [0, 2, 4])
-def test_no_switch_if_one_threshold_is_exceeded(index):
+def test_no_switch_if_one_threshold_is_exceeded(index, cfg):
     x = list(NEAR)
     x[index] = math.radians(11.0)  # 11 deg or deg/s > 10
     if index == 0:  # theta_g = q1 + alpha(q3); q3 small so theta_g ~ q1
         x[2] = 0.0
-    assert step(CFG, initial_state(), x, 1.0).state.mode == Mode.SMC
+    assert step(cfg, initial_state(), x, 1.0).state.mode == Mode.SMC
 
 
-def test_switch_can_be_disabled():
-    cfg = make_config(ROBOT, CTRL.replace(switch_enabled=False))
+def test_switch_can_be_disabled(robot, ctrl):
+    cfg = make_config(robot, ctrl.replace(switch_enabled=False))
     out = step(cfg, initial_state(), NEAR, 1.0)
     assert out.state.mode == Mode.SMC
     assert math.isfinite(out.det_B)
 
 
-def test_saturation_clips_and_flags():
-    cfg = make_config(ROBOT, CTRL.replace(i_max_arm_a=1.0, i_max_wheel_a=2.0))
+def test_saturation_clips_and_flags(robot, ctrl):
+    cfg = make_config(robot, ctrl.replace(i_max_arm_a=1.0, i_max_wheel_a=2.0))
     out = step(cfg, initial_state(), START, 0.0)
     assert out.saturated
     assert out.u_a == (1.0, 2.0)  # the unclipped command is (2.58, 8.57) A
@@ -101,50 +103,50 @@ def test_saturation_clips_and_flags():
         ((math.radians(-120.0), 0.0, 0.0, 0.0, 0.0, 0.0), "q1_limit"),
     ],
 )
-def test_faults_give_zero_current_and_a_reason_latched(x, match):
-    out = step(CFG, initial_state(), x, 0.0)
+def test_faults_give_zero_current_and_a_reason_latched(x, match, cfg):
+    out = step(cfg, initial_state(), x, 0.0)
     assert out.state.mode == Mode.FAULT
     assert out.u_a == (0.0, 0.0)
 
     assert re.search(match, out.state.fault_reason)
     # latched: a good state afterwards still gives zero current and keeps the reason
-    again = step(CFG, out.state, START, 0.01)
+    again = step(cfg, out.state, START, 0.01)
     assert again.state.mode == Mode.FAULT
     assert again.u_a == (0.0, 0.0)
     assert again.state.fault_reason == out.state.fault_reason
     # a new activation starts over
-    assert step(CFG, initial_state(), START, 0.02).state.mode == Mode.SMC
+    assert step(cfg, initial_state(), START, 0.02).state.mode == Mode.SMC
 
 
-def test_singular_B_faults():
-    cfg = make_config(ROBOT, CTRL, det_B_min_rel=10.0)  # every det B counts as near singular
+def test_singular_B_faults(robot, ctrl):
+    cfg = make_config(robot, ctrl, det_B_min_rel=10.0)  # every det B counts as near singular
     out = step(cfg, initial_state(), START, 0.0)
     assert out.state.mode == Mode.FAULT
     assert out.u_a == (0.0, 0.0)
     assert "singular" in out.state.fault_reason
 
 
-def test_external_fault_keeps_first_reason():
+def test_external_fault_keeps_first_reason(cfg):
     st = fault(initial_state(), "imu/data stale")
     assert st.mode == Mode.FAULT
     assert fault(st, "gyro/data stale").fault_reason == "imu/data stale"
-    assert step(CFG, st, START, 0.0).u_a == (0.0, 0.0)
+    assert step(cfg, st, START, 0.0).u_a == (0.0, 0.0)
 
 
-def test_idle_gives_zero_current():
-    out = step(CFG, SupervisorState(Mode.IDLE), START, 0.0)
+def test_idle_gives_zero_current(cfg):
+    out = step(cfg, SupervisorState(Mode.IDLE), START, 0.0)
     assert out.u_a == (0.0, 0.0)
     assert out.state.mode == Mode.IDLE
 
 
-def test_make_config_checks_proposition1_and_gain():
+def test_make_config_checks_proposition1_and_gain(robot, ctrl, cfg):
     with pytest.raises(ParamError, match="lambda2"):
-        make_config(ROBOT.scaled({"J1": 20.0}), CTRL)
-    assert CFG.K_lq.shape == (2, 6)
-    assert not CFG.K_lq.flags.writeable
-    assert CFG.proposition1_margin > 0
+        make_config(robot.scaled({"J1": 20.0}), ctrl)
+    assert cfg.K_lq.shape == (2, 6)
+    assert not cfg.K_lq.flags.writeable
+    assert cfg.proposition1_margin > 0
 
 
-def test_step_shape_error():
+def test_step_shape_error(cfg):
     with pytest.raises(ShapeError, match="x: expected 6 values, got 5"):
-        step(CFG, initial_state(), (0.0,) * 5, 0.0)
+        step(cfg, initial_state(), (0.0,) * 5, 0.0)

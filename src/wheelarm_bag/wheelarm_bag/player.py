@@ -33,7 +33,7 @@ from rosgraph_msgs.msg import Clock
 
 from .errors import BagError
 from .reader import RawRecord, iter_raw, topic_types
-from .tool import EXIT_USAGE, OneLineParser, fail, run
+from .tool import EXIT_USAGE, OneLineParser, fail, held_stderr, run
 from .topics import SENSOR_TOPICS, message_class
 
 #: Reliable so subscribers of either reliability match; a deep queue so a burst is kept.
@@ -201,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     """Play a bag; exit 0 when done or stopped by SIGINT/SIGTERM, 1 on an error (one line)."""
     args_all = sys.argv if argv is None else [PROG, *argv]
     try:
-        own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
+        with held_stderr():
+            own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
     except Exception as err:  # rclpy's RCLInvalidROSArgsError
         return fail(PROG, f"--ros-args: {err}", EXIT_USAGE)
     args = build_parser().parse_args(own_args)
@@ -223,7 +224,8 @@ def _play(args: Any, args_all: list[str]) -> int:
         topic_types(args.bag), wanted, include_clock=args.include_clock, publish_clock=args.clock
     )
     try:
-        rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
+        with held_stderr():
+            rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as err:
         raise BagError(f"cannot start ROS: {type(err).__name__}: {err}") from None
     node = None

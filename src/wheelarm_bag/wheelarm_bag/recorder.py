@@ -59,7 +59,7 @@ from wheelarm_control.files import write_text_atomic
 
 from .errors import BagError, DiskFullError
 from .metadata import METADATA_NAME, TopicSpec
-from .tool import EXIT_USAGE, OneLineParser, fail, run
+from .tool import EXIT_USAGE, OneLineParser, fail, held_stderr, run
 from .topics import DEFAULT_TOPICS, TopicType, message_class, parse_topic
 from .typestore import make_typestore, msgdef_and_hash
 from .writer import DEFAULT_FLUSH_PERIOD_S, STORAGES, BagWriter
@@ -148,7 +148,10 @@ class Recorder(Node):
         self._subs: list[Any] = []
         self._qos_known: list[bool] = []
         for topic, cls, msgdef, rihs01 in topic_specs(topics):
-            name = self.resolve_topic_name(topic.name)
+            try:
+                name = self.resolve_topic_name(topic.name)
+            except Exception as err:  # rclpy's RCLError: an invalid name
+                raise BagError(f"topic {topic.name!r}: {err}") from None
             index = writer.add_topic(TopicSpec(name, topic.msgtype, msgdef, rihs01))
             self._subs.append(
                 self.create_subscription(
@@ -356,7 +359,8 @@ def main(argv: list[str] | None = None) -> int:
     """Record until SIGINT or SIGTERM; exit 0 on a clean close, 1 on an error (one line)."""
     args_all = sys.argv if argv is None else [PROG, *argv]
     try:
-        own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
+        with held_stderr():
+            own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
     except Exception as err:  # rclpy's RCLInvalidROSArgsError
         return fail(PROG, f"--ros-args: {err}", EXIT_USAGE)
     args = build_parser().parse_args(own_args)
@@ -390,7 +394,8 @@ def _record(args: Any, args_all: list[str]) -> int:
     executor = None
     try:
         try:
-            rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
+            with held_stderr():
+                rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
             executor = SingleThreadedExecutor()
             writer.open()
             writer.custom_data.update(_copy_params(output, args.params_file))

@@ -2,8 +2,8 @@
 
 ``rerun BAG [--set lambda1=3 --set k1=4 ...] [--closed-loop] [--json]``
 
-The same code as the node's tick (``estimator.estimate`` then ``supervisor.step``,
-with the node's sensor conventions) runs once per recorded ``controller/state``
+The node's own tick (:func:`wheelarm_control.tick.tick`: start-up gating, the
+estimator, the mode machine) runs once per recorded ``controller/state``
 tick, on the latest sensor sample whose stamp is at or before the tick (in
 lockstep the simulator publishes a period's samples before the ``/clock`` that
 fires the tick). Two checks of determinism:
@@ -19,7 +19,7 @@ commands is reported. That is an *open-loop* what-if: the sensor data are what t
 plant did under the *recorded* commands, so the new commands are never applied and
 the plant's response does not change; the numbers say what the new gains would
 have commanded along the old trajectory (valid only near it). ``--closed-loop``
-adds the answer to "what would the robot have done": ``plant.simulate`` from the
+adds the answer to "what would the robot have done": ``closed_loop.simulate`` from the
 run's initial state with the old and the new parameters.
 """
 
@@ -36,10 +36,10 @@ import numpy as np
 import yaml
 
 from wheelarm_control.errors import WheelarmError
-from wheelarm_control.estimator import estimate, initial_estimator_state
 from wheelarm_control.params import CONTROLLER_KEYS, ControllerParams
 from wheelarm_control.supervisor import ControllerConfig, Mode, initial_state, make_config
 from wheelarm_control.supervisor import step as supervisor_step
+from wheelarm_control.tick import Samples, initial_tick_state, tick, tick_config
 
 from .errors import BagError
 from .series import BagRun, SensorSeries, StateSeries, load_run, run_robot
@@ -68,7 +68,7 @@ def rerun(
     tick_ns: np.ndarray,
     epoch_ns: int,
 ) -> RerunResult:
-    """Run estimator + supervisor on the recorded sensors at the recorded ticks.
+    """Run the node's tick (:func:`wheelarm_control.tick.tick`) on the recorded sensors.
 
     Parameters
     ----------
@@ -87,7 +87,7 @@ def rerun(
     RerunResult
         Ticks before all three sensors have a sample are IDLE with zero current, as in
         the node. Stale-sensor faults are not re-checked (receive times at the node are
-        not in the bag).
+        not in the bag): every sample counts as received at the tick that uses it.
     """
     i_imu = _latest(sensors.imu_stamp_ns, tick_ns)
     i_gyro = _latest(sensors.gyro_stamp_ns, tick_ns)
@@ -97,32 +97,31 @@ def rerun(
     mode = np.zeros(n, dtype=np.int64)
     xs = np.full((n, 6), np.nan)
     s = np.full((n, 2), np.nan)
-    sup = initial_state()
-    est = initial_estimator_state()
+    tc = tick_config(cfg)._replace(tau_s=tau_s)
+    state = initial_tick_state(epoch_ns)
+    samples = Samples()
+    x_prev: tuple[float, ...] = ()
     for k in range(n):
-        if i_imu[k] < 0 or i_gyro[k] < 0 or i_joint[k] < 0:
-            mode[k] = int(Mode.IDLE)
-            continue
-        if sup.mode != Mode.FAULT:
-            q1 = float(sensors.q1[i_imu[k]])
-            p = sensors.joint_pos[i_joint[k]]
-            x, est = estimate(
-                est,
-                q1,
-                float(sensors.dq1[i_gyro[k]]),
-                0.5 * (p[0] + p[1]) + q1,  # wheel encoder is relative to the body
-                0.5 * (p[2] + p[3]),
-                (int(sensors.joint_stamp_ns[i_joint[k]]) - epoch_ns) * 1e-9,
-                tau_s,
-            )
-            out = supervisor_step(cfg, sup, x, (int(tick_ns[k]) - epoch_ns) * 1e-9)
-            sup = out.state
-            xs[k] = x
-            if sup.mode != Mode.FAULT:
-                u[k] = out.u_a
-                s[k] = (out.s1, out.s2)
-        mode[k] = int(sup.mode)
-    return RerunResult(tick_ns, u, mode, xs, s, sup.switch_time_s)
+        now = int(tick_ns[k])
+        for idx, attr in ((i_imu[k], "imu_rx_ns"), (i_gyro[k], "gyro_rx_ns")):
+            setattr(samples, attr, now if idx >= 0 else None)
+        if i_imu[k] >= 0:
+            samples.q1_rad = float(sensors.q1[i_imu[k]])
+        if i_gyro[k] >= 0:
+            samples.dq1_rad_s = float(sensors.dq1[i_gyro[k]])
+        if i_joint[k] >= 0:
+            samples.joint_pos_rad[:] = (float(v) for v in sensors.joint_pos[i_joint[k]])
+            samples.joint_stamp_ns = int(sensors.joint_stamp_ns[i_joint[k]])
+            samples.joint_rx_ns = now
+        was_fault = state.sup.mode == Mode.FAULT
+        out = tick(tc, samples, state, now, x_prev)
+        state, x_prev = out.state, out.x
+        mode[k] = int(out.mode)
+        if not was_fault and out.mode != Mode.IDLE:  # this tick made an estimate
+            xs[k] = out.x
+        u[k] = out.u_a
+        s[k] = (out.s1, out.s2)
+    return RerunResult(tick_ns, u, mode, xs, s, state.sup.switch_time_s)
 
 
 def supervisor_replay(cfg: ControllerConfig, state: StateSeries) -> np.ndarray:
@@ -246,7 +245,7 @@ def analyse(run: BagRun, changes: dict[str, Any], closed_loop: bool = False) -> 
             "open loop: the new commands were computed on the sensor data the plant produced "
             "under the recorded commands and were never applied, so the plant's response is "
             "unchanged; they show what the new gains would have commanded along the old "
-            "trajectory. Use --closed-loop (plant.simulate) for the response to the new gains."
+            "trajectory. Use --closed-loop (a simulation) for the response to the new gains."
         )
         out["what_if"] = diff
         if closed_loop:
@@ -257,9 +256,9 @@ def analyse(run: BagRun, changes: dict[str, Any], closed_loop: bool = False) -> 
 def _closed_loop(
     run: BagRun, cfg_old: ControllerConfig, cfg_new: ControllerConfig, r_m: float
 ) -> dict[str, Any]:
-    """plant.simulate from the run's initial state with the old and the new config."""
+    """closed_loop.simulate from the run's initial state with the old and the new config."""
     from wheelarm_control.metrics import transformation_metrics
-    from wheelarm_sim.plant import simulate
+    from wheelarm_sim.closed_loop import simulate
 
     if run.true is not None:
         x0 = np.concatenate([run.true.q[0], run.true.dq[0]])

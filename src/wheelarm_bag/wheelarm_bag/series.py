@@ -16,6 +16,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from wheelarm_control.conventions import JointMap, pitch_from_quaternion, stamp_ns
 from wheelarm_control.params import RobotParams, load_robot_params
 from wheelarm_control.share import config_file
 
@@ -103,12 +104,7 @@ class BagRun(NamedTuple):
 
 
 def _ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def imu_pitch(x: float, y: float, z: float, w: float) -> float:
-    """Pitch about +y of a quaternion, as the controller computes q1 (REP-103)."""
-    return math.atan2(2.0 * (x * z + w * y), 1.0 - 2.0 * (x * x + y * y))
+    return int(stamp_ns(stamp))
 
 
 def _state(msgs, t0_ns: int) -> StateSeries:
@@ -138,20 +134,21 @@ def _sensors(msgs: dict, joint_names: tuple[str, ...]) -> SensorSeries | None:
     if not (imu and gyro and joints):
         return None
     pos = []
+    decoder = JointMap(joint_names)
     for _, m in joints:
-        names = list(m.name)
-        try:
-            pos.append([float(m.position[names.index(n)]) for n in joint_names])
-        except ValueError:
-            raise BagError(
-                f"joint_states: joint names {names} do not contain {list(joint_names)}"
-            ) from None
+        row = [math.nan] * 4
+        reason = decoder.decode(m, row)
+        if reason:
+            raise BagError(f"joint_states: {reason}")
+        pos.append(row)
     return SensorSeries(
         imu_stamp_ns=np.array([_ns(m.header.stamp) for _, m in imu], dtype=np.int64),
         imu_rx_ns=np.array([t for t, _ in imu], dtype=np.int64),
         q1=np.array(
             [
-                imu_pitch(m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w)
+                pitch_from_quaternion(
+                    m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w
+                )
                 for _, m in imu
             ]
         ),

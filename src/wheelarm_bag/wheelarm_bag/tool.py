@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Callable
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import NoReturn
 
 from .errors import BagError
@@ -28,6 +30,31 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+@contextmanager
+def held_stderr() -> Iterator[None]:
+    """Hold back what C code (rcl's logging) writes to stderr during the block.
+
+    If the block raises, what was held is dropped: the error is reported in one line,
+    and rcl's own ``[WARN]`` lines about the same bad argument would make it several.
+    Otherwise it is passed on to stderr unchanged.
+    """
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                held.seek(0)
+                if text := held.read():
+                    sys.stderr.write(text.decode("utf-8", errors="replace"))
 
 
 def fail(prog: str, message: str, code: int = EXIT_ERROR) -> int:

@@ -36,51 +36,35 @@ controlled until the robot body is lifted up"). [10] also regulates the position
 (its q2 returns to 0 around t = 15 s); this baseline, like the SMC + LQR here,
 holds q2(ts) instead.
 
-The step has the signature and the output of :func:`wheelarm_control.supervisor.step`;
-:func:`step_batch` makes the same decisions for N states at once (for simulation).
+:class:`VelocityBlind` is this law as a level-1 law of the one mode machine
+(:mod:`wheelarm_control.supervisor`, ``make_config(..., law="baseline")``), which
+holds the modes, faults, switch and clipping for it as for the SMC.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import model
-from .errors import ShapeError
-from .supervisor import (
-    ControllerConfig,
-    Mode,
-    StepOutput,
-    SupervisorState,
-    fault,
-    lqr_batch,
-    saturate_batch,
-    screen_batch,
-)
+from .params import ControllerParams, RobotParams
+from .smc import SmcLean
 
-__all__ = [
-    "BaselineBatchOutput",
-    "BaselineBatchState",
-    "BaselineTerms",
-    "baseline_control",
-    "baseline_terms",
-    "initial_batch_state",
-    "step",
-    "step_batch",
-]
+if TYPE_CHECKING:
+    from .laws import LawStep
+
+__all__ = ["BaselineTerms", "VelocityBlind", "baseline_control", "baseline_terms"]
 
 Array = NDArray[np.float64]
 
-_SMC = np.int8(Mode.SMC)
-_LQR = np.int8(Mode.LQR)
-_FAULT = np.int8(Mode.FAULT)
 
-#: |det B'| below this fraction of its upright value is a fault (as DET_B_MIN_REL).
-DET_B_MIN_REL = 1e-2
+class _Design(Protocol):
+    """Anything with the robot and the design (a ControllerConfig, a law)."""
+
+    robot: RobotParams
+    ctrl: ControllerParams
 
 
 class BaselineTerms(NamedTuple):
@@ -105,13 +89,13 @@ class BaselineTerms(NamedTuple):
     dtheta_g: Array
 
 
-def baseline_terms(cfg: ControllerConfig, x: ArrayLike) -> BaselineTerms:
+def baseline_terms(cfg: _Design, x: ArrayLike) -> BaselineTerms:
     """s', A', B' of the velocity-blind surfaces (Eq. (7), (10) without dq2).
 
     Parameters
     ----------
-    cfg : ControllerConfig
-        From :func:`wheelarm_control.supervisor.make_config` (robot and gains).
+    cfg : ControllerConfig or VelocityBlind
+        The robot and the gains.
     x : array_like (..., 6)
         [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
 
@@ -141,19 +125,14 @@ def baseline_terms(cfg: ControllerConfig, x: ArrayLike) -> BaselineTerms:
     return BaselineTerms(s, A, B, det, th, dth)
 
 
-def _det_min(cfg: ControllerConfig) -> float:
-    """Fault threshold of |det B'|: DET_B_MIN_REL times its upright value."""
-    return DET_B_MIN_REL * abs(float(baseline_terms(cfg, np.zeros(6)).det_B))
-
-
 def baseline_control(
-    cfg: ControllerConfig, x: ArrayLike, det_B_min: float = 0.0
+    cfg: _Design, x: ArrayLike, det_B_min: float = 0.0
 ) -> tuple[Array, BaselineTerms, NDArray[np.bool_]]:
     """Level 1: u = -B'^-1 (A' + K phi(s')), phi = sgn (c = 0) or tanh(c s').
 
     Parameters
     ----------
-    cfg : ControllerConfig
+    cfg : ControllerConfig or VelocityBlind
     x : array_like (..., 6)
     det_B_min : float, rad^2/(s^4 A^2)
         Where |det B'| <= det_B_min no command is given (u = 0, valid False).
@@ -179,158 +158,49 @@ def baseline_control(
     return np.where(valid[..., None], u, 0.0), terms, valid
 
 
-class BaselineBatchState(NamedTuple):
-    """Baseline state of N runs (the fields of the supervisor's state, as arrays).
-
-    Attributes
-    ----------
-    mode : ndarray (N,), int8
-        SMC (= level 1), LQR (= level 2) or FAULT.
-    q2_ref_rad : ndarray (N,), rad
-    switch_time_s : ndarray (N,), s
-    det_B_min : float
-        Fault threshold of |det B'| (computed once by :func:`initial_batch_state`).
-    """
-
-    mode: NDArray[np.int8]
-    q2_ref_rad: Array
-    switch_time_s: Array
-    det_B_min: float
-
-
-class BaselineBatchOutput(NamedTuple):
-    """Result of :func:`step_batch`: currents after saturation, flags, next state."""
-
-    u: Array
-    saturated: NDArray[np.bool_]
-    state: BaselineBatchState
-
-
-def initial_batch_state(cfg: ControllerConfig, n: int) -> BaselineBatchState:
-    """N runs at activation: level 1, no switch, no fault.
+class VelocityBlind:
+    """The velocity-blind law as a level-1 law (see the module doc).
 
     Parameters
     ----------
-    cfg : ControllerConfig
-    n : int
-
-    Returns
-    -------
-    BaselineBatchState
+    robot : RobotParams
+    ctrl : ControllerParams
+        The same gains, thresholds and limits as the SMC's.
+    det_B_min_rel : float
+        |det B'| below this fraction of its upright value gives no command (a fault).
     """
-    nan = np.full(n, math.nan)
-    return BaselineBatchState(np.full(n, _SMC, dtype=np.int8), nan, nan.copy(), _det_min(cfg))
 
+    name = "baseline"
+    switch_on_dq2 = False  # the velocity is not watched before the body is up
+    two_level = True  # level 2 (the LQR) always follows
 
-def step_batch(
-    cfg: ControllerConfig, state: BaselineBatchState, x: ArrayLike, t_s: float
-) -> BaselineBatchOutput:
-    """One control period of the baseline for N states (same rules as :func:`step`).
+    def __init__(self, robot: RobotParams, ctrl: ControllerParams, det_B_min_rel: float) -> None:
+        self.robot = robot
+        self.ctrl = ctrl
+        self.consts = model.model_constants(robot)
+        self.det_B_min = det_B_min_rel * abs(float(baseline_terms(self, np.zeros(6)).det_B))
 
-    Parameters
-    ----------
-    cfg : ControllerConfig
-    state : BaselineBatchState
-    x : array_like (N, 6)
-        Non-finite rows and |q1| > q1_limit fault.
-    t_s : float, s
-
-    Returns
-    -------
-    BaselineBatchOutput
-    """
-    xa = np.asarray(x, dtype=np.float64)
-    if xa.ndim != 2 or xa.shape[1] != 6:
-        raise ShapeError(f"x: expected (N, 6), got {xa.shape}")
-    ctrl = cfg.ctrl
-    mode = state.mode.copy()
-    q2_ref = state.q2_ref_rad.copy()
-    ts = state.switch_time_s.copy()
-    xs = screen_batch(ctrl, mode, xa)
-    u = np.zeros((xa.shape[0], 2))
-    lvl1 = np.flatnonzero(mode == _SMC)
-    if lvl1.size:
-        xi = xs[lvl1]
-        ui, terms, valid = baseline_control(cfg, xi, state.det_B_min)
-        up = (
-            valid
-            & (np.abs(terms.theta_g) < ctrl.switch_theta_g_rad)
-            & (np.abs(xi[:, 2]) < ctrl.switch_q3_rad)
-        )
-        mode[lvl1[~valid]] = _FAULT
-        ui[~valid] = 0.0
-        sw = lvl1[up]
-        mode[sw] = _LQR
-        q2_ref[sw] = xs[sw, 1]
-        ts[sw] = float(t_s)
-        u[lvl1] = ui
-    lqr = np.flatnonzero(mode == _LQR)
-    if lqr.size:
-        u[lqr] = lqr_batch(np.asarray(cfg.K_lq), xs[lqr], q2_ref[lqr])
-    uc, sat = saturate_batch(np.array([ctrl.i_max_arm_a, ctrl.i_max_wheel_a]), u)
-    return BaselineBatchOutput(uc, sat, BaselineBatchState(mode, q2_ref, ts, state.det_B_min))
-
-
-def step(
-    cfg: ControllerConfig, state: SupervisorState, x: Sequence[float], t_s: float
-) -> StepOutput:
-    """One control period of the baseline, as :func:`wheelarm_control.supervisor.step`.
-
-    Parameters
-    ----------
-    cfg : ControllerConfig
-        The same configuration as the SMC's (gains, thresholds, LQR, limits).
-    state : SupervisorState
-        From :func:`wheelarm_control.supervisor.initial_state` (SMC = level 1) or the
-        previous ``out.state``.
-    x : sequence of 6 floats
-        [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
-    t_s : float, s
-
-    Returns
-    -------
-    StepOutput
-        ``s1`` is the velocity-blind s1'; ``det_B`` is det B' in level 1, NaN otherwise.
-        Non-finite x, |q1| > q1_limit or |det B'| too small give a latched FAULT.
-
-    Raises
-    ------
-    ShapeError
-        If x does not hold 6 values.
-    """
-    if len(x) != 6:
-        raise ShapeError(f"x: expected 6 values, got {len(x)}")
-    nan = math.nan
-    if state.mode == Mode.FAULT:
-        return StepOutput((0.0, 0.0), False, nan, nan, nan, nan, nan, state)
-    xf = tuple(float(v) for v in x)
-    if not all(math.isfinite(v) for v in xf):
-        new = fault(state, "non-finite state estimate")
-        return StepOutput((0.0, 0.0), False, nan, nan, nan, nan, nan, new)
-    ctrl = cfg.ctrl
-    if abs(xf[0]) > ctrl.q1_limit_rad:
-        new = fault(state, f"|q1| = {math.degrees(abs(xf[0])):.1f} deg exceeds q1_limit")
-        return StepOutput((0.0, 0.0), False, nan, nan, nan, nan, nan, new)
-    det_min = _det_min(cfg)
-    u, terms, valid = baseline_control(cfg, np.array(xf), det_min)
-    th, dth = float(terms.theta_g), float(terms.dtheta_g)
-    s1, s2 = float(terms.s[0]), float(terms.s[1])
-    det_B = nan
-    if state.mode == Mode.SMC:
+    def step(self, x: tuple[float, ...]) -> LawStep:
+        u, terms, valid = baseline_control(self, np.array(x), self.det_B_min)
+        th, dth = float(terms.theta_g), float(terms.dtheta_g)
+        s1, s2 = float(terms.s[0]), float(terms.s[1])
+        det = float(terms.det_B)
         if not bool(valid):
-            new = fault(state, f"det B' = {float(terms.det_B):.3g}: B' near singular")
-            return StepOutput((0.0, 0.0), False, th, dth, s1, s2, float(terms.det_B), new)
-        if abs(th) < ctrl.switch_theta_g_rad and abs(xf[2]) < ctrl.switch_q3_rad:
-            state = SupervisorState(Mode.LQR, xf[1], float(t_s), "")
-        else:
-            det_B = float(terms.det_B)
-    if state.mode == Mode.LQR:
-        e = np.array(xf)
-        e[1] -= state.q2_ref_rad
-        u = -(np.asarray(cfg.K_lq) @ e)
-    elif state.mode != Mode.SMC:  # IDLE
-        return StepOutput((0.0, 0.0), False, th, dth, s1, s2, nan, state)
-    u1, u2 = float(u[0]), float(u[1])
-    c1 = min(max(u1, -ctrl.i_max_arm_a), ctrl.i_max_arm_a)
-    c2 = min(max(u2, -ctrl.i_max_wheel_a), ctrl.i_max_wheel_a)
-    return StepOutput((c1, c2), c1 != u1 or c2 != u2, th, dth, s1, s2, det_B, state)
+            return SmcLean(0.0, 0.0, s1, s2, th, dth, det, f"det B' = {det:.3g}: B' near singular")
+        return SmcLean(float(u[0]), float(u[1]), s1, s2, th, dth, det, "")
+
+    def surface(self, x: tuple[float, ...]) -> tuple[float, float, float, float]:
+        th, dth, s = self.surface_batch(np.array(x[:3]), np.array(x[3:]))
+        return float(th), float(dth), float(s[0]), float(s[1])
+
+    def step_batch(self, x: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
+        u, terms, valid = baseline_control(self, x, self.det_B_min)
+        return u, terms.theta_g, valid
+
+    def surface_batch(self, q: Array, dq: Array) -> tuple[Array, Array, Array]:
+        th, dth = model.whole_body(self.consts, q[..., 0], q[..., 2], dq[..., 0], dq[..., 2])
+        ctrl = self.ctrl
+        s = np.stack(
+            [ctrl.lambda1 * th + ctrl.lambda2 * dth, ctrl.lambda3 * q[..., 2] + dq[..., 2]], axis=-1
+        )
+        return th, dth, s

@@ -23,6 +23,20 @@ constant and M12 - M23 = r beta1 cos q1, so subtracting row 3 from row 1 leaves
 State ``x = [q1, q2, q3, dq1, dq2, dq3]``: body pitch from the vertical, wheel angle,
 arm angle relative to the body [rad], and their rates [rad/s]. Input
 ``u = [u1, u2]``: arm and wheel motor currents [A].
+
+The functions of the batched path take their arguments by these names, and document
+only what they return:
+
+robot : RobotParams
+    The robot; the functions compute :func:`model_constants` of it.
+q : array_like (..., 3), rad
+    Generalised coordinates [q1, q2, q3].
+dq : array_like (..., 3), rad/s
+    Their rates [dq1, dq2, dq3]; the leading axes of q, dq and u broadcast.
+u : array_like (..., 2), A
+    Arm and wheel motor currents [u1, u2].
+q3 : array_like (...,), rad
+    The arm angle alone.
 """
 
 from __future__ import annotations
@@ -114,16 +128,7 @@ class ModelConstants(NamedTuple):
 
 
 def model_constants(robot: RobotParams) -> ModelConstants:
-    """Precompute the constant parts of the model (do it once, outside the loop).
-
-    Parameters
-    ----------
-    robot : RobotParams
-
-    Returns
-    -------
-    ModelConstants
-    """
+    """Precompute the constant parts of the model of ``robot`` (once, outside the loop)."""
     p = robot
     M13 = 2.0 * p.m3 * p.l2**2 + 2.0 * p.J3 + 2.0 * p.m4 * p.L**2
     M11 = p.m1 * p.l1**2 + p.J1 + M13
@@ -223,12 +228,6 @@ def _E(k: ModelConstants) -> Array:
 def M(robot: RobotParams, q: ArrayLike) -> Array:
     """Inertia matrix M(q), Eq. (1).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    q : array_like (..., 3), rad
-        Generalised coordinates [q1, q2, q3].
-
     Returns
     -------
     M : ndarray (..., 3, 3), kg m^2
@@ -240,12 +239,6 @@ def M(robot: RobotParams, q: ArrayLike) -> Array:
 def C(robot: RobotParams, q: ArrayLike, dq: ArrayLike) -> Array:
     """Coriolis and centrifugal terms C(q, dq), Eq. (1) (C1 = C3 = 0).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    q : array_like (..., 3), rad
-    dq : array_like (..., 3), rad/s
-
     Returns
     -------
     C : ndarray (..., 3), N m
@@ -255,11 +248,6 @@ def C(robot: RobotParams, q: ArrayLike, dq: ArrayLike) -> Array:
 
 def G(robot: RobotParams, q: ArrayLike) -> Array:
     """Gravity terms G(q), Eq. (1) (G2 = 0).
-
-    Parameters
-    ----------
-    robot : RobotParams
-    q : array_like (..., 3), rad
 
     Returns
     -------
@@ -271,10 +259,6 @@ def G(robot: RobotParams, q: ArrayLike) -> Array:
 
 def E(robot: RobotParams) -> Array:
     """Input matrix E, Eq. (1), as printed in the paper.
-
-    Parameters
-    ----------
-    robot : RobotParams
 
     Returns
     -------
@@ -300,12 +284,6 @@ def _g_bar(k: ModelConstants, q: Array) -> Array:
 def f_bar(robot: RobotParams, q: ArrayLike, dq: ArrayLike) -> Array:
     """Drift of the accelerations, f_bar = M^-1 (-C - G), Eq. (2).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    q : array_like (..., 3), rad
-    dq : array_like (..., 3), rad/s
-
     Returns
     -------
     f_bar : ndarray (..., 3), rad/s^2
@@ -316,11 +294,6 @@ def f_bar(robot: RobotParams, q: ArrayLike, dq: ArrayLike) -> Array:
 def g_bar(robot: RobotParams, q: ArrayLike) -> Array:
     """Input gain of the accelerations, g_bar = M^-1 E, Eq. (2).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    q : array_like (..., 3), rad
-
     Returns
     -------
     g_bar : ndarray (..., 3, 2), rad/(s^2 A)
@@ -330,14 +303,6 @@ def g_bar(robot: RobotParams, q: ArrayLike) -> Array:
 
 def forward_dynamics(robot: RobotParams, q: ArrayLike, dq: ArrayLike, u: ArrayLike) -> Array:
     """Accelerations ddq = f_bar + g_bar u, Eq. (2).
-
-    Parameters
-    ----------
-    robot : RobotParams
-    q : array_like (..., 3), rad
-    dq : array_like (..., 3), rad/s
-    u : array_like (..., 2), A
-        Arm and wheel motor currents [u1, u2].
 
     Returns
     -------
@@ -374,12 +339,6 @@ def _dzeta_dq3(k: ModelConstants, q3: Array) -> Array:
 def alpha(robot: RobotParams, q3: ArrayLike) -> Array:
     """Offset of the whole-body angle from the body pitch, Eq. (4).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    q3 : array_like (...,), rad
-        Arm angle.
-
     Returns
     -------
     alpha : ndarray (...,), rad
@@ -390,11 +349,6 @@ def alpha(robot: RobotParams, q3: ArrayLike) -> Array:
 
 def theta_g(robot: RobotParams, q: ArrayLike) -> Array:
     """Whole-body angle theta_g = q1 + alpha(q3), Eq. (3).
-
-    Parameters
-    ----------
-    robot : RobotParams
-    q : array_like (..., 3), rad
 
     Returns
     -------
@@ -408,12 +362,6 @@ def theta_g(robot: RobotParams, q: ArrayLike) -> Array:
 def dtheta_g(robot: RobotParams, q: ArrayLike, dq: ArrayLike) -> Array:
     """Rate of the whole-body angle, dtheta_g = dq1 + zeta(q3) dq3, Eq. (5).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    q : array_like (..., 3), rad
-    dq : array_like (..., 3), rad/s
-
     Returns
     -------
     dtheta_g : ndarray (...,), rad/s
@@ -426,11 +374,6 @@ def dtheta_g(robot: RobotParams, q: ArrayLike, dq: ArrayLike) -> Array:
 def zeta(robot: RobotParams, q3: ArrayLike) -> Array:
     """zeta(q3) = d alpha / d q3, Eq. (6).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    q3 : array_like (...,), rad
-
     Returns
     -------
     zeta : ndarray (...,), -
@@ -441,11 +384,6 @@ def zeta(robot: RobotParams, q3: ArrayLike) -> Array:
 def dzeta_dq3(robot: RobotParams, q3: ArrayLike) -> Array:
     """Derivative of zeta, used in A of Eq. (10).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    q3 : array_like (...,), rad
-
     Returns
     -------
     dzeta_dq3 : ndarray (...,), 1/rad
@@ -455,6 +393,28 @@ def dzeta_dq3(robot: RobotParams, q3: ArrayLike) -> Array:
 
 
 # ------------------------------------------------ closed-form acceleration kernel
+
+
+def _pivot_lean(
+    k: ModelConstants, q1: float, q3: float
+) -> tuple[float, float, float, float, float, float, float]:
+    """What the lean elimination of one state needs besides the right-hand side (floats).
+
+    Returns
+    -------
+    (s1, s13, bme, e, ec, bac, den) : tuple of float
+        sin q1 and sin(q1 + q3) (for C and G); bme = M12 - M23 = r beta1 cos q1 and
+        e = M23 = 2 beta2 r cos(q1 + q3); the multipliers ec = M23 / M13 and
+        bac = bme / (M11 - M13) that eliminate q1'' and q3'' from row 2; the pivot
+        den = M22 - ec e - bac bme that divides the q2'' row.
+    """
+    s1 = math.sin(q1)
+    q13 = q1 + q3
+    bme = k.rb1 * math.cos(q1)
+    e = k.e0 * math.cos(q13)
+    ec = e * k.inv_M13
+    bac = bme * k.inv_a_c
+    return s1, math.sin(q13), bme, e, ec, bac, k.M22 - ec * e - bac * bme
 
 
 def generalised_forces(
@@ -513,19 +473,13 @@ def accel_lean(
     -------
     (ddq1, ddq2, ddq3) : tuple of float, rad/s^2
     """
-    s1 = math.sin(q1)
-    q13 = q1 + q3
-    s13 = math.sin(q13)
-    bme = k.rb1 * math.cos(q1)  # M12 - M23
-    e = k.e0 * math.cos(q13)  # M23
+    s1, s13, bme, e, ec, bac, den = _pivot_lean(k, q1, q3)
     w = dq1 + dq3
     # right-hand side Q - C - G, row 1 minus row 3 in place of row 1
     r13 = p13 + k.gb1 * s1
     r2 = p2 + k.rb1 * dq1 * dq1 * s1 + k.e0 * w * w * s13
     r3 = p3 + k.g2 * s13
-    ec = e * k.inv_M13
-    bac = bme * k.inv_a_c
-    a2 = (r2 - ec * r3 - bac * r13) / (k.M22 - ec * e - bac * bme)
+    a2 = (r2 - ec * r3 - bac * r13) / den
     a1 = (r13 - bme * a2) * k.inv_a_c
     return a1, a2, (r3 - e * a2) * k.inv_M13 - a1
 
@@ -636,15 +590,9 @@ def fg_lean(
         ``(f1, f2, f3, g11, g12, g21, g22, g31, g32)``: f_bar [rad/s^2] and
         g_bar [rad/(s^2 A)] of Eq. (2).
     """
-    s1 = math.sin(q1)
-    q13 = q1 + q3
-    s13 = math.sin(q13)
-    bme = k.rb1 * math.cos(q1)  # M12 - M23
-    e = k.e0 * math.cos(q13)  # M23
+    s1, s13, bme, e, ec, bac, den = _pivot_lean(k, q1, q3)
     w = dq1 + dq3
-    ec = e * k.inv_M13
-    bac = bme * k.inv_a_c
-    inv_den = 1.0 / (k.M22 - ec * e - bac * bme)
+    inv_den = 1.0 / den
     # drift: Q = 0 in accel_lean
     r13 = k.gb1 * s1
     r2 = k.rb1 * dq1 * dq1 * s1 + k.e0 * w * w * s13

@@ -124,10 +124,25 @@ def _floats(section: str, key: str, value: Any, size: int) -> tuple[float, ...]:
     return tuple(finite_float(section, f"{key}[{i}]", v) for i, v in enumerate(value))
 
 
-def _rule(ok: bool, section: str, key: str, value: Any, rule: str) -> None:
+def check_rule(ok: bool, section: str, key: str, value: Any, rule: str) -> None:
     """Raise ParamError '<section>.<key> = <value>: <rule>' unless ok."""
     if not ok:
         raise ParamError(f"{section}.{key} = {value!r}: {rule}")
+
+
+_rule = check_rule  # the name used in this module
+
+
+def name_pair(section: str, key: str, value: Any) -> tuple[str, str]:
+    """Return value as a [left, right] pair of non-empty names, or raise ParamError."""
+    if (
+        isinstance(value, str | bytes)
+        or not hasattr(value, "__len__")
+        or len(value) != 2
+        or not all(isinstance(v, str) and v for v in value)
+    ):
+        raise ParamError(f"{section}.{key} = {value!r}: must be 2 non-empty names [left, right]")
+    return str(value[0]), str(value[1])
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,44 +20,35 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+
+def _reliable(depth: int) -> QoSProfile:
+    """Keep last ``depth``, reliable, volatile: every profile here but SENSOR_SUB_QOS."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
 #: Sensor publishers (imu/data, gyro/data, joint_states, sim/true_state).
-SENSOR_PUB_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+SENSOR_PUB_QOS = _reliable(10)
 
 #: Sensor subscriptions of the controller: best effort, keep last 5.
 SENSOR_SUB_QOS = qos_profile_sensor_data
 
 #: motor_command, both ends.
-COMMAND_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+COMMAND_QOS = _reliable(10)
 
 #: controller/state, both ends.
 STATE_QOS = COMMAND_QOS
 
 #: /clock publisher of the lockstep simulator. rclpy's TimeSource subscribes
 #: best effort with depth 1, which a reliable writer serves.
-CLOCK_PUB_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+CLOCK_PUB_QOS = _reliable(1)
 
 #: /diagnostics (diagnostic_aggregator uses depth 10 reliable).
-DIAGNOSTICS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+DIAGNOSTICS_QOS = _reliable(10)
 
 __all__ = [
     "CLOCK_PUB_QOS",

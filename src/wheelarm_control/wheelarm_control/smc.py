@@ -4,9 +4,17 @@ Sliding variables (7), their dynamics ds/dt = A + B u (10), the control law (11)
 ``u = -B^-1 (A + K phi(s))`` with ``phi = sgn`` (``c = 0``) or ``tanh(c s)``, and the
 determinant of B in closed form (13) with the Proposition 1 check.
 
-A batched numpy path (``smc_terms``, ``smc_control``; ``x (..., 6)``) and a lean
-single-state path (``smc_lean``) compute the same law; the lean one is what the
-100 Hz tick calls.
+A batched numpy path (``sliding_variables``, ``smc_terms``, ``smc_control``) and a
+lean single-state path (``smc_lean``) compute the same law; the lean one is what the
+100 Hz tick calls. The functions of the batched path take these arguments (each
+documents the others it has):
+
+robot : RobotParams
+    The controller's model of the robot.
+ctrl : ControllerParams
+    The design: lambda1, lambda2, lambda3 of Eq. (7), k1, k2 and c of Eq. (11).
+x : array_like (..., 6)
+    States [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from .model import (
     check_array,
     fg_lean,
     model_constants,
+    whole_body,
 )
 from .params import ControllerParams, RobotParams
 
@@ -124,16 +133,7 @@ class SmcLean(NamedTuple):
 
 
 def smc_gains(ctrl: ControllerParams) -> SmcGains:
-    """Collect the SMC design parameters as floats for :func:`smc_lean`.
-
-    Parameters
-    ----------
-    ctrl : ControllerParams
-
-    Returns
-    -------
-    SmcGains
-    """
+    """The SMC design parameters of ``ctrl`` as floats, for :func:`smc_lean`."""
     return SmcGains(ctrl.lambda1, ctrl.lambda2, ctrl.lambda3, ctrl.k1, ctrl.k2, ctrl.c)
 
 
@@ -157,11 +157,6 @@ def proposition1_margin(robot: RobotParams, lambda2: float) -> float:
 
 def check_proposition1(robot: RobotParams, ctrl: ControllerParams) -> float:
     """Check Proposition 1 (B nonsingular) and return its margin.
-
-    Parameters
-    ----------
-    robot : RobotParams
-    ctrl : ControllerParams
 
     Returns
     -------
@@ -211,10 +206,7 @@ def _split_x(x: Array) -> tuple[Array, Array]:
 def _sliding(k: ModelConstants, ctrl: ControllerParams, x: Array) -> Array:
     """s (..., 2) of Eq. (7), unchecked."""
     q, dq = _split_x(x)
-    th = q[..., 0] + np.arctan2(
-        2.0 * k.beta2 * np.sin(q[..., 2]), k.beta1 + 2.0 * k.beta2 * np.cos(q[..., 2])
-    )
-    dth = dq[..., 0] + _zeta(k, q[..., 2]) * dq[..., 2]
+    th, dth = whole_body(k, q[..., 0], q[..., 2], dq[..., 0], dq[..., 2])
     s = np.empty((*x.shape[:-1], 2))
     s[..., 0] = ctrl.lambda1 * th + ctrl.lambda2 * dth + dq[..., 1]
     s[..., 1] = ctrl.lambda3 * q[..., 2] + dq[..., 2]
@@ -223,13 +215,6 @@ def _sliding(k: ModelConstants, ctrl: ControllerParams, x: Array) -> Array:
 
 def sliding_variables(robot: RobotParams, ctrl: ControllerParams, x: ArrayLike) -> Array:
     """Sliding variables s = [s1, s2], Eq. (7).
-
-    Parameters
-    ----------
-    robot : RobotParams
-    ctrl : ControllerParams
-    x : array_like (..., 6)
-        [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
 
     Returns
     -------
@@ -288,13 +273,6 @@ def _terms(k: ModelConstants, ctrl: ControllerParams, x: Array) -> SmcTerms:
 def smc_terms(robot: RobotParams, ctrl: ControllerParams, x: ArrayLike) -> SmcTerms:
     """s, A, B and det B of Eq. (7), (10) and (13).
 
-    Parameters
-    ----------
-    robot : RobotParams
-    ctrl : ControllerParams
-    x : array_like (..., 6)
-        [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
-
     Returns
     -------
     SmcTerms
@@ -312,10 +290,6 @@ def smc_control(
 
     Parameters
     ----------
-    robot : RobotParams
-    ctrl : ControllerParams
-    x : array_like (..., 6)
-        [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
     det_B_min : float, rad^2/(s^4 A^2)
         Where |det B| < det_B_min (or det B = 0) no command is given (u = 0, valid False).
 

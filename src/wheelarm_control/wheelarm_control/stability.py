@@ -9,6 +9,15 @@ initial state of the transformation lies on the boundary of E (Fig. 4).
 
 P is built as ``P = R diag(p_diag) R^T`` with R the rotation by p_rotation_rad (see
 the reading notes of MODEL.md: the printed ``R^T diag R`` contradicts (24)).
+
+The functions of ``x`` (:func:`V`, :func:`in_E`, :func:`reduced_dynamics`,
+:func:`Vdot`) take the same arguments, and document only what they return:
+
+sec : SectionIV
+    From :func:`section4`.
+theta_g : array_like (...,), rad
+dtheta_g : array_like (...,), rad/s
+    Broadcast against each other; the result has the broadcast shape.
 """
 
 from __future__ import annotations
@@ -221,12 +230,6 @@ def _x_theta(theta_g: ArrayLike, dtheta_g: ArrayLike) -> tuple[Array, Array]:
 def V(sec: SectionIV, theta_g: ArrayLike, dtheta_g: ArrayLike) -> Array:
     """Lyapunov function V = x^T P x, x = [theta_g, dtheta_g], Eq. (22).
 
-    Parameters
-    ----------
-    sec : SectionIV
-    theta_g : array_like (...,), rad
-    dtheta_g : array_like (...,), rad/s
-
     Returns
     -------
     V : ndarray (...,)
@@ -238,12 +241,6 @@ def V(sec: SectionIV, theta_g: ArrayLike, dtheta_g: ArrayLike) -> Array:
 def in_E(sec: SectionIV, theta_g: ArrayLike, dtheta_g: ArrayLike) -> NDArray[np.bool_]:
     """Membership of the region E = {V <= gamma}, Eq. (21).
 
-    Parameters
-    ----------
-    sec : SectionIV
-    theta_g : array_like (...,), rad
-    dtheta_g : array_like (...,), rad/s
-
     Returns
     -------
     ndarray (...,) of bool
@@ -253,12 +250,6 @@ def in_E(sec: SectionIV, theta_g: ArrayLike, dtheta_g: ArrayLike) -> NDArray[np.
 
 def reduced_dynamics(sec: SectionIV, theta_g: ArrayLike, dtheta_g: ArrayLike) -> Array:
     """Whole-body angular acceleration on s1 = 0, q3 = 0, Eq. (18)-(19).
-
-    Parameters
-    ----------
-    sec : SectionIV
-    theta_g : array_like (...,), rad
-    dtheta_g : array_like (...,), rad/s
 
     Returns
     -------
@@ -274,12 +265,6 @@ def reduced_dynamics(sec: SectionIV, theta_g: ArrayLike, dtheta_g: ArrayLike) ->
 
 def Vdot(sec: SectionIV, theta_g: ArrayLike, dtheta_g: ArrayLike) -> Array:
     """dV/dt along the reduced dynamics (18), Eq. (33).
-
-    Parameters
-    ----------
-    sec : SectionIV
-    theta_g : array_like (...,), rad
-    dtheta_g : array_like (...,), rad/s
 
     Returns
     -------

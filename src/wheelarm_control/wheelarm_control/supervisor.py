@@ -1,15 +1,23 @@
-"""The supervisor: SMC, the latched switch to LQR, current saturation and faults.
+"""The mode machine: level 1 (SMC), the latched switch to LQR, saturation and faults.
 
-One pure step per control period::
+This is the one home of the modes, for the robot's tick and for every simulation.
+One pure step per control period, for one state or for N::
 
     cfg = make_config(robot, ctrl)        # at configure time (LQR solve, checks)
     state = initial_state()               # at activation
     out = step(cfg, state, x, t_s)        # every tick; out.state is the next state
 
+    bstate = initial_batch_state(n)       # the same rules for N runs at once
+    bout = step_batch(cfg, bstate, X, t_s)
+
+The level-1 law is pluggable (:mod:`wheelarm_control.laws`): the paper's SMC
+(``law="smc"``, the default) or the velocity-blind baseline (``law="baseline"``).
+
 The modes (same values as ``wheelarm_msgs/MotorCommand.MODE_*``):
 
-* SMC: the sliding-mode law (11) until ``|theta_g|``, ``|q3|`` and ``|dq2|`` are all
-  below their thresholds (Section VI), then
+* SMC: the level-1 law (the sliding-mode law (11)) until ``|theta_g|``, ``|q3|`` and
+  ``|dq2|`` are all below their thresholds (Section VI; a law may leave out the
+  ``|dq2|`` test), then
 * LQR: ``u = -Klq (x - xr)`` with ``xr = [0, q2(ts), 0, 0, 0, 0]``, latched;
 * FAULT: zero current and a reason, latched until a new :func:`initial_state`;
 * IDLE: zero current (not commanding).
@@ -21,6 +29,7 @@ or B near singular in SMC give FAULT; :func:`fault` records faults found outside
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,23 +40,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ShapeError
+from .laws import Level1Law, make_law
 from .lqr import lqr_gain
-from .model import ModelConstants, model_constants
+from .model import ModelConstants
 from .params import ControllerParams, RobotParams
-from .smc import SmcGains, check_proposition1, det_B_eq13, smc_gains, smc_lean
+from .smc import SmcGains, check_proposition1
 
 __all__ = [
+    "BatchOutput",
+    "BatchState",
     "ControllerConfig",
     "Mode",
     "StepOutput",
     "SupervisorState",
     "fault",
+    "initial_batch_state",
     "initial_state",
-    "lqr_batch",
+    "law_batch",
     "make_config",
-    "saturate_batch",
-    "screen_batch",
     "step",
+    "step_batch",
+    "with_law",
 ]
 
 #: Default threshold of |det B| relative to det B at the upright state.
@@ -81,6 +94,10 @@ class ControllerConfig:
         In SMC, |det B| below this is a fault (B near singular).
     proposition1_margin : float, kg m^2
         2 lambda2 M22 - M11 - M13 (> 0).
+    law : Level1Law
+        What mode SMC commands (:mod:`wheelarm_control.laws`).
+    i_max : ndarray (2,), A, read-only
+        (arm, wheel) current limits.
     """
 
     robot: RobotParams
@@ -90,11 +107,16 @@ class ControllerConfig:
     gains: SmcGains
     det_B_min: float
     proposition1_margin: float
+    law: Level1Law
+    i_max: NDArray[np.float64]
     _K_rows: tuple[tuple[float, ...], tuple[float, ...]]
 
 
 def make_config(
-    robot: RobotParams, ctrl: ControllerParams, det_B_min_rel: float = DET_B_MIN_REL
+    robot: RobotParams,
+    ctrl: ControllerParams,
+    det_B_min_rel: float = DET_B_MIN_REL,
+    law: str = "smc",
 ) -> ControllerConfig:
     """Check the design against the robot and precompute the gains (not for the tick).
 
@@ -104,6 +126,8 @@ def make_config(
     ctrl : ControllerParams
     det_B_min_rel : float
         Fault threshold of |det B| as a fraction of det B at the upright state, in (0, 1).
+    law : str
+        The level-1 law, a name of :data:`wheelarm_control.laws.LAWS`.
 
     Returns
     -------
@@ -112,22 +136,42 @@ def make_config(
     Raises
     ------
     ParamError
-        If Proposition 1 fails for this robot (naming lambda2).
+        If Proposition 1 fails for this robot (naming lambda2), or for an unknown law.
     """
     margin = check_proposition1(robot, ctrl)
     K = lqr_gain(robot, np.diag(ctrl.q_lq), np.diag(ctrl.r_lq))
     K.setflags(write=False)
-    det_B_up = float(det_B_eq13(robot, ctrl.lambda2, np.zeros(3)))
+    level1 = make_law(law, robot, ctrl, det_B_min_rel)
+    smc_law = level1 if law == "smc" else make_law("smc", robot, ctrl, det_B_min_rel)
+    i_max = np.array([ctrl.i_max_arm_a, ctrl.i_max_wheel_a])
+    i_max.setflags(write=False)
     return ControllerConfig(
         robot=robot,
         ctrl=ctrl,
         K_lq=K,
-        consts=model_constants(robot),
-        gains=smc_gains(ctrl),
-        det_B_min=det_B_min_rel * abs(det_B_up),
+        consts=smc_law.consts,
+        gains=smc_law.gains,
+        det_B_min=smc_law.det_B_min,
         proposition1_margin=margin,
+        law=level1,
+        i_max=i_max,
         _K_rows=(tuple(float(v) for v in K[0]), tuple(float(v) for v in K[1])),
     )
+
+
+def with_law(
+    cfg: ControllerConfig, law: str, det_B_min_rel: float = DET_B_MIN_REL
+) -> ControllerConfig:
+    """cfg with another level-1 law (the same gains, LQR, thresholds and limits).
+
+    Raises
+    ------
+    ParamError
+        For an unknown law.
+    """
+    if law == cfg.law.name:
+        return cfg
+    return dataclasses.replace(cfg, law=make_law(law, cfg.robot, cfg.ctrl, det_B_min_rel))
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,18 +256,6 @@ def fault(state: SupervisorState, reason: str) -> SupervisorState:
 _NAN = math.nan
 
 
-def _surface(k: ModelConstants, gains: SmcGains, x: tuple[float, ...]) -> tuple[float, ...]:
-    """theta_g, dtheta_g, s1, s2 of one state (Eq. 3-7)."""
-    b1 = k.beta1
-    b2 = k.beta2
-    cq3 = math.cos(x[2])
-    sq3 = math.sin(x[2])
-    z = (4.0 * b2 * b2 + 2.0 * b1 * b2 * cq3) / (b1 * b1 + 4.0 * b2 * b2 + 4.0 * b1 * b2 * cq3)
-    th = x[0] + math.atan2(2.0 * b2 * sq3, b1 + 2.0 * b2 * cq3)
-    dth = x[3] + z * x[5]
-    return th, dth, gains.lambda1 * th + gains.lambda2 * dth + x[4], gains.lambda3 * x[2] + x[5]
-
-
 def _lqr_u(cfg: ControllerConfig, x: tuple[float, ...], q2_ref: float) -> tuple[float, float]:
     """u = -Klq (x - xr), xr = [0, q2_ref, 0, 0, 0, 0]."""
     e = (x[0], x[1] - q2_ref, x[2], x[3], x[4], x[5])
@@ -278,13 +310,14 @@ def step(
             f"{math.degrees(ctrl.q1_limit_rad):.1f} deg",
         )
         return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, new)
+    law = cfg.law
     if mode == Mode.IDLE:
-        th, dth, s1, s2 = _surface(cfg.consts, cfg.gains, xf)
+        th, dth, s1, s2 = law.surface(xf)
         return StepOutput((0.0, 0.0), False, th, dth, s1, s2, _NAN, state)
 
     det_B = _NAN
     if mode == Mode.SMC:
-        res = smc_lean(cfg.consts, cfg.gains, xf, cfg.det_B_min)
+        res = law.step(xf)
         if res.reason:
             new = fault(state, res.reason)
             return StepOutput(
@@ -292,10 +325,10 @@ def step(
             )
         th, dth, s1, s2 = res.theta_g, res.dtheta_g, res.s1, res.s2
         if (
-            ctrl.switch_enabled
+            (ctrl.switch_enabled or law.two_level)
             and abs(th) < ctrl.switch_theta_g_rad
             and abs(xf[2]) < ctrl.switch_q3_rad
-            and abs(xf[4]) < ctrl.switch_dq2_rad_s
+            and (abs(xf[4]) < ctrl.switch_dq2_rad_s or not law.switch_on_dq2)
         ):
             state = SupervisorState(Mode.LQR, xf[1], float(t_s), "")
             u1, u2 = _lqr_u(cfg, xf, xf[1])
@@ -303,7 +336,7 @@ def step(
             u1, u2 = res.u1, res.u2
             det_B = res.det_B
     else:  # Mode.LQR
-        th, dth, s1, s2 = _surface(cfg.consts, cfg.gains, xf)
+        th, dth, s1, s2 = law.surface(xf)
         u1, u2 = _lqr_u(cfg, xf, state.q2_ref_rad)
 
     i1 = ctrl.i_max_arm_a
@@ -314,72 +347,158 @@ def step(
     return StepOutput((c1, c2), saturated, th, dth, s1, s2, det_B, state)
 
 
-# ------------------------------------------------------------------ batched rules
+# ------------------------------------------------------------------ the batched form
 #
-# The rules of :func:`step` that every batched controller shares
-# (wheelarm_sim.batch_control.step, wheelarm_control.baseline.step_batch); tests check
-# each batched step against its single-state twin.
+# The same rules as :func:`step`, in the same order, for N states at once (the
+# simulations); a test checks it against :func:`step` state by state.
+
+_SMC = np.int8(Mode.SMC)
+_LQR = np.int8(Mode.LQR)
+_FAULT = np.int8(Mode.FAULT)
 
 
-def screen_batch(
-    ctrl: ControllerParams, mode: NDArray[np.int8], x: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Fault rule of :func:`step` for N states: non-finite or |q1| > q1_limit -> FAULT.
+class BatchState(NamedTuple):
+    """The supervisor state of N runs (the fields of :class:`SupervisorState` as arrays).
 
-    Parameters
+    Attributes
     ----------
-    ctrl : ControllerParams
     mode : ndarray (N,), int8
-        Modes, updated in place (FAULT where the rule fires).
-    x : ndarray (N, 6)
-
-    Returns
-    -------
-    xs : ndarray (N, 6)
-        x with non-finite rows set to 0 (safe to evaluate; they are in FAULT).
+        Mode values (IDLE=0, SMC=1, LQR=2, FAULT=3).
+    q2_ref_rad : ndarray (N,), rad
+        q2(ts); NaN before the switch.
+    switch_time_s : ndarray (N,), s
+        ts; NaN before the switch.
     """
-    finite = np.all(np.isfinite(x), axis=-1)
-    xs = np.where(finite[:, None], x, 0.0)
-    bad = (mode != Mode.FAULT) & (~finite | (np.abs(xs[:, 0]) > ctrl.q1_limit_rad))
-    mode[bad] = Mode.FAULT
-    return xs
+
+    mode: NDArray[np.int8]
+    q2_ref_rad: NDArray[np.float64]
+    switch_time_s: NDArray[np.float64]
 
 
-def lqr_batch(
-    K_lq: NDArray[np.float64], x: NDArray[np.float64], q2_ref: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """u = -Klq (x - xr), xr = [0, q2_ref, 0, 0, 0, 0], Eq. (27)-(28), for N states.
+class BatchOutput(NamedTuple):
+    """Result of :func:`step_batch`: currents after saturation [A] (N, 2), flags, next state."""
+
+    u: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    state: BatchState
+
+
+def initial_batch_state(n: int) -> BatchState:
+    """N runs at activation: SMC, no switch, no fault.
 
     Parameters
     ----------
-    K_lq : ndarray (2, 6)
-    x : ndarray (N, 6)
-    q2_ref : ndarray (N,), rad
+    n : int
 
     Returns
     -------
-    u : ndarray (N, 2), A
+    BatchState
     """
+    nan = np.full(n, math.nan)
+    return BatchState(np.full(n, _SMC, dtype=np.int8), nan, nan.copy())
+
+
+def _lqr_batch(cfg: ControllerConfig, x: NDArray[np.float64], q2_ref: NDArray[np.float64]):
+    """u = -Klq (x - xr), xr = [0, q2_ref, 0, 0, 0, 0], for N states."""
     e = x.copy()
     e[:, 1] -= q2_ref
-    return -(e @ K_lq.T)
+    return -(e @ cfg.K_lq.T)
 
 
-def saturate_batch(
-    i_max: NDArray[np.float64], u: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Clip N commands at the current limits and flag where it clipped.
+def _clip_batch(cfg: ControllerConfig, u: NDArray[np.float64]):
+    c = np.clip(u, -cfg.i_max, cfg.i_max)
+    return c, np.any(c != u, axis=-1)
+
+
+def step_batch(
+    cfg: ControllerConfig, state: BatchState, x: NDArray[np.float64], t_s: float
+) -> BatchOutput:
+    """One control period for N states, with the rules of :func:`step`.
 
     Parameters
     ----------
-    i_max : ndarray (2,), A
-        (arm, wheel) limits, e.g. ``[ctrl.i_max_arm_a, ctrl.i_max_wheel_a]``.
-    u : ndarray (N, 2), A
+    cfg : ControllerConfig
+    state : BatchState
+    x : ndarray (N, 6)
+        [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s; non-finite rows fault.
+    t_s : float, s
+
+    Returns
+    -------
+    BatchOutput
+        Zero current in FAULT and IDLE.
+
+    Raises
+    ------
+    ShapeError
+        If x is not (N, 6).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != 6:
+        raise ShapeError(f"x: expected (N, 6), got {x.shape}")
+    ctrl = cfg.ctrl
+    law = cfg.law
+    mode = state.mode.copy()
+    q2_ref = state.q2_ref_rad.copy()
+    ts = state.switch_time_s.copy()
+    finite = np.all(np.isfinite(x), axis=-1)
+    xs = np.where(finite[:, None], x, 0.0)  # safe to evaluate; those rows fault
+    bad = (mode != _FAULT) & (~finite | (np.abs(xs[:, 0]) > ctrl.q1_limit_rad))
+    mode[bad] = _FAULT
+
+    u = np.zeros((x.shape[0], 2))
+    lvl1 = np.flatnonzero(mode == _SMC)
+    if lvl1.size:
+        xi = xs[lvl1]
+        ui, th, valid = law.step_batch(xi)
+        sw = (
+            valid
+            & (ctrl.switch_enabled or law.two_level)
+            & (np.abs(th) < ctrl.switch_theta_g_rad)
+            & (np.abs(xi[:, 2]) < ctrl.switch_q3_rad)
+        )
+        if law.switch_on_dq2:
+            sw &= np.abs(xi[:, 4]) < ctrl.switch_dq2_rad_s
+        ui = np.where(valid[:, None], ui, 0.0)
+        if np.any(sw):  # a run that switches now is commanded by the LQR at once
+            ui[sw] = _lqr_batch(cfg, xi[sw], xi[sw, 1])
+        u[lvl1] = ui
+        mode[lvl1[~valid]] = _FAULT
+        swi = lvl1[sw]
+        mode[swi] = _LQR
+        q2_ref[swi] = xs[swi, 1]
+        ts[swi] = float(t_s)
+    lqr = np.flatnonzero((mode == _LQR) & (state.mode == _LQR))
+    if lqr.size:
+        u[lqr] = _lqr_batch(cfg, xs[lqr], q2_ref[lqr])
+    uc, sat = _clip_batch(cfg, u)
+    return BatchOutput(uc, sat, BatchState(mode, q2_ref, ts))
+
+
+def law_batch(
+    cfg: ControllerConfig, state: BatchState, x: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The law of each run's current mode with no mode change (continuous control).
+
+    Parameters
+    ----------
+    cfg : ControllerConfig
+    state : BatchState
+    x : ndarray (N, 6), finite
 
     Returns
     -------
     u : ndarray (N, 2), A
+        Level 1 in SMC (0 where it cannot command), LQR in LQR, 0 otherwise; clipped.
     saturated : ndarray (N,), bool
     """
-    c = np.clip(u, -i_max, i_max)
-    return c, np.any(c != u, axis=-1)
+    mode = state.mode
+    u = np.zeros((x.shape[0], 2))
+    is_smc = mode == _SMC
+    if np.any(is_smc):
+        ui, _, valid = cfg.law.step_batch(x[is_smc])
+        u[is_smc] = np.where(valid[:, None], ui, 0.0)
+    is_lqr = mode == _LQR
+    if np.any(is_lqr):
+        u[is_lqr] = _lqr_batch(cfg, x[is_lqr], state.q2_ref_rad[is_lqr])
+    return _clip_batch(cfg, u)

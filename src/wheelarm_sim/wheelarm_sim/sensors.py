@@ -14,22 +14,36 @@ The sensors are those of the paper's robot (Section VI):
 
 Each sample may be delayed by a fixed latency (:class:`DelayLine`) and dropped
 with a probability, independently per message.
+
+:class:`SensorModel` is one run's chain as the simulator node uses it (message by
+message); :class:`BatchSensorChain` is the same chain for N runs in the batched
+closed loop, ending in the controller's estimate (the node's estimator: held samples,
+difference quotients of the encoder angles, the low-pass filter). A test runs both
+on the same draws.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, Generic, Self, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from wheelarm_control.errors import ParamError
 from wheelarm_control.params import check_keys, finite_float
 
-__all__ = ["SENSOR_KEYS", "DelayLine", "SensorModel", "SensorParams", "quantize"]
+__all__ = [
+    "SENSOR_KEYS",
+    "BatchSensorChain",
+    "DelayLine",
+    "SensorModel",
+    "SensorParams",
+    "quantize",
+]
 
 T = TypeVar("T")
 
@@ -203,3 +217,100 @@ class DelayLine(Generic[T]):
     def clear(self) -> None:
         """Forget every queued item."""
         self._items.clear()
+
+
+class BatchSensorChain:
+    """The sensor chain and the estimator of N runs, with pre-drawn noise.
+
+    Per run i, ``rngs[i]`` draws, in this order: the IMU noise of every tick, the gyro
+    noise of every tick, then the drop flags (tick, [imu, gyro, joints]); each only if
+    its effect is on. The first messages always arrive.
+
+    Parameters
+    ----------
+    p : SensorParams
+    rngs : sequence of N numpy Generators
+    n_ticks : int
+        Control ticks of the run.
+    dt_s : float
+        Plant step [s]; latencies are rounded to whole steps.
+    tau_s : float
+        The estimator's velocity filter time constant [s] (0 = off).
+    """
+
+    def __init__(
+        self,
+        p: SensorParams,
+        rngs: Sequence[np.random.Generator],
+        n_ticks: int,
+        dt_s: float,
+        tau_s: float,
+    ) -> None:
+        n = len(rngs)
+        self.p = p
+        self.tau_s = tau_s
+        shape = (n, n_ticks)
+        imu = np.zeros(shape)
+        gyro = np.zeros(shape)
+        drops = np.zeros((n, n_ticks, 3), dtype=bool)
+        for i, g in enumerate(rngs):  # fixed draw order per run
+            if p.imu_noise_std_rad > 0.0:
+                imu[i] = p.imu_noise_std_rad * g.standard_normal(n_ticks)
+            if p.gyro_noise_std_rad_s > 0.0:
+                gyro[i] = p.gyro_noise_std_rad_s * g.standard_normal(n_ticks)
+            if p.drop_probability > 0.0:
+                drops[i] = g.random((n_ticks, 3)) < p.drop_probability
+        drops[:, 0] = False  # the first messages arrive
+        self.imu, self.gyro, self.drops = imu, gyro, drops
+        self.lat = tuple(
+            round(v / dt_s) for v in (p.imu_latency_s, p.gyro_latency_s, p.joint_latency_s)
+        )
+        self.depth = max(self.lat) + 1
+        self.hist = np.empty((self.depth, n, 6))
+        self.res = 2.0 * math.pi / p.encoder_counts_per_rev if p.encoder_counts_per_rev else 0.0
+        self.held = np.zeros((n, 4))  # q1, dq1, wheel encoder (q2 - q1), arm encoder (q3)
+        self.last_q23 = np.zeros((n, 2))  # q2, q3 of the last joint sample the estimator took
+        self.vel = np.zeros((n, 2))
+        self.t_joint = np.full(n, math.nan)
+
+    def observe(self, i_step: int, x_true: NDArray[np.float64]) -> None:
+        """Keep the true state (N, 6) of plant step i_step (for the latencies)."""
+        self.hist[i_step % self.depth] = x_true
+
+    def measure(self, k: int, t_s: float, i_step: int) -> NDArray[np.float64]:
+        """The controller's estimate x (N, 6) at tick k (time t_s, plant step i_step).
+
+        As the simulator node and the controller's tick do it: the wheel encoder reads
+        the wheel relative to the body (q2 - q1) and the estimate adds the measured q1;
+        a dropped message holds the last value; dq2, dq3 are difference quotients over
+        the joint samples' times, filtered with tau_s.
+        """
+        p = self.p
+        d = self.drops[:, k]
+        src = [self.hist[max(i_step - lat, 0) % self.depth] for lat in self.lat]
+        q1 = src[0][:, 0] + self.imu[:, k]
+        dq1 = src[1][:, 3] + p.gyro_bias_rad_s + self.gyro[:, k]
+        enc = np.stack([src[2][:, 1] - src[2][:, 0], src[2][:, 2]], axis=-1)
+        if self.res > 0.0:
+            enc = np.floor(enc / self.res) * self.res
+        h = self.held
+        h[~d[:, 0], 0] = q1[~d[:, 0]]
+        h[~d[:, 1], 1] = dq1[~d[:, 1]]
+        new = ~d[:, 2]
+        h[new, 2:] = enc[new]
+        q23 = np.stack([h[:, 2] + h[:, 0], h[:, 3]], axis=-1)  # the model's q2, q3
+        t_sample = t_s - p.joint_latency_s  # the joint message's stamp
+        first = new & np.isnan(self.t_joint)
+        upd = new & ~first
+        if np.any(upd):
+            dt = t_sample - self.t_joint[upd]
+            raw = (q23[upd] - self.last_q23[upd]) / dt[:, None]
+            if self.tau_s > 0.0:
+                a = (dt / (self.tau_s + dt))[:, None]
+                raw = self.vel[upd] + a * (raw - self.vel[upd])
+            self.vel[upd] = raw
+        self.last_q23[new] = q23[new]
+        self.t_joint[new] = t_sample
+        return np.stack(
+            [h[:, 0], q23[:, 0], q23[:, 1], h[:, 1], self.vel[:, 0], self.vel[:, 1]], -1
+        )

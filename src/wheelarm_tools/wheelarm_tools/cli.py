@@ -18,8 +18,9 @@ exactly one JSON object on stdout; logs and the progress bar go to stderr. A
 :class:`~wheelarm_control.errors.WheelarmError` prints ``error: <message>`` and exits
 1; usage errors exit 2.
 
-To add a subcommand, write ``_add_<name>(parser)`` and ``cmd_<name>(args) -> int``
-and append a :class:`Command` to :data:`COMMANDS`.
+To add a subcommand, write ``_add_<name>(parser)`` (or reuse ``_add_json``,
+``_add_out_json``) and ``cmd_<name>(args) -> int`` and append a :class:`Command` to
+:data:`COMMANDS`.
 """
 
 from __future__ import annotations
@@ -69,6 +70,16 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr)
 
 
+def _add_json(p: argparse.ArgumentParser) -> None:
+    """--json: print one JSON object in place of the text."""
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _add_out(p: argparse.ArgumentParser, help: str, default: Path | None = None) -> None:
+    """--out DIR: where the subcommand writes its files (None: nothing written)."""
+    p.add_argument("--out", type=Path, default=default, metavar="DIR", help=help)
+
+
 class _Progress:
     """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
 
@@ -89,10 +100,6 @@ class _Progress:
 
 
 # ------------------------------------------------------------------ stability
-
-
-def _add_stability(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def cmd_stability(args: argparse.Namespace) -> int:
@@ -150,27 +157,22 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=10.0, metavar="S", help="simulated time [s] (default 10)"
     )
     p.add_argument("--no-switch", action="store_true", help="SMC only, no switch to LQR")
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=Path("runs"),
-        metavar="DIR",
-        help="directory for the time series npz (default ./runs)",
-    )
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_out(p, "directory for the time series npz (default ./runs)", Path("runs"))
+    _add_json(p)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """One transformation from (pi/2, 0, q3(0)); writes the time series, prints metrics."""
     from wheelarm_control import metrics, supervisor
     from wheelarm_sim import plant
+    from wheelarm_sim.closed_loop import simulate
 
     robot, ctrl = _load(args)
     ctrl = ctrl.replace(c=args.c, switch_enabled=not args.no_switch)
     cfg = supervisor.make_config(robot, ctrl)
     rate = None if args.rate == 0 else args.rate
     x0 = plant.initial_state(math.radians(args.q3_0))
-    res = plant.simulate(cfg, x0, args.duration, rate_hz=rate)
+    res = simulate(cfg, x0, args.duration, rate_hz=rate)
     m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=robot.r)
     name = f"simulate_q3_{args.q3_0:g}_c{args.c:g}_{args.rate:g}hz"
     name += "_smc" if args.no_switch else ""
@@ -203,18 +205,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------ sweep
 
 
-def _add_sweep(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Section V: 1801 runs, q3(0) from -180 to 0 deg; does (theta_g, dtheta_g) leave E?"""
-    from wheelarm_sim import plant
+    from wheelarm_sim import sweep
 
     robot, ctrl = _load(args)
-    cfg = plant.section5_config(robot, ctrl)
+    cfg = sweep.section5_config(robot, ctrl)
     workers = max(1, min(2, os.cpu_count() or 1))
-    res = plant.sweep(cfg, workers=workers, progress=_Progress("sweep"))
+    res = sweep.sweep(cfg, workers=workers, progress=_Progress("sweep"))
     c = res.counts()
     if args.json:
         _print_json(c)
@@ -235,27 +233,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _add_plot(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=Path("runs/figures"),
-        metavar="DIR",
-        help="directory for the PNG figures (default ./runs/figures)",
-    )
+    _add_out(p, "directory for the PNG figures (default ./runs/figures)", Path("runs/figures"))
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Fig. 4 (E and two trajectories), Fig. 5 (c = 1 and 50), and the LQR-switch run."""
     from wheelarm_control import stability, supervisor
     from wheelarm_sim import plant
+    from wheelarm_sim.closed_loop import simulate
+    from wheelarm_sim.sweep import section5_config
 
     from . import plots
 
     robot, ctrl = _load(args)
     sec = stability.section4(robot, ctrl)
-    ideal = plant.section5_config(robot, ctrl)
+    ideal = section5_config(robot, ctrl)
     q30 = np.radians([-76.7, 0.0])
-    r4 = plant.simulate(ideal, plant.initial_state(q30), 10.0)
+    r4 = simulate(ideal, plant.initial_state(q30), 10.0)
     fig4 = plots.plot_region_e(
         sec,
         [(f"q3(0) = {d:g} deg", r4.theta_g[i], r4.dtheta_g[i]) for i, d in enumerate([-76.7, 0])],
@@ -264,8 +258,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     x0 = plant.initial_state(math.radians(-120.0))
     runs = []
     for c in (1.0, 50.0):
-        cfg = plant.section5_config(robot, ctrl.replace(c=c))
-        runs.append((f"c = {c:g}", plant.simulate(cfg, x0, 10.0)))
+        cfg = section5_config(robot, ctrl.replace(c=c))
+        runs.append((f"c = {c:g}", simulate(cfg, x0, 10.0)))
     fig5 = plots.plot_transformation(
         runs,
         args.out / "fig5_transformation.png",
@@ -273,7 +267,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     )
     cfg = supervisor.make_config(robot, ctrl.replace(c=1.0, switch_enabled=True))
     fig6 = plots.plot_transformation(
-        [("c = 1, switch to LQR", plant.simulate(cfg, x0, 10.0))],
+        [("c = 1, switch to LQR", simulate(cfg, x0, 10.0))],
         args.out / "fig6_switch.png",
         title="As on the robot (Fig. 6): SMC then LQR, current limits, from q3(0) = -120 deg",
     )
@@ -302,8 +296,8 @@ def _add_robustness(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
     p.add_argument("--engine", choices=("process", "dask"), default="process")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default LocalCluster)")
-    p.add_argument("--out", type=Path, metavar="DIR", help="write robustness.json and .png here")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_out(p, "write robustness.json and .png here")
+    _add_json(p)
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
@@ -346,8 +340,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def _add_out_json(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, metavar="DIR", help="write the table/figure here")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_out(p, "write the table/figure here")
+    _add_json(p)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -403,10 +397,10 @@ class Command:
 
 COMMANDS: list[Command] = [
     Command(
-        "stability", "Proposition 1, Assumption 1, gamma, E on q3(0)", _add_stability, cmd_stability
+        "stability", "Proposition 1, Assumption 1, gamma, E on q3(0)", _add_json, cmd_stability
     ),
     Command("simulate", "one transformation; time series and metrics", _add_simulate, cmd_simulate),
-    Command("sweep", "Section V: 1801 runs, does any leave E?", _add_sweep, cmd_sweep),
+    Command("sweep", "Section V: 1801 runs, does any leave E?", _add_json, cmd_sweep),
     Command("plot", "Fig. 4 and Fig. 5 as PNG", _add_plot, cmd_plot),
     Command("robustness", "Monte Carlo: mismatch, noise, q3(0)", _add_robustness, cmd_robustness),
     Command("compare", "Fig. 7: wheel travel, SMC vs baseline", _add_out_json, cmd_compare),
@@ -417,18 +411,13 @@ COMMANDS: list[Command] = [
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser with one subparser per entry of :data:`COMMANDS`."""
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument(
-        "--robot",
-        type=Path,
-        metavar="PATH",
-        help="robot parameters YAML (default: config/robot.yaml)",
-    )
-    common.add_argument(
-        "--controller",
-        type=Path,
-        metavar="PATH",
-        help="controller parameters YAML (default: config/controller.yaml)",
-    )
+    for name in ("robot", "controller"):  # read by _load
+        common.add_argument(
+            f"--{name}",
+            type=Path,
+            metavar="PATH",
+            help=f"{name} parameters YAML (default: config/{name}.yaml)",
+        )
     parser = argparse.ArgumentParser(
         prog="wheelarm",
         description="Transformation of a wheel-arm robot to the inverted pendulum mode: "

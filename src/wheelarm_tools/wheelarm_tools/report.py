@@ -7,7 +7,7 @@ writes the three files (each via a temporary file and rename).
 
 The transformation starts at the first control tick whose mode is not IDLE (the
 simulator holds the plant until that first command), so times are counted from
-there, as in ``plant.simulate``. The metrics use the plant's true state
+there, as in ``closed_loop.simulate``. The metrics use the plant's true state
 (``sim/true_state``, sampled at the tick stamps) when the bag has it, else the
 controller's estimate; ``source`` says which.
 """

@@ -30,8 +30,9 @@ from wheelarm_control import model, stability
 from wheelarm_control.errors import ParamError
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import make_config
+from wheelarm_sim.closed_loop import closed_loop
 
-from .robustness import Outcome, SuccessCriterion, closed_loop, evaluate
+from .robustness import Outcome, SuccessCriterion, evaluate
 
 __all__ = ["VARIANTS", "RoaResult", "initial_states", "plot_roa", "region_of_attraction"]
 

@@ -26,8 +26,9 @@ same limits, so "clipped" and "plant saturation active" are the same event).
 
 The success rate comes with a 95 % Wilson (or Clopper-Pearson) interval
 (:func:`confidence_interval`, scipy.stats.binomtest). The runs are simulated in
-vectorised chunks (the RK4 kernel of :mod:`wheelarm_sim.plant` with one set of
-plant constants per run, :func:`wheelarm_sim.plant.rk4_batch_step`) in parallel
+vectorised chunks (the one batched closed loop,
+:func:`wheelarm_sim.closed_loop.closed_loop`, with one set of plant constants and
+one sensor chain per run) in parallel
 with :class:`ProcessPoolExecutor`, or on a ``dask.distributed`` cluster (an
 existing scheduler or a LocalCluster).
 """
@@ -46,23 +47,23 @@ import numpy as np
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
-from wheelarm_control import model
 from wheelarm_control.errors import ParamError, WheelarmError
+from wheelarm_control.laws import LAWS
 from wheelarm_control.params import ROBOT_KEYS, ControllerParams, RobotParams
-from wheelarm_control.supervisor import ControllerConfig, Mode, make_config
-from wheelarm_sim import batch_control, plant
+from wheelarm_control.supervisor import Mode, make_config
+from wheelarm_sim import plant
+from wheelarm_sim.closed_loop import closed_loop
 from wheelarm_sim.sensors import SensorParams
+from wheelarm_sim.sweep import process_pool
 
 __all__ = [
     "CONTROLLERS",
     "DEFAULT_SENSORS",
     "MISMATCH_KEYS",
-    "LoopResult",
     "Outcome",
     "StudyResult",
     "StudySpec",
     "SuccessCriterion",
-    "closed_loop",
     "confidence_interval",
     "draw_run",
     "evaluate",
@@ -79,7 +80,7 @@ Array = NDArray[np.float64]
 MISMATCH_KEYS: tuple[str, ...] = tuple(k for k in ROBOT_KEYS if k != "g")
 
 #: Controllers the closed loop can run: the paper's SMC + LQR, and the baseline.
-CONTROLLERS: tuple[str, ...] = batch_control.CONTROLLERS
+CONTROLLERS: tuple[str, ...] = tuple(LAWS)
 
 #: Sensor chain of the study: InertiaCube3-like pitch noise, CRS03-like rate noise
 #: and bias, 14-bit joint encoders, 1 % message loss, 2 ms IMU latency.
@@ -201,7 +202,7 @@ def evaluate_trajectory(
     crit: SuccessCriterion,
     mode: ArrayLike | None = None,
 ) -> NDArray[np.int8]:
-    """The outcome of recorded trajectories (e.g. a :class:`plant.SimResult`).
+    """The outcome of recorded trajectories (e.g. a :class:`wheelarm_sim.closed_loop.SimResult`).
 
     Parameters
     ----------
@@ -256,263 +257,6 @@ def confidence_interval(
         raise ParamError(f"method = {method!r}: must be 'wilson' or 'exact'")
     ci = scipy.stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method=method)
     return float(ci.low), float(ci.high)
-
-
-# ------------------------------------------------------------------ the closed loop
-
-
-class LoopResult(NamedTuple):
-    """What :func:`closed_loop` keeps of N runs (the true plant state).
-
-    Attributes
-    ----------
-    final_x : ndarray (N, 6)
-        State at the deadline [rad, rad/s].
-    nonfinite : ndarray (N,), bool
-        The state became non-finite (the run is frozen from then on).
-    faulted : ndarray (N,), bool
-        The controller ended in FAULT.
-    clipped_ticks : ndarray (N,), int
-        Ticks at which the command was clipped at a current limit.
-    peak_u_a : ndarray (N, 2), A
-        Largest |command| (arm, wheel) after the controller's clipping.
-    max_abs_q2_rad : ndarray (N,), rad
-        Wheel travel max |q2(t) - q2(0)|.
-    switch_time_s : ndarray (N,), s
-        Time of the switch to the LQR (level 2); NaN if none.
-    t : ndarray (T,), s
-        Recorded times (empty unless record_every is given).
-    x : ndarray (N, T, 6)
-        Recorded true states.
-    u : ndarray (N, T, 2), A
-        Recorded commands.
-    mode : ndarray (N, T), int8
-    """
-
-    final_x: Array
-    nonfinite: NDArray[np.bool_]
-    faulted: NDArray[np.bool_]
-    clipped_ticks: NDArray[np.int64]
-    peak_u_a: Array
-    max_abs_q2_rad: Array
-    switch_time_s: Array
-    t: Array
-    x: Array
-    u: Array
-    mode: NDArray[np.int8]
-
-
-class _Sensors:
-    """The sensor chain of N runs with pre-drawn noise (one generator per run)."""
-
-    def __init__(
-        self,
-        p: SensorParams,
-        rngs: Sequence[np.random.Generator],
-        n_ticks: int,
-        dt_s: float,
-        tau_s: float,
-    ) -> None:
-        n = len(rngs)
-        self.p = p
-        self.tau_s = tau_s
-        shape = (n, n_ticks)
-        imu = np.zeros(shape)
-        gyro = np.zeros(shape)
-        drops = np.zeros((n, n_ticks, 3), dtype=bool)
-        for i, g in enumerate(rngs):  # fixed draw order per run
-            if p.imu_noise_std_rad > 0.0:
-                imu[i] = p.imu_noise_std_rad * g.standard_normal(n_ticks)
-            if p.gyro_noise_std_rad_s > 0.0:
-                gyro[i] = p.gyro_noise_std_rad_s * g.standard_normal(n_ticks)
-            if p.drop_probability > 0.0:
-                drops[i] = g.random((n_ticks, 3)) < p.drop_probability
-        drops[:, 0] = False  # the first messages arrive
-        self.imu, self.gyro, self.drops = imu, gyro, drops
-        self.lat = tuple(
-            round(v / dt_s) for v in (p.imu_latency_s, p.gyro_latency_s, p.joint_latency_s)
-        )
-        self.depth = max(self.lat) + 1
-        self.res = 2.0 * math.pi / p.encoder_counts_per_rev if p.encoder_counts_per_rev else 0.0
-        self.held = np.zeros((n, 4))  # q1, dq1, q2, q3 last delivered
-        self.vel = np.zeros((n, 2))
-        self.t_joint = np.full(n, math.nan)
-
-    def measure(self, k: int, t_s: float, hist: Array, i_step: int) -> Array:
-        """The controller's estimate x (N, 6) at tick k (time t_s), from the history."""
-        p = self.p
-        d = self.drops[:, k]
-        src = [hist[max(i_step - lat, 0) % self.depth] for lat in self.lat]
-        q1 = src[0][:, 0] + self.imu[:, k]
-        dq1 = src[1][:, 3] + p.gyro_bias_rad_s + self.gyro[:, k]
-        q23 = src[2][:, [1, 2]]
-        if self.res > 0.0:
-            q23 = np.floor(q23 / self.res) * self.res
-        h = self.held
-        h[~d[:, 0], 0] = q1[~d[:, 0]]
-        h[~d[:, 1], 1] = dq1[~d[:, 1]]
-        new = ~d[:, 2]
-        first = new & np.isnan(self.t_joint)
-        upd = new & ~first
-        if np.any(upd):
-            dt = t_s - self.t_joint[upd]
-            raw = (q23[upd] - h[upd, 2:]) / dt[:, None]
-            if self.tau_s > 0.0:
-                a = (dt / (self.tau_s + dt))[:, None]
-                raw = self.vel[upd] + a * (raw - self.vel[upd])
-            self.vel[upd] = raw
-        h[new, 2:] = q23[new]
-        self.t_joint[new] = t_s
-        return np.stack([h[:, 0], h[:, 2], h[:, 3], h[:, 1], self.vel[:, 0], self.vel[:, 1]], -1)
-
-
-def closed_loop(
-    cfg: ControllerConfig,
-    x0: ArrayLike,
-    duration_s: float,
-    *,
-    controller: str | batch_control.BatchController = "smc",
-    plant_robots: Sequence[RobotParams] | None = None,
-    sensors: SensorParams | None = None,
-    rngs: Sequence[np.random.Generator] | None = None,
-    plant_i_max_a: tuple[float, float] | None = None,
-    push: plant.PlantOptions | None = None,
-    dt_s: float = 1e-3,
-    record_every: int | None = None,
-) -> LoopResult:
-    """Closed loop of N runs: sampled controller (held), sensor chain, RK4 plant.
-
-    Parameters
-    ----------
-    cfg : ControllerConfig
-        The controller's configuration (nominal model); it is never modified.
-    x0 : array_like (N, 6)
-        Initial true states [rad, rad/s].
-    duration_s : float
-        Deadline [s], a multiple of the control period.
-    controller : {"smc", "baseline"} or BatchController
-        The supervisor (SMC -> LQR) or the velocity-blind two-level baseline
-        (:func:`wheelarm_sim.batch_control.make_controller`), or another one.
-    plant_robots : sequence of N RobotParams, optional
-        The plant's parameters per run (mismatch); None = the controller's robot.
-    sensors : SensorParams, optional
-        None = the controller sees the true state (as :func:`plant.simulate`).
-    rngs : sequence of N numpy Generators
-        Required with ``sensors``: the noise of run i comes from ``rngs[i]`` only.
-    plant_i_max_a : (float, float), optional
-        Plant drive limits (arm, wheel) [A]; None = the controller's limits.
-    push : PlantOptions, optional
-        Only its push torque fields are used (an external pitch torque).
-    dt_s : float
-        RK4 step [s].
-    record_every : int, optional
-        Record every this many control ticks (None = no time series).
-
-    Returns
-    -------
-    LoopResult
-    """
-    xa = model.check_array("x0", x0, 6)
-    if xa.ndim != 2:
-        raise ParamError(f"x0: expected (N, 6), got {xa.shape}")
-    n = xa.shape[0]
-    if plant_robots is not None and len(plant_robots) != n:
-        raise ParamError(f"plant_robots: expected {n} robots, got {len(plant_robots)}")
-    sub = plant.steps_per_period(cfg.ctrl.rate_hz, dt_s)
-    n_steps = plant.n_steps_of("duration_s", duration_s, dt_s)
-    if n_steps % sub:
-        raise ParamError(f"duration_s = {duration_s!r}: must be a multiple of the control period")
-    n_ticks = n_steps // sub + 1
-    i_max = plant_i_max_a or (cfg.ctrl.i_max_arm_a, cfg.ctrl.i_max_wheel_a)
-    opts = plant.PlantOptions(
-        robot=None if plant_robots is None else tuple(plant_robots),
-        i_max_arm_a=i_max[0],
-        i_max_wheel_a=i_max[1],
-        **(
-            {}
-            if push is None
-            else {
-                "push_torque_nm": push.push_torque_nm,
-                "push_start_s": push.push_start_s,
-                "push_duration_s": push.push_duration_s,
-            }
-        ),
-    )
-    kern = opts.constants(cfg.robot, n)
-    ctl = (
-        controller
-        if isinstance(controller, batch_control.BatchController)
-        else batch_control.make_controller(cfg, controller)
-    )
-    sens = None
-    if sensors is not None:
-        if rngs is None or len(rngs) != n:
-            raise ParamError(f"rngs: expected {n} generators with sensors")
-        sens = _Sensors(sensors, rngs, n_ticks, dt_s, cfg.ctrl.velocity_filter_tau_s)
-    depth = sens.depth if sens is not None else 1
-    hist = np.empty((depth, n, 6))
-    rows = [xa[:, i].copy() for i in range(6)]
-    q2_0 = xa[:, 1].copy()
-    state = ctl.initial_state(n)
-    nonfinite = np.zeros(n, dtype=bool)
-    clipped = np.zeros(n, dtype=np.int64)
-    peak = np.zeros((n, 2))
-    max_q2 = np.zeros(n)
-    rec_t: list[float] = []
-    rec_x: list[Array] = []
-    rec_u: list[Array] = []
-    rec_m: list[NDArray[np.int8]] = []
-    u = np.zeros((n, 2))
-    f = None
-    for i in range(n_steps + 1):
-        xt = np.stack(rows, axis=-1)
-        bad = ~np.all(np.isfinite(xt), axis=-1)
-        if np.any(bad):  # a diverged run is marked and parked at 0 (its result is NaN)
-            nonfinite |= bad
-            xt[bad] = 0.0
-            for j in range(6):
-                rows[j][bad] = 0.0
-        hist[i % depth] = xt
-        max_q2 = np.maximum(max_q2, np.abs(np.nan_to_num(xt[:, 1]) - q2_0))
-        if i % sub == 0:
-            k = i // sub
-            t = i * dt_s
-            meas = xt if sens is None else sens.measure(k, t, hist, i)
-            u, sat, state = ctl.step(state, meas, t)
-            clipped += sat
-            peak = np.maximum(peak, np.abs(u))
-            f = None
-            if record_every is not None and k % record_every == 0:
-                rec_t.append(t)
-                rec_x.append(xt.copy())
-                rec_u.append(u.copy())
-                rec_m.append(np.asarray(state.mode).copy())
-        if i == n_steps:
-            break
-        tau = opts.push_at(i * dt_s)
-        if f is None or tau != f[0]:
-            f = (tau, opts.forces(kern, u, tau))
-        rows = plant.rk4_batch_step(kern, rows, f[1], dt_s)
-    final = np.stack(rows, axis=-1)
-    final[nonfinite] = np.nan
-    mode = np.asarray(state.mode)
-
-    def stack(a: list, shape: tuple, dtype: Any = np.float64) -> np.ndarray:
-        return np.moveaxis(np.array(a, dtype=dtype), 0, 1) if a else np.empty(shape, dtype)
-
-    return LoopResult(
-        final_x=final,
-        nonfinite=nonfinite,
-        faulted=mode == int(Mode.FAULT),
-        clipped_ticks=clipped,
-        peak_u_a=peak,
-        max_abs_q2_rad=max_q2,
-        switch_time_s=np.asarray(state.switch_time_s, dtype=np.float64).copy(),
-        t=np.array(rec_t),
-        x=stack(rec_x, (n, 0, 6)),
-        u=stack(rec_u, (n, 0, 2)),
-        mode=stack(rec_m, (n, 0), np.int8),
-    )
 
 
 # ------------------------------------------------------------------ the study
@@ -814,7 +558,7 @@ def run_study(
         if w == 1:
             parts = [run_chunk(spec, c) for c in chunks]
         else:
-            with plant.process_pool(min(w, len(chunks))) as pool:
+            with process_pool(min(w, len(chunks))) as pool:
                 parts = list(pool.map(run_chunk, [spec] * len(chunks), chunks))
     elif engine == "dask":
         parts = _run_dask(spec, chunks, w, scheduler, local_processes)

@@ -1,0 +1,266 @@
+"""The simulator's parameters: names, defaults, descriptions and rules (no ROS import).
+
+The mapping form is the flat one ROS gives the node (``config/simulator.yaml`` nests
+``plant_scale``, which ROS flattens to ``plant_scale.m1``, ...). Every rule failure
+raises a :class:`~wheelarm_control.errors.ParamError` naming the key, the value and
+the rule, e.g. ``"simulator.imu_rate_hz = 300.0: must divide physics_rate_hz = 1000"``;
+the sensor models' keys are checked by :class:`~wheelarm_sim.sensors.SensorParams`
+(``"sensors.<key> = ..."``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Self
+
+from wheelarm_control.errors import ParamError
+from wheelarm_control.params import (
+    ROBOT_KEYS,
+    check_keys,
+    check_rule,
+    finite_float,
+    name_pair,
+)
+
+from .sensors import SENSOR_KEYS, SensorParams
+
+__all__ = ["DESCRIPTIONS", "RATE_KEYS", "SIMULATOR_KEYS", "SimulatorParams"]
+
+_SEC = "simulator"
+
+#: The sample rates, each a divisor of physics_rate_hz.
+RATE_KEYS: tuple[str, ...] = (
+    "controller_rate_hz",
+    "imu_rate_hz",
+    "gyro_rate_hz",
+    "joint_states_rate_hz",
+    "true_state_rate_hz",
+)
+
+# Every default, once (= config/simulator.yaml); the sensor models' from SensorParams.
+_DEFAULTS: dict[str, Any] = {
+    "robot_params_file": "",
+    "clock_mode": "lockstep",
+    "controller_rate_hz": 100.0,
+    "physics_rate_hz": 1000.0,
+    "imu_rate_hz": 100.0,
+    "gyro_rate_hz": 100.0,
+    "joint_states_rate_hz": 100.0,
+    "true_state_rate_hz": 100.0,
+    "initial_q1_deg": 90.0,
+    "initial_q3_deg": -120.0,
+    "duration_s": 0.0,
+    "command_timeout_s": 1.0,
+    "command_timeout_action": "zero",
+    "frame_id": "base_link",
+    "wheel_joints": ["wheel_left", "wheel_right"],
+    "arm_joints": ["arm_left", "arm_right"],
+    "seed": 0,
+    **SensorParams.off().to_mapping(),
+    "push_torque_nm": 0.0,
+    "push_start_s": 0.0,
+    "push_duration_s": 0.0,
+    "plant_i_max_arm_a": 0.0,
+    "plant_i_max_wheel_a": 0.0,
+    **{f"plant_scale.{k}": 1.0 for k in ROBOT_KEYS},
+}
+
+#: Every simulator parameter, in declaration order.
+SIMULATOR_KEYS: tuple[str, ...] = tuple(_DEFAULTS)
+
+#: ``ros2 param describe`` text of each parameter (unit and rule).
+DESCRIPTIONS: dict[str, str] = {
+    "robot_params_file": "robot YAML; empty = config/robot.yaml of wheelarm_control",
+    "clock_mode": "lockstep (publish /clock, wait for each command) or realtime (wall timer)",
+    "controller_rate_hz": "lockstep: advance one 1/controller_rate_hz per command [Hz]",
+    "physics_rate_hz": "RK4 rate [Hz]; the other rates must divide it",
+    "imu_rate_hz": "imu/data rate [Hz]",
+    "gyro_rate_hz": "gyro/data rate [Hz]",
+    "joint_states_rate_hz": "joint_states rate [Hz]",
+    "true_state_rate_hz": "sim/true_state rate [Hz]",
+    "initial_q1_deg": "initial body pitch q1(0) [deg] (four-wheeled mode: 90)",
+    "initial_q3_deg": "initial arm angle q3(0) [deg]",
+    "duration_s": "stop after this plant time from the first command [s]; 0 = never",
+    "command_timeout_s": "lockstep: wall time to wait for a command before reporting [s]",
+    "command_timeout_action": "lockstep, after a timeout: zero (advance, zero current) | wait",
+    "frame_id": "frame_id of the IMU messages",
+    "wheel_joints": "[left, right] wheel joint names (angle rel. to the body, q2 - q1)",
+    "arm_joints": "[left, right] arm joint names (q3)",
+    "seed": "seed of the sensor models' random generator",
+    "imu_noise_std_rad": "IMU pitch white noise std [rad], 0 = off",
+    "gyro_noise_std_rad_s": "gyro white noise std [rad/s], 0 = off",
+    "gyro_bias_rad_s": "gyro constant bias [rad/s]",
+    "encoder_counts_per_rev": "encoder quantisation [counts/rev], 0 = off",
+    "imu_latency_s": "IMU sample-to-delivery delay [s]",
+    "gyro_latency_s": "gyro sample-to-delivery delay [s]",
+    "joint_latency_s": "joint_states sample-to-delivery delay [s]",
+    "drop_probability": "probability that a sensor message is lost, in [0, 1)",
+    "push_torque_nm": "external pitch torque on the body [N m] (a push)",
+    "push_start_s": "push start, plant time from the first command [s]",
+    "push_duration_s": "push duration [s], 0 = no push",
+    "plant_i_max_arm_a": "plant arm drive current limit [A], 0 = none",
+    "plant_i_max_wheel_a": "plant wheel drive current limit [A], 0 = none",
+    **{f"plant_scale.{k}": "plant/controller mismatch factor [-]" for k in ROBOT_KEYS},
+}
+
+_CLOCK_MODES = ("lockstep", "realtime")
+_TIMEOUT_ACTIONS = ("zero", "wait")
+_NUMBER_KEYS: tuple[str, ...] = (
+    "physics_rate_hz",
+    *RATE_KEYS,
+    "initial_q1_deg",
+    "initial_q3_deg",
+    "duration_s",
+    "command_timeout_s",
+    "push_torque_nm",
+    "push_start_s",
+    "push_duration_s",
+    "plant_i_max_arm_a",
+    "plant_i_max_wheel_a",
+    *(f"plant_scale.{k}" for k in ROBOT_KEYS),
+)
+
+
+@dataclass(frozen=True, slots=True)
+class SimulatorParams:
+    """The simulator node's validated parameters, in their mapping form's units.
+
+    Build with :meth:`from_mapping` (exactly :data:`SIMULATOR_KEYS`) or :meth:`defaults`
+    (= ``config/simulator.yaml``). Zero means off for the sensor effects, the push and
+    the drive limits.
+    """
+
+    robot_params_file: str
+    """Robot YAML of the plant; '' = config/robot.yaml of wheelarm_control."""
+    clock_mode: str
+    """'lockstep' (publish /clock, one period per command) or 'realtime' (wall timer)."""
+    controller_rate_hz: float
+    """Lockstep: the plant advances 1/controller_rate_hz per command [Hz]."""
+    physics_rate_hz: float
+    """RK4 rate [Hz], > 0, with a period of whole nanoseconds; the other rates divide it."""
+    imu_rate_hz: float
+    gyro_rate_hz: float
+    joint_states_rate_hz: float
+    true_state_rate_hz: float
+    """Publication rates [Hz] of imu/data, gyro/data, joint_states, sim/true_state."""
+    initial_q1_deg: float
+    initial_q3_deg: float
+    """Initial pose [deg] (velocities 0)."""
+    duration_s: float
+    """Plant time [s] after which the run ends, >= 0; 0 = never."""
+    command_timeout_s: float
+    """Lockstep: wall time [s] to wait for a command before reporting it, > 0."""
+    command_timeout_action: str
+    """Lockstep, after a timeout: 'zero' (advance with zero current) or 'wait'."""
+    frame_id: str
+    """frame_id of the IMU messages."""
+    wheel_joints: tuple[str, str]
+    arm_joints: tuple[str, str]
+    """[left, right] joint names in joint_states."""
+    seed: int
+    """Seed of the sensor models' generator, >= 0."""
+    sensors: SensorParams
+    """The sensor models (their keys are :data:`~wheelarm_sim.sensors.SENSOR_KEYS`)."""
+    push_torque_nm: float
+    push_start_s: float
+    push_duration_s: float
+    """External pitch torque on the body [N m], from push_start_s for push_duration_s
+    (>= 0) of plant time [s]."""
+    plant_i_max_arm_a: float
+    plant_i_max_wheel_a: float
+    """Plant drive current limits [A], >= 0; 0 = none."""
+    plant_scale: tuple[float, ...]
+    """Plant parameter = factor x robot parameter, in :data:`ROBOT_KEYS` order, > 0."""
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> Self:
+        """Build validated simulator parameters from the flat mapping form.
+
+        Raises
+        ------
+        ParamError
+            On an unknown or missing key, a wrong type or a value out of range.
+        """
+        check_keys(_SEC, values, SIMULATOR_KEYS)
+        v = values
+        f = {k: finite_float(_SEC, k, v[k]) for k in _NUMBER_KEYS}
+
+        def rule(key: str, ok: bool, text: str) -> None:
+            check_rule(ok, _SEC, key, v[key], text)
+
+        for key in ("robot_params_file", "frame_id"):
+            rule(key, isinstance(v[key], str), "must be a string")
+        rule("clock_mode", v["clock_mode"] in _CLOCK_MODES, "must be lockstep or realtime")
+        physics = f["physics_rate_hz"]
+        rule("physics_rate_hz", physics > 0, "must be > 0")
+        whole_ns = abs(round(1e9 / physics) - 1e9 / physics) <= 1e-6
+        rule("physics_rate_hz", whole_ns, "1/rate must be whole ns")
+        for key in RATE_KEYS:
+            rule(key, f[key] > 0, "must be > 0")
+            n = physics / f[key]
+            divides = abs(n - round(n)) <= 1e-9 and round(n) >= 1
+            rule(key, divides, f"must divide physics_rate_hz = {physics:g}")
+        action = v["command_timeout_action"]
+        rule("command_timeout_action", action in _TIMEOUT_ACTIONS, "must be zero or wait")
+        rule("command_timeout_s", f["command_timeout_s"] > 0, "must be > 0")
+        rule("duration_s", f["duration_s"] >= 0, "must be >= 0")
+        seed = v["seed"]
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ParamError(f"{_SEC}.seed = {seed!r}: must be an integer >= 0")
+        rule("push_duration_s", f["push_duration_s"] >= 0, "must be >= 0")
+        for key in ("plant_i_max_arm_a", "plant_i_max_wheel_a"):
+            rule(key, f[key] >= 0, "must be >= 0 (0 = no limit)")
+        scale = tuple(f[f"plant_scale.{k}"] for k in ROBOT_KEYS)
+        for k, factor in zip(ROBOT_KEYS, scale, strict=True):
+            rule(f"plant_scale.{k}", factor > 0, "must be > 0")
+        return cls(
+            robot_params_file=v["robot_params_file"],
+            clock_mode=v["clock_mode"],
+            controller_rate_hz=f["controller_rate_hz"],
+            physics_rate_hz=physics,
+            imu_rate_hz=f["imu_rate_hz"],
+            gyro_rate_hz=f["gyro_rate_hz"],
+            joint_states_rate_hz=f["joint_states_rate_hz"],
+            true_state_rate_hz=f["true_state_rate_hz"],
+            initial_q1_deg=f["initial_q1_deg"],
+            initial_q3_deg=f["initial_q3_deg"],
+            duration_s=f["duration_s"],
+            command_timeout_s=f["command_timeout_s"],
+            command_timeout_action=action,
+            frame_id=v["frame_id"],
+            wheel_joints=name_pair(_SEC, "wheel_joints", v["wheel_joints"]),
+            arm_joints=name_pair(_SEC, "arm_joints", v["arm_joints"]),
+            seed=seed,
+            sensors=SensorParams.from_mapping({k: v[k] for k in SENSOR_KEYS}),
+            push_torque_nm=f["push_torque_nm"],
+            push_start_s=f["push_start_s"],
+            push_duration_s=f["push_duration_s"],
+            plant_i_max_arm_a=f["plant_i_max_arm_a"],
+            plant_i_max_wheel_a=f["plant_i_max_wheel_a"],
+            plant_scale=scale,
+        )
+
+    @classmethod
+    def defaults(cls) -> Self:
+        """Return the defaults (the values of config/simulator.yaml)."""
+        return cls.from_mapping(_DEFAULTS)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Return the flat mapping form (:data:`SIMULATOR_KEYS`, pairs as lists)."""
+        out: dict[str, Any] = {}
+        for key in SIMULATOR_KEYS:
+            if key in SENSOR_KEYS:
+                out[key] = getattr(self.sensors, key)
+            elif key.startswith("plant_scale."):
+                out[key] = self.plant_scale[ROBOT_KEYS.index(key[len("plant_scale.") :])]
+            elif key in ("wheel_joints", "arm_joints"):
+                out[key] = list(getattr(self, key))
+            else:
+                out[key] = getattr(self, key)
+        return out
+
+    @property
+    def plant_scale_factors(self) -> dict[str, float]:
+        """The plant_scale factors that are not 1, by robot key (for RobotParams.scaled)."""
+        return {k: f for k, f in zip(ROBOT_KEYS, self.plant_scale, strict=True) if f != 1.0}

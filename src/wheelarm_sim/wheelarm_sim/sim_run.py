@@ -1,0 +1,296 @@
+"""One simulated run without ROS: the plant, the held command and the sensor samples.
+
+:class:`SimConfig` is the run's configuration in integer nanoseconds and physics steps
+(so that lockstep is exact); :class:`SimRun` integrates the model with RK4 through the
+lean single-state path :func:`wheelarm_sim.plant.rk4_steps`, samples the sensors
+through :mod:`wheelarm_sim.sensors` (in the conventions of
+:mod:`wheelarm_control.conventions`), and hands every message that falls due to the
+callables it was given. The simulator node owns the clock protocol and the publishers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Self
+
+import numpy as np
+
+from wheelarm_control.conventions import wheel_encoder_from_q2
+from wheelarm_control.model import model_constants
+from wheelarm_control.params import RobotParams, load_robot_params
+from wheelarm_control.share import config_file
+
+from .plant import rk4_steps
+from .sensors import DelayLine, SensorModel, SensorParams
+from .sim_params import SimulatorParams
+
+__all__ = ["SimConfig", "SimRun"]
+
+State = tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """The simulator's validated configuration, in nanoseconds and physics steps."""
+
+    robot: RobotParams
+    """The plant's robot (with the plant_scale mismatch factors applied)."""
+    lockstep: bool
+    dt_ns: int
+    """Physics step [ns]."""
+    steps_per_period: int
+    """Physics steps per controller period (lockstep advance)."""
+    every_imu: int
+    every_gyro: int
+    every_joints: int
+    every_true: int
+    """Physics steps between samples of each sensor / of sim/true_state."""
+    x0: tuple[float, float, float, float, float, float]
+    duration_steps: int
+    """0 = run forever."""
+    command_timeout_s: float
+    timeout_zero: bool
+    frame_id: str
+    joint_names: tuple[str, str, str, str]
+    seed: int
+    sensors: SensorParams
+    push_torque_nm: float
+    push_start_step: int
+    push_end_step: int
+    i_max_arm_a: float
+    i_max_wheel_a: float
+    """Drive current limits [A]; inf = none."""
+
+    @classmethod
+    def from_params(cls, p: SimulatorParams, robot: RobotParams | None = None) -> Self:
+        """The run's configuration from the parameters.
+
+        Parameters
+        ----------
+        p : SimulatorParams
+        robot : RobotParams or None
+            The nominal robot; None loads ``p.robot_params_file`` (or
+            config/robot.yaml of wheelarm_control). The plant_scale factors are
+            applied to it.
+
+        Raises
+        ------
+        ParamError
+            If the robot file cannot be read or the scaled robot breaks a rule.
+        """
+        if robot is None:
+            robot = load_robot_params(p.robot_params_file or str(config_file("robot.yaml")))
+        physics = p.physics_rate_hz
+        push_start = round(p.push_start_s * physics)
+        return cls(
+            robot=robot.scaled(p.plant_scale_factors),
+            lockstep=p.clock_mode == "lockstep",
+            dt_ns=round(1e9 / physics),
+            steps_per_period=round(physics / p.controller_rate_hz),
+            every_imu=round(physics / p.imu_rate_hz),
+            every_gyro=round(physics / p.gyro_rate_hz),
+            every_joints=round(physics / p.joint_states_rate_hz),
+            every_true=round(physics / p.true_state_rate_hz),
+            x0=(math.radians(p.initial_q1_deg), 0.0, math.radians(p.initial_q3_deg), 0.0, 0.0, 0.0),
+            duration_steps=round(p.duration_s * physics),
+            command_timeout_s=p.command_timeout_s,
+            timeout_zero=p.command_timeout_action == "zero",
+            frame_id=p.frame_id,
+            joint_names=(*p.wheel_joints, *p.arm_joints),
+            seed=p.seed,
+            sensors=p.sensors,
+            push_torque_nm=p.push_torque_nm,
+            push_start_step=push_start,
+            push_end_step=push_start + round(p.push_duration_s * physics),
+            i_max_arm_a=p.plant_i_max_arm_a if p.plant_i_max_arm_a > 0 else math.inf,
+            i_max_wheel_a=p.plant_i_max_wheel_a if p.plant_i_max_wheel_a > 0 else math.inf,
+        )
+
+    @property
+    def period_s(self) -> float:
+        """The controller period [s]."""
+        return self.steps_per_period * self.dt_ns * 1e-9
+
+
+def _clip(v: float, lim: float) -> float:
+    return lim if v > lim else (-lim if v < -lim else v)
+
+
+class SimRun:
+    """The plant and its sensors over one run, stepped by whole physics steps.
+
+    Times are ``t0_ns + j * dt_ns`` at physics step j. The plant is held in its
+    initial pose until :meth:`release` (the first live command); plant time, the push
+    and the duration count from there.
+
+    Parameters
+    ----------
+    cfg : SimConfig
+    t0_ns : int
+        The time of step 0 [ns] (0 in lockstep, the node's clock in real time).
+    on_imu, on_gyro, on_joints : callable
+        Called with ``(sample time [ns], measured q1)``, ``(..., measured dq1)`` and
+        ``(..., wheel encoder q2 - q1, arm encoder q3)`` when a sample is delivered
+        (after its latency, unless dropped).
+    on_true : callable
+        Called with ``(t [ns], true state)`` at every sim/true_state sample.
+    """
+
+    __slots__ = (
+        "_gyro_q", "_imu_q", "_joint_q", "_k", "_on_gyro", "_on_imu", "_on_joints",
+        "_on_true", "_sensors", "cfg", "j", "live_j", "max_abs_q2", "t0_ns", "u", "x",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        cfg: SimConfig,
+        t0_ns: int,
+        *,
+        on_imu: Callable[[int, float], None],
+        on_gyro: Callable[[int, float], None],
+        on_joints: Callable[[int, float, float], None],
+        on_true: Callable[[int, State], None],
+    ) -> None:
+        self.cfg = cfg
+        self.t0_ns = t0_ns
+        self._on_imu, self._on_gyro, self._on_joints = on_imu, on_gyro, on_joints
+        self._on_true = on_true
+        self._k = model_constants(cfg.robot)
+        sp = cfg.sensors
+        self._sensors = SensorModel(sp, np.random.default_rng(cfg.seed))
+        self._imu_q = DelayLine[tuple[int, float]](round(sp.imu_latency_s * 1e9))
+        self._gyro_q = DelayLine[tuple[int, float]](round(sp.gyro_latency_s * 1e9))
+        self._joint_q = DelayLine[tuple[int, float, float]](round(sp.joint_latency_s * 1e9))
+        self.x: State = cfg.x0  # the true state: q1, q2, q3 [rad], dq1, dq2, dq3 [rad/s]
+        self.u = (0.0, 0.0)  # the held drive currents (arm, wheel) [A]
+        self.j = 0  # physics steps since t0
+        self.live_j: int | None = None  # step of the first live command (None: held)
+        self.max_abs_q2 = 0.0
+
+    def start(self) -> None:
+        """Take and deliver the samples of step 0 and the true state (the first messages)."""
+        self._sample(0)
+        self._deliver(0)
+        self._on_true(self.t0_ns, self.x)
+
+    @property
+    def now_ns(self) -> int:
+        """The time of the current step [ns]."""
+        return self.t0_ns + self.j * self.cfg.dt_ns
+
+    @property
+    def t_s(self) -> float:
+        """Time [s] since t0."""
+        return self.j * self.cfg.dt_ns * 1e-9
+
+    @property
+    def plant_time_s(self) -> float:
+        """Plant time [s] since the first live command (0 while held)."""
+        return 0.0 if self.live_j is None else (self.j - self.live_j) * self.cfg.dt_ns * 1e-9
+
+    @property
+    def live(self) -> bool:
+        """Whether the plant integrates (released by a live command)."""
+        return self.live_j is not None
+
+    def release(self) -> None:
+        """Release the plant at the current step (the first live command)."""
+        self.live_j = self.j
+
+    def currents(self, u1: float, u2: float) -> tuple[float, float] | None:
+        """A command's drive currents clipped to the plant's limits; None if not finite."""
+        if not (math.isfinite(u1) and math.isfinite(u2)):
+            return None
+        return _clip(u1, self.cfg.i_max_arm_a), _clip(u2, self.cfg.i_max_wheel_a)
+
+    def advance_to(self, target: int) -> bool:
+        """Integrate to step `target`, delivering the sensors on the way.
+
+        Returns
+        -------
+        bool
+            True if the run reached its duration (it stops there, before target).
+        """
+        cfg = self.cfg
+        j = self.j
+        ev = (cfg.every_imu, cfg.every_gyro, cfg.every_joints, cfg.every_true)
+        while j < target:
+            # next event: a sample, a push edge, the end of the run or the target
+            nxt = target
+            for e in ev:
+                n = (j // e + 1) * e
+                if n < nxt:
+                    nxt = n
+            live = self.live_j
+            tau = 0.0
+            if live is not None:
+                p = j - live
+                if cfg.push_torque_nm != 0.0:
+                    if p < cfg.push_start_step:
+                        nxt = min(nxt, live + cfg.push_start_step)
+                    elif p < cfg.push_end_step:
+                        nxt = min(nxt, live + cfg.push_end_step)
+                        tau = cfg.push_torque_nm
+                if cfg.duration_steps:
+                    nxt = min(nxt, live + cfg.duration_steps)
+                self.x = rk4_steps(self._k, self.x, self.u, cfg.dt_ns * 1e-9, nxt - j, tau)
+                q2 = abs(self.x[1])
+                if q2 > self.max_abs_q2:
+                    self.max_abs_q2 = q2
+            j = nxt
+            self.j = j
+            self._sample(j)
+            self._deliver(j)
+            if j % cfg.every_true == 0:
+                self._on_true(self.t0_ns + j * cfg.dt_ns, self.x)
+            if live is not None and cfg.duration_steps and j - live >= cfg.duration_steps:
+                return True
+        return False
+
+    def _sample(self, j: int) -> None:
+        """Take the samples due at step j (noise drawn in a fixed order) and queue them."""
+        cfg = self.cfg
+        x = self.x
+        t_ns = self.t0_ns + j * cfg.dt_ns
+        s = self._sensors
+        if j % cfg.every_imu == 0:
+            self._imu_q.push(t_ns, (t_ns, s.imu_pitch(x[0])))
+        if j % cfg.every_gyro == 0:
+            self._gyro_q.push(t_ns, (t_ns, s.gyro_rate(x[3])))
+        if j % cfg.every_joints == 0:
+            wheel = s.encoder(wheel_encoder_from_q2(x[1], x[0]))
+            self._joint_q.push(t_ns, (t_ns, wheel, s.encoder(x[2])))
+
+    def _deliver(self, j: int) -> None:
+        """Hand out the queued samples whose latency has passed (unless dropped)."""
+        now = self.t0_ns + j * self.cfg.dt_ns
+        s = self._sensors
+        for t_ns, q1 in self._imu_q.pop_due(now):
+            if not s.dropped():
+                self._on_imu(t_ns, q1)
+        for t_ns, dq1 in self._gyro_q.pop_due(now):
+            if not s.dropped():
+                self._on_gyro(t_ns, dq1)
+        for t_ns, wheel, arm in self._joint_q.pop_due(now):
+            if not s.dropped():
+                self._on_joints(t_ns, wheel, arm)
+
+    def summary(self, wall_s: float, **counters: int) -> dict[str, Any]:
+        """The run's summary: final state [deg], max |q2|, upright, counters, speed."""
+        x = self.x
+        plant_t = self.plant_time_s
+        q1, q3, dq2 = (math.degrees(v) for v in (x[0], x[2], x[4]))
+        return {
+            "plant_time_s": round(plant_t, 6),
+            "q1_deg": q1,
+            "q2_deg": math.degrees(x[1]),
+            "q3_deg": q3,
+            "dq2_deg_s": dq2,
+            "max_abs_q2_deg": math.degrees(self.max_abs_q2),
+            "upright": abs(q1) < 1.0 and abs(q3) < 1.0 and abs(dq2) < 1.0,
+            **counters,
+            "wall_time_s": wall_s,
+            "sim_s_per_wall_s": plant_t / wall_s if wall_s > 0 else math.inf,
+        }

@@ -1,0 +1,267 @@
+"""The bag tools as a user runs them (executables in lib/wheelarm_bag/, as subprocesses):
+every bad input is one line on stderr, a non-zero exit, no traceback, nothing left behind.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from test_bag_writer import write_bag
+
+from conftest import next_domain_id
+
+LIB = Path(sys.prefix) / "lib" / "wheelarm_bag"
+
+
+def env() -> dict[str, str]:
+    out = dict(os.environ)
+    out.update(
+        ROS_DOMAIN_ID=str(next_domain_id()),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        AMENT_PREFIX_PATH=sys.prefix,
+        PYTHONUNBUFFERED="1",
+    )
+    out.pop("WHEELARM_DEBUG", None)
+    return out
+
+
+def noise(n: int, seed: int = 0) -> bytes:
+    return random.Random(seed).randbytes(n)
+
+
+# -- inputs: each builds its thing in the case directory d and returns the path to pass ----
+
+
+def missing(d: Path) -> Path:
+    return d / "nope"
+
+
+def empty_dir(d: Path) -> Path:
+    (d / "empty").mkdir()
+    return d / "empty"
+
+
+def tiny_file(d: Path) -> Path:
+    (d / "tiny").write_bytes(b"\x89M")
+    return d / "tiny"
+
+
+def random_storage(d: Path) -> Path:
+    (d / "bag").mkdir()
+    (d / "bag" / "bag_0.mcap").write_bytes(noise(4096))
+    return d / "bag"
+
+
+def good_bag(d: Path) -> Path:
+    write_bag(d / "bag", 20)
+    return d / "bag"
+
+
+def random_storage_listed(d: Path) -> Path:
+    bag = good_bag(d)
+    (bag / "bag_0.mcap").write_bytes(noise(4096))
+    return bag
+
+
+def tiny_storage_listed(d: Path) -> Path:
+    bag = good_bag(d)
+    (bag / "bag_0.mcap").write_bytes(b"\x89MC")
+    return bag
+
+
+def random_metadata(d: Path) -> Path:
+    (d / "bag").mkdir()
+    (d / "bag" / "metadata.yaml").write_bytes(noise(2048, 1))
+    return d / "bag"
+
+
+def random_metadata_with_storage(d: Path) -> Path:
+    bag = good_bag(d)
+    (bag / "metadata.yaml").write_bytes(noise(2048, 1))
+    return bag
+
+
+def text_metadata(d: Path) -> Path:
+    (d / "bag").mkdir()
+    (d / "bag" / "metadata.yaml").write_text("just some text\n")
+    return d / "bag"
+
+
+def a_file(d: Path) -> Path:
+    (d / "out").write_text("important\n")
+    return d / "out"
+
+
+def a_dir(d: Path) -> Path:
+    (d / "out").mkdir()
+    (d / "out" / "notes.txt").write_text("important\n")
+    return d / "out"
+
+
+def under_a_file(d: Path) -> Path:
+    return a_file(d) / "bag"
+
+
+def params_missing(d: Path) -> Path:
+    return d / "controller.yaml"
+
+
+BAD_INPUTS = [
+    missing, empty_dir, tiny_file, random_storage, random_storage_listed,
+    tiny_storage_listed, random_metadata, text_metadata,
+]  # fmt: skip
+
+Case = tuple[str, Callable[[Path], Path] | None, list[str]]  # tool, input builder, args
+
+CASES: dict[str, Case] = {
+    **{f"player-{f.__name__}": ("player", f, ["{}"]) for f in BAD_INPUTS},
+    "player-random_metadata_with_storage": ("player", random_metadata_with_storage, ["{}"]),
+    "player-two-clocks": ("player", good_bag, ["{}", "--clock", "--include-clock"]),
+    "player-clock-and-recorded-clock": ("player", good_bag, ["{}", "--clock", "-t", "/clock"]),
+    "player-rate-0": ("player", good_bag, ["{}", "--rate", "0"]),
+    "player-unknown-topic": ("player", good_bag, ["{}", "--topics", "nope"]),
+    "player-unknown-option": ("player", good_bag, ["{}", "--bogus"]),
+    "player-bad-ros-args": ("player", good_bag, ["{}", "--ros-args", "-p"]),
+    **{f"recover-{f.__name__}": ("recover", f, ["{}"]) for f in BAD_INPUTS},
+    "recover-no-argument": ("recover", None, []),
+    "recorder-bad-storage": ("recorder", missing, ["-o", "{}", "-s", "rosbag1"]),
+    "recorder-bad-default-topic": ("recorder", missing, ["-o", "{}", "-t", "nope"]),
+    "recorder-bad-type": ("recorder", missing, ["-o", "{}", "-t", "x:pkg/msg/Nope"]),
+    "recorder-bad-topic-name": (  # fails after the bag directory was made: it is removed
+        "recorder", missing, ["-o", "{}", "-t", "bad name:std_msgs/msg/String"]
+    ),
+    "recorder-bad-split-period": ("recorder", missing, ["-o", "{}", "--split-period-s", "0"]),
+    "recorder-bad-flush-period": ("recorder", missing, ["-o", "{}", "--flush-period-s", "x"]),
+    "recorder-missing-params-file": (
+        "recorder", params_missing, ["-o", "bag", "--params-file", "{}"]
+    ),
+    "recorder-out-is-a-file": ("recorder", a_file, ["-o", "{}"]),
+    "recorder-out-is-a-dir": ("recorder", a_dir, ["-o", "{}"]),
+    "recorder-out-is-a-bag": ("recorder", good_bag, ["-o", "{}"]),
+    "recorder-out-is-an-empty-dir": ("recorder", empty_dir, ["-o", "{}"]),
+    "recorder-force-on-a-non-bag-dir": ("recorder", a_dir, ["-o", "{}", "--force"]),
+    "recorder-out-under-a-file": ("recorder", under_a_file, ["-o", "{}"]),
+    "recorder-bad-ros-args": ("recorder", missing, ["-o", "{}", "--ros-args", "-r", "__node:=1x"]),
+}  # fmt: skip
+
+
+def snapshot(root: Path) -> dict[str, tuple[int, int, int]]:
+    """Every file and directory under root: (mode, size, mtime_ns)."""
+    out = {}
+    for dirpath, dirnames, filenames in os.walk(root):
+        for name in dirnames + filenames:
+            p = Path(dirpath) / name
+            st = p.lstat()
+            out[str(p.relative_to(root))] = (st.st_mode, st.st_size, st.st_mtime_ns)
+    return out
+
+
+def run_tool(tool: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(LIB / tool), *args], cwd=cwd, env=env(), capture_output=True, timeout=60
+    )
+
+
+def assert_one_line_error(proc: subprocess.CompletedProcess, tool: str) -> str:
+    err = proc.stderr.decode(errors="replace")
+    assert proc.returncode != 0, (proc.returncode, err)
+    assert "Traceback" not in err, err
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"{tool}: error: "), err
+    return lines[0]
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, tmp_path):
+    tool, build, args = CASES[case]
+    path = build(tmp_path) if build is not None else None
+    args = [a.format(path) for a in args]
+    before = snapshot(tmp_path)
+    proc = run_tool(tool, args, tmp_path)
+    line = assert_one_line_error(proc, tool)
+    assert proc.stdout == b"", proc.stdout
+    assert snapshot(tmp_path) == before, line  # nothing made, removed or changed
+
+
+@pytest.fixture
+def read_only_dir(tmp_path):
+    """A read-only file system (root ignores directory permissions): a ro tmpfs."""
+    mnt = tmp_path / "ro"
+    mnt.mkdir()
+    proc = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64k,ro", "tmpfs", str(mnt)], capture_output=True
+    )
+    if proc.returncode != 0:
+        if os.geteuid() == 0:
+            pytest.skip(f"cannot mount a read-only tmpfs: {proc.stderr.decode().strip()}")
+        mnt.chmod(0o555)  # not root: permissions do it
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False, capture_output=True)
+        mnt.chmod(0o755)
+
+
+def test_recorder_into_a_read_only_directory(read_only_dir, tmp_path):
+    before = snapshot(tmp_path)
+    proc = run_tool("recorder", ["-o", str(read_only_dir / "bag")], tmp_path)
+    line = assert_one_line_error(proc, "recorder")
+    assert "Read-only file system" in line or "Permission denied" in line
+    assert snapshot(tmp_path) == before
+
+
+def start(args: list[str], cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [str(LIB / "recorder"), *args], cwd=cwd, env=env(),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+
+
+def stop(proc: subprocess.Popen) -> tuple[int, str]:
+    proc.send_signal(signal.SIGINT)
+    try:
+        rc = proc.wait(timeout=30)
+    finally:
+        proc.kill()
+        proc.wait()
+    return rc, proc.stderr.read().decode()
+
+
+def wait_recording(bag: Path, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not (bag / "bag_0.mcap").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert (bag / "bag_0.mcap").exists()
+    time.sleep(0.3)
+
+
+def test_a_failed_start_leaves_nothing_so_a_retry_works(tmp_path):
+    bag = tmp_path / "bag"
+    proc = run_tool("recorder", ["-o", str(bag), "-t", "bad name:std_msgs/msg/String"], tmp_path)
+    assert "bad name" in assert_one_line_error(proc, "recorder")
+    assert not bag.exists()  # the half-made bag was removed
+    proc = start(["-o", str(bag)], tmp_path)
+    wait_recording(bag)
+    rc, err = stop(proc)
+    assert rc == 0, err
+    assert (bag / "metadata.yaml").is_file()
+
+
+@pytest.mark.parametrize("old", [good_bag, a_file, empty_dir])
+def test_force_replaces_an_old_bag_a_file_or_an_empty_dir(tmp_path, old):
+    out = old(tmp_path)
+    proc = start(["-o", str(out), "--force"], tmp_path)
+    wait_recording(out)
+    rc, err = stop(proc)
+    assert rc == 0, err
+    assert sorted(p.name for p in out.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
+    assert [p.name for p in tmp_path.iterdir() if "replaced" in p.name] == []
