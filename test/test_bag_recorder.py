@@ -11,6 +11,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from test_bag_writer import tiny_tmpfs
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.metadata import read_metadata
@@ -161,3 +162,39 @@ def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path, extra):
     recent = sum(1 for t in stamps if t > stamps[-1] - 1.0)
     print(f"SIGKILL lost {n - kept} of {n} steps ({(n - kept) / 100:.2f} s at 100 Hz)")
     assert n - kept <= recent, (n, kept, recent)
+
+
+def test_disk_full_stops_the_recorder_with_one_line_and_a_readable_bag(ros, ros_env, tmp_path):
+    with tiny_tmpfs(tmp_path / "tiny") as tiny:
+        (tiny / "filler").write_bytes(b"\0" * (1024 * 1024))  # about 1 MiB left
+        bag = tiny / "bag"
+        proc = start_recorder(ros, ros_env, bag)
+        try:
+            _, pubs = make_publisher(ros)
+            assert ros.spin_until(
+                lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0
+            )
+            i = 0
+            deadline = time.monotonic() + 90.0
+            while proc.poll() is None and time.monotonic() < deadline:
+                for topic, pub in pubs.items():
+                    pub.publish(message(topic.msgtype, i))
+                i += 1
+                time.sleep(0.002)
+            rc = proc.wait(timeout=30)
+        finally:
+            proc.kill()
+            proc.wait()
+        err = proc.stderr.read().decode()
+        assert rc != 0, err
+        lines = err.splitlines()
+        assert len(lines) == 1 and "disk full" in lines[0] and "Traceback" not in err, err
+        # closed at its last checkpoint: readable as it is, a gap-free prefix of each topic
+        assert not (bag / PARTIAL_DIR).exists()
+        numbers = topic_numbers(bag)
+        for topic, got in numbers.items():
+            assert got == list(range(len(got))), topic
+        kept = sum(len(v) for v in numbers.values())
+        assert kept == read_metadata(bag)["rosbag2_bagfile_information"]["message_count"]
+        assert kept > 1000
+        print(f"disk full after {i} steps published: kept {kept} messages; {lines[0]}")

@@ -180,16 +180,30 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, tool: str) -> str:
     return lines[0]
 
 
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """Every case run once, four processes at a time: case -> (process, before, after)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(case: str):
+        tool, build, args = CASES[case]
+        d = tmp_path_factory.mktemp(case)
+        path = build(d) if build is not None else None
+        before = snapshot(d)
+        proc = run_tool(tool, [a.format(path) for a in args], d)
+        return proc, before, snapshot(d)
+
+    with ThreadPoolExecutor(4) as pool:
+        return dict(zip(CASES, pool.map(one, CASES), strict=True))
+
+
 @pytest.mark.parametrize("case", list(CASES))
-def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, tmp_path):
-    tool, build, args = CASES[case]
-    path = build(tmp_path) if build is not None else None
-    args = [a.format(path) for a in args]
-    before = snapshot(tmp_path)
-    proc = run_tool(tool, args, tmp_path)
+def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, results):
+    tool = CASES[case][0]
+    proc, before, after = results[case]
     line = assert_one_line_error(proc, tool)
     assert proc.stdout == b"", proc.stdout
-    assert snapshot(tmp_path) == before, line  # nothing made, removed or changed
+    assert after == before, line  # nothing made, removed or changed
 
 
 @pytest.fixture
@@ -236,12 +250,12 @@ def stop(proc: subprocess.Popen) -> tuple[int, str]:
     return rc, proc.stderr.read().decode()
 
 
-def wait_recording(bag: Path, timeout_s: float = 30.0) -> None:
+def wait_recording(status: Path, timeout_s: float = 30.0) -> None:
+    """Until the recorder runs (it writes its status file from its timer)."""
     deadline = time.monotonic() + timeout_s
-    while not (bag / "bag_0.mcap").exists() and time.monotonic() < deadline:
+    while not status.exists() and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert (bag / "bag_0.mcap").exists()
-    time.sleep(0.3)
+    assert status.exists()
 
 
 def test_a_failed_start_leaves_nothing_so_a_retry_works(tmp_path):
@@ -249,8 +263,9 @@ def test_a_failed_start_leaves_nothing_so_a_retry_works(tmp_path):
     proc = run_tool("recorder", ["-o", str(bag), "-t", "bad name:std_msgs/msg/String"], tmp_path)
     assert "bad name" in assert_one_line_error(proc, "recorder")
     assert not bag.exists()  # the half-made bag was removed
-    proc = start(["-o", str(bag)], tmp_path)
-    wait_recording(bag)
+    status = tmp_path / "status.json"
+    proc = start(["-o", str(bag), "--status-file", str(status)], tmp_path)
+    wait_recording(status)
     rc, err = stop(proc)
     assert rc == 0, err
     assert (bag / "metadata.yaml").is_file()
@@ -259,9 +274,10 @@ def test_a_failed_start_leaves_nothing_so_a_retry_works(tmp_path):
 @pytest.mark.parametrize("old", [good_bag, a_file, empty_dir])
 def test_force_replaces_an_old_bag_a_file_or_an_empty_dir(tmp_path, old):
     out = old(tmp_path)
-    proc = start(["-o", str(out), "--force"], tmp_path)
-    wait_recording(out)
+    status = tmp_path / "status.json"
+    proc = start(["-o", str(out), "--force", "--status-file", str(status)], tmp_path)
+    wait_recording(status)
     rc, err = stop(proc)
     assert rc == 0, err
-    assert sorted(p.name for p in out.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
+    assert {p.name for p in out.iterdir()} == {"metadata.yaml", f"{out.name}_0.mcap"}
     assert [p.name for p in tmp_path.iterdir() if "replaced" in p.name] == []

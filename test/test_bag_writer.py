@@ -8,6 +8,7 @@ import glob
 import shutil
 import subprocess
 from collections import Counter
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -500,20 +501,26 @@ def test_disk_full_closes_the_bag_at_its_last_checkpoint(tmp_path, monkeypatch):
     assert not recover(bag).data_lost  # nothing the bag claims is missing
 
 
-@pytest.fixture
-def tiny_fs(tmp_path):
-    """A 2 MiB tmpfs (needs root and mount; skipped where it is not allowed)."""
-    mnt = tmp_path / "tiny"
-    mnt.mkdir()
+@contextmanager
+def tiny_tmpfs(path: Path, size: str = "2m"):
+    """A tmpfs of ``size`` at ``path`` (needs root and mount; the test is skipped otherwise)."""
+    path.mkdir()
     proc = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)], capture_output=True
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True
     )
     if proc.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs: {proc.stderr.decode().strip()}")
     try:
-        yield mnt
+        yield path
     finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
+        subprocess.run(["umount", "-l", str(path)], check=False)
+
+
+@pytest.fixture
+def tiny_fs(tmp_path):
+    """A 2 MiB file system that fills up."""
+    with tiny_tmpfs(tmp_path / "tiny") as mnt:
+        yield mnt
 
 
 def test_disk_full_on_a_real_tiny_file_system(tiny_fs):
