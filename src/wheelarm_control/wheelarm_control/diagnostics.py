@@ -6,6 +6,7 @@ import math
 
 from .node_params import Runtime
 from .supervisor import Mode, SupervisorState
+from .tick import Samples
 
 __all__ = ["controller_status"]
 
@@ -21,6 +22,7 @@ def controller_status(
     ticks: int,
     saturated_ticks: int,
     compute_max_s: float,
+    samples: Samples | None = None,
 ) -> tuple[str, str, dict[str, str]]:
     """Level ("OK", "WARN", "ERROR"), message and key/value pairs of the status."""
     if mode == Mode.FAULT:
@@ -48,4 +50,9 @@ def controller_status(
         "proposition1_margin": f"{rt.cfg.proposition1_margin:.6g}",
         "gamma": f"{rt.gamma:.6g}",
     }
+    if samples is not None:
+        for topic, n in samples.rejected.items():  # samples refused by the stamp rules
+            values[f"rejected_{topic}"] = str(n)
+        if samples.last_rejection:
+            values["last_rejection"] = samples.last_rejection
     return level, message, values

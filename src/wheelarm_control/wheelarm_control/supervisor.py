@@ -254,6 +254,7 @@ def fault(state: SupervisorState, reason: str) -> SupervisorState:
 
 
 _NAN = math.nan
+_isfinite = math.isfinite
 
 
 def _lqr_u(cfg: ControllerConfig, x: tuple[float, ...], q2_ref: float) -> tuple[float, float]:
@@ -310,6 +311,28 @@ def step(
             f"{math.degrees(ctrl.q1_limit_rad):.1f} deg",
         )
         return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, new)
+    try:
+        out = _command(cfg, state, xf, t_s)
+    except (ArithmeticError, ValueError) as err:  # overflow inside the law: never a NaN out
+        new = fault(state, f"{mode.name}: arithmetic error in the control law: {err}")
+        return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, new)
+    if isinstance(out, StepOutput):
+        return out
+    (u1, u2), th, dth, s1, s2, det_B, state = out
+    if not (_isfinite(u1) and _isfinite(u2)):
+        new = fault(state, f"{state.mode.name}: non-finite command u = ({u1}, {u2})")
+        return StepOutput((0.0, 0.0), False, th, dth, s1, s2, det_B, new)
+    i1 = ctrl.i_max_arm_a
+    i2 = ctrl.i_max_wheel_a
+    c1 = i1 if u1 > i1 else (-i1 if u1 < -i1 else u1)
+    c2 = i2 if u2 > i2 else (-i2 if u2 < -i2 else u2)
+    return StepOutput((c1, c2), c1 != u1 or c2 != u2, th, dth, s1, s2, det_B, state)
+
+
+def _command(cfg: ControllerConfig, state: SupervisorState, xf: tuple[float, ...], t_s: float):
+    """The mode's command before clipping, or a finished StepOutput (IDLE, a law fault)."""
+    ctrl = cfg.ctrl
+    mode = state.mode
     law = cfg.law
     if mode == Mode.IDLE:
         th, dth, s1, s2 = law.surface(xf)
@@ -338,13 +361,7 @@ def step(
     else:  # Mode.LQR
         th, dth, s1, s2 = law.surface(xf)
         u1, u2 = _lqr_u(cfg, xf, state.q2_ref_rad)
-
-    i1 = ctrl.i_max_arm_a
-    i2 = ctrl.i_max_wheel_a
-    c1 = i1 if u1 > i1 else (-i1 if u1 < -i1 else u1)
-    c2 = i2 if u2 > i2 else (-i2 if u2 < -i2 else u2)
-    saturated = c1 != u1 or c2 != u2
-    return StepOutput((c1, c2), saturated, th, dth, s1, s2, det_B, state)
+    return (u1, u2), th, dth, s1, s2, det_B, state
 
 
 # ------------------------------------------------------------------ the batched form
@@ -471,6 +488,10 @@ def step_batch(
     lqr = np.flatnonzero((mode == _LQR) & (state.mode == _LQR))
     if lqr.size:
         u[lqr] = _lqr_batch(cfg, xs[lqr], q2_ref[lqr])
+    bad = ~np.all(np.isfinite(u), axis=-1)  # overflow in a law: FAULT, never NaN out
+    if np.any(bad):
+        mode[bad] = _FAULT
+        u[bad] = 0.0
     uc, sat = _clip_batch(cfg, u)
     return BatchOutput(uc, sat, BatchState(mode, q2_ref, ts))
 

@@ -14,8 +14,17 @@ What a tick does, in order (sensors -> state estimate -> control law -> command)
 1. a refused input since activation (``samples.input_fault``) latches FAULT;
 2. start-up: IDLE (zero current) until every sensor has been received once within
    the timeout; after that a sensor older than the timeout latches FAULT (stale);
-3. the estimator (:func:`wheelarm_control.estimator.estimate`) on the newest samples;
-4. the mode machine (:func:`wheelarm_control.supervisor.step`).
+3. plausibility: a sample beyond the physical bounds (:class:`InputLimits`) latches
+   FAULT (a sensor fault), before the estimator sees it;
+4. the estimator (:func:`wheelarm_control.estimator.estimate`) on the newest samples,
+   and the same bounds on the estimated joint rates;
+5. the mode machine (:func:`wheelarm_control.supervisor.step`);
+6. the output guard: a command that is not finite, beyond the limits, or non-zero
+   outside SMC and LQR latches FAULT with zero current. Nothing else reaches the wire.
+
+Samples whose stamps are implausible never reach a tick (:func:`stamp_rule`, applied
+by the node as it decodes): they are rejected and counted, and a sensor whose samples
+are all rejected goes stale, so the estimate cannot freeze silently.
 """
 
 from __future__ import annotations
@@ -24,17 +33,19 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from .conventions import q2_from_wheel_encoders, q3_from_arm_encoders
+from .conventions import JOINT_SLOTS, q2_from_wheel_encoders, q3_from_arm_encoders
 from .estimator import EstimatorState, estimate, initial_estimator_state
 from .supervisor import ControllerConfig, Mode, SupervisorState, fault, initial_state, step
 
 __all__ = [
     "SENSORS",
+    "InputLimits",
     "Samples",
     "TickConfig",
     "TickOutput",
     "TickState",
     "initial_tick_state",
+    "stamp_rule",
     "tick",
     "tick_config",
 ]
@@ -75,11 +86,61 @@ class Samples:
     joint_stamp_ns: int = 0
     joint_rx_ns: int | None = None
     input_fault: str = ""
+    last_stamp_ns: dict[str, int] = field(default_factory=dict)
+    rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SENSORS, 0))
+    last_rejection: str = ""
 
     def refuse(self, reason: str) -> None:
         """Remember the first refused input (the next tick latches it)."""
         if not self.input_fault:
             self.input_fault = reason
+
+    def accept_stamp(self, topic: str, stamp_ns: int, rx_ns: int, future_tol_ns: int) -> bool:
+        """Apply :func:`stamp_rule` to a sample of topic; count and remember a rejection."""
+        reason = stamp_rule(stamp_ns, self.last_stamp_ns.get(topic), rx_ns, future_tol_ns)
+        if reason:
+            self.rejected[topic] += 1
+            self.last_rejection = f"{topic}: {reason}"
+            return False
+        self.last_stamp_ns[topic] = stamp_ns
+        return True
+
+
+def stamp_rule(stamp_ns: int, last_ns: int | None, rx_ns: int, future_tol_ns: int) -> str:
+    """Why a sample stamped stamp_ns, received at rx_ns, is implausible ('' if it is not).
+
+    A stamp more than future_tol_ns after its receive time, or one not after the last
+    accepted stamp of the same sensor, is rejected.
+    """
+    if stamp_ns > rx_ns + future_tol_ns:
+        return f"stamp {(stamp_ns - rx_ns) * 1e-9:.3f} s in the future"
+    if last_ns is not None and stamp_ns <= last_ns:
+        return f"stamp {(last_ns - stamp_ns) * 1e-9:.3f} s behind the previous one"
+    return ""
+
+
+class InputLimits(NamedTuple):
+    """Physical bounds of the inputs; a sample beyond one is a sensor fault.
+
+    Attributes
+    ----------
+    rate_rad_s : float
+        |dq1| from the gyro (a MEMS rate gyro's range, 2000 deg/s).
+    arm_rad : float
+        |arm encoder| (the arm cannot turn round: 200 deg).
+    wheel_rad : float
+        |wheel encoder| (1e5 turns: no overflow of the difference quotients).
+    joint_rate_rad_s : float
+        |estimated dq2|, |dq3| (20 turns/s: 25 m/s of wheel speed at r = 0.2 m).
+    stamp_future_s : float
+        How far a stamp may be ahead of its receive time [s].
+    """
+
+    rate_rad_s: float = math.radians(2000.0)
+    arm_rad: float = math.radians(200.0)
+    wheel_rad: float = 2.0 * math.pi * 1e5
+    joint_rate_rad_s: float = 2.0 * math.pi * 20.0
+    stamp_future_s: float = 0.1
 
 
 class TickConfig(NamedTuple):
@@ -89,14 +150,19 @@ class TickConfig(NamedTuple):
     period_ns: int
     timeout_ns: int
     tau_s: float
+    limits: InputLimits = InputLimits()
 
 
-def tick_config(cfg: ControllerConfig) -> TickConfig:
-    """The control period, the sensor timeout [ns] and the filter constant of cfg."""
+def tick_config(cfg: ControllerConfig, limits: InputLimits | None = None) -> TickConfig:
+    """The control period, the sensor timeout [ns], the filter constant and the bounds."""
     ctrl = cfg.ctrl
     period_ns = round(1e9 / ctrl.rate_hz)
     return TickConfig(
-        cfg, period_ns, round(ctrl.sensor_timeout_periods * period_ns), ctrl.velocity_filter_tau_s
+        cfg,
+        period_ns,
+        round(ctrl.sensor_timeout_periods * period_ns),
+        ctrl.velocity_filter_tau_s,
+        limits or InputLimits(),
     )
 
 
@@ -175,10 +241,34 @@ def _stale(tc: TickConfig, samples: Samples, now_ns: int) -> str:
     ):
         age = now_ns - rx  # type: ignore[operator]
         if age > timeout:
+            why = ""
+            if samples.rejected[topic]:
+                why = f"; {samples.rejected[topic]} rejected, last: {samples.last_rejection}"
             return (
                 f"{topic} stale: last received {age * 1e-9:.3f} s ago "
-                f"(timeout {timeout * 1e-9:.3f} s)"
+                f"(timeout {timeout * 1e-9:.3f} s{why})"
             )
+    return ""
+
+
+def _implausible(lim: InputLimits, samples: Samples) -> str:
+    """Why a sample is beyond its physical bound ('' if none)."""
+    if not abs(samples.dq1_rad_s) <= lim.rate_rad_s:
+        return f"gyro/data: |dq1| = {samples.dq1_rad_s:.4g} rad/s beyond {lim.rate_rad_s:.4g}"
+    p = samples.joint_pos_rad
+    for i, bound in ((0, lim.wheel_rad), (1, lim.wheel_rad), (2, lim.arm_rad), (3, lim.arm_rad)):
+        if not abs(p[i]) <= bound:
+            return f"joint_states: |{JOINT_SLOTS[i]}| = {p[i]:.4g} rad beyond {bound:.4g}"
+    return ""
+
+
+def _guard(mode: Mode, u: tuple[float, float], i_max: tuple[float, float]) -> str:
+    """The output guard: why the command may not go out ('' if it may)."""
+    if mode not in (Mode.SMC, Mode.LQR):
+        return "" if u == (0.0, 0.0) else f"non-zero command {u} in {mode.name}"
+    for v, lim in zip(u, i_max, strict=True):
+        if not abs(v) <= lim:
+            return f"command {u} A not finite or beyond the limits {i_max} A"
     return ""
 
 
@@ -226,6 +316,10 @@ def tick(
         new = TickState(sup, est, running, epoch)
         mode = Mode.IDLE if waiting else sup.mode
         return TickOutput(mode, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
+    reason = _implausible(tc.limits, samples)
+    if reason:
+        new = TickState(fault(sup, reason), est, running, epoch)
+        return TickOutput(Mode.FAULT, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     q1 = samples.q1_rad
     p = samples.joint_pos_rad
     x, est = estimate(
@@ -237,8 +331,19 @@ def tick(
         (samples.joint_stamp_ns - epoch) * 1e-9,
         tc.tau_s,
     )
+    rate = tc.limits.joint_rate_rad_s
+    if not (abs(x[4]) <= rate and abs(x[5]) <= rate):
+        reason = (
+            f"joint_states: estimated |dq2|, |dq3| = {x[4]:.4g}, {x[5]:.4g} rad/s beyond {rate:.4g}"
+        )
+        new = TickState(fault(sup, reason), est, running, epoch)
+        return TickOutput(Mode.FAULT, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     out = step(tc.cfg, sup, x, (now_ns - epoch) * 1e-9)
     sup = out.state
+    ctrl = tc.cfg.ctrl
+    reason = _guard(sup.mode, out.u_a, (ctrl.i_max_arm_a, ctrl.i_max_wheel_a))
+    if reason:
+        sup = fault(sup, f"output guard: {reason}")
     new = TickState(sup, est, running, epoch)
     if sup.mode == Mode.FAULT:
         return TickOutput(sup.mode, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
