@@ -24,8 +24,8 @@ State ``x = [q1, q2, q3, dq1, dq2, dq3]``: body pitch from the vertical, wheel a
 arm angle relative to the body [rad], and their rates [rad/s]. Input
 ``u = [u1, u2]``: arm and wheel motor currents [A].
 
-The functions of the batched path take their arguments by these names, and document
-only what they return:
+The functions of the batched path (the first item above) take their arguments by these
+names, and document only what they return:
 
 robot : RobotParams
     The robot; the functions compute :func:`model_constants` of it.
@@ -405,8 +405,8 @@ def _pivot_lean(
     (s1, s13, bme, e, ec, bac, den) : tuple of float
         sin q1 and sin(q1 + q3) (for C and G); bme = M12 - M23 = r beta1 cos q1 and
         e = M23 = 2 beta2 r cos(q1 + q3); the multipliers ec = M23 / M13 and
-        bac = bme / (M11 - M13) that eliminate q1'' and q3'' from row 2; the pivot
-        den = M22 - ec e - bac bme that divides the q2'' row.
+        bac = bme / (M11 - M13) that eliminate q3'' and q1'' from row 2; the pivot
+        den = M22 - ec e - bac bme, the coefficient of q2'' left in row 2.
     """
     s1 = math.sin(q1)
     q13 = q1 + q3

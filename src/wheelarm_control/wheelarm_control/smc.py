@@ -6,15 +6,15 @@ determinant of B in closed form (13) with the Proposition 1 check.
 
 A batched numpy path (``sliding_variables``, ``smc_terms``, ``smc_control``) and a
 lean single-state path (``smc_lean``) compute the same law; the lean one is what the
-100 Hz tick calls. The functions of the batched path take these arguments (each
-documents the others it has):
+100 Hz tick calls. These arguments mean the same wherever they appear below (the
+functions' own docstrings add the others):
 
 robot : RobotParams
     The controller's model of the robot.
 ctrl : ControllerParams
     The design: lambda1, lambda2, lambda3 of Eq. (7), k1, k2 and c of Eq. (11).
 x : array_like (..., 6)
-    States [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
+    States of the batched path, [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
 """
 
 from __future__ import annotations

@@ -207,14 +207,12 @@ def initial_state(q3_0_rad: ArrayLike) -> Array:
     return x0
 
 
-def _rk4(acc: Callable, k: ModelConstants, x: Sequence, f: Forces, h: float) -> tuple:
-    """One RK4 step of x = (q1, q2, q3, dq1, dq2, dq3) with the forces f held.
+def _rk4(acc: Callable[..., tuple], k: ModelConstants, x: Sequence, f: Forces, h: float) -> tuple:
+    """One RK4 step of x = (q1, q2, q3, dq1, dq2, dq3) with the forces f held, step h [s].
 
-    The stages and the update of both flavours: ``acc`` is
+    The stages and the update of both paths: ``acc`` is
     :func:`~wheelarm_control.model.accel_lean` with x six floats, or
     :func:`~wheelarm_control.model.accel_rows` with x six (N,) arrays (new arrays out).
-    q2 enters nowhere and dq2 only its own update, whose four stage rates sum to
-    6 dq2 + h (a2 + b2 + c2).
     """
     q1, q2, q3, w1, w2, w3 = x
     p13, p2, p3 = f
@@ -230,6 +228,7 @@ def _rk4(acc: Callable, k: ModelConstants, x: Sequence, f: Forces, h: float) -> 
     z3 = w3 + h * c3
     d1, d2, d3 = acc(k, q1 + h * y1, q3 + h * y3, z1, z3, p13, p2, p3)
     h6 = h / 6.0
+    # w2 + 2 (w2 + h2 a2) + 2 (w2 + h2 b2) + (w2 + h c2) = 6 w2 + h (a2 + b2 + c2)
     return (
         q1 + h6 * (w1 + 2.0 * (v1 + y1) + z1),
         q2 + h6 * (6.0 * w2 + h * (a2 + b2 + c2)),
