@@ -18,10 +18,18 @@ Conventions (REP-103; what the simulator produces and a robot driver must produc
   (-180, 180] deg; a pure pitch is ``(x, y, z, w) = (0, sin(q1/2), 0, cos(q1/2))``.
 * ``gyro/data`` (sensor_msgs/Imu, a separate rate gyro): ``angular_velocity.y`` is
   dq1 [rad/s] about the same +y axis; its orientation is unused (covariance[0] = -1).
+* One combined IMU is supported too: ``imu/data``'s ``angular_velocity.y`` is then dq1.
+  An IMU mounted otherwise than along base_link's axes is described by its mounting
+  rotation, roll-pitch-yaw of the IMU frame in base_link (as a URDF joint's ``rpy``):
+  the body attitude is ``q_imu * conj(q_mount)`` and the body rate ``R_mount w_imu``
+  (:class:`ImuMount`).
 * ``joint_states`` (sensor_msgs/JointState): encoder angles relative to the parent
   link, positive about +y. The wheel joints give the wheel angle relative to the
   body, q2 - q1 (the model's q2 is the wheel's absolute rotation, so q1 is added);
-  the arm joints give q3. Left and right are averaged for control.
+  the arm joints give q3. Left and right are averaged for control. Other joints in the
+  message (casters, a ros2_control joint_state_broadcaster's whole robot) are ignored;
+  a configured joint that is missing is refused. Encoder velocities, when present,
+  are relative rates too: dq2 = wheel rate + dq1.
 * Stamps: ``builtin_interfaces/Time`` <-> integer nanoseconds.
 """
 
@@ -34,6 +42,7 @@ from typing import Any
 __all__ = [
     "JOINT_SLOTS",
     "QUATERNION_NORM_TOL",
+    "ImuMount",
     "JointMap",
     "imu_nonfinite",
     "pitch_from_quaternion",
@@ -116,6 +125,69 @@ def imu_nonfinite(msg: Any) -> str:
     return ""
 
 
+class ImuMount:
+    """The IMU's mounting rotation in base_link, from roll, pitch, yaw [rad].
+
+    ``R = Rz(yaw) Ry(pitch) Rx(roll)`` maps IMU-frame vectors to base_link.
+    """
+
+    __slots__ = ("identity", "q", "row_y")
+
+    def __init__(self, roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.0) -> None:
+        cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+        cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+        cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+        self.q = (  # (x, y, z, w) of Rz(yaw) Ry(pitch) Rx(roll)
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        )
+        self.identity = roll == pitch == yaw == 0.0
+        x, y, z, w = self.q
+        # the y row of R: the body rate about +y from the IMU's rate vector
+        self.row_y = (2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x))
+
+    def body_quaternion(
+        self, x: float, y: float, z: float, w: float
+    ) -> tuple[float, float, float, float]:
+        """base_link's attitude from the IMU's: q_imu * conj(q_mount)."""
+        if self.identity:
+            return x, y, z, w
+        bx, by, bz, bw = self.q
+        bx, by, bz = -bx, -by, -bz
+        return (
+            w * bx + x * bw + y * bz - z * by,
+            w * by - x * bz + y * bw + z * bx,
+            w * bz + x * by - y * bx + z * bw,
+            w * bw - x * bx - y * by - z * bz,
+        )
+
+    def imu_quaternion(
+        self, x: float, y: float, z: float, w: float
+    ) -> tuple[float, float, float, float]:
+        """What the IMU reports for a base_link attitude: q_base * q_mount."""
+        bx, by, bz, bw = self.q
+        return (
+            w * bx + x * bw + y * bz - z * by,
+            w * by - x * bz + y * bw + z * bx,
+            w * bz + x * by - y * bx + z * bw,
+            w * bw - x * bx - y * by - z * bz,
+        )
+
+    def body_rate_y(self, wx: float, wy: float, wz: float) -> float:
+        """dq1: the body rate about +y from the IMU's angular velocity."""
+        if self.identity:
+            return wy
+        r = self.row_y
+        return r[0] * wx + r[1] * wy + r[2] * wz
+
+    def imu_rate(self, dq1: float) -> tuple[float, float, float]:
+        """What the IMU's gyro reports for a body rate dq1 about +y: R^T (0, dq1, 0)."""
+        r = self.row_y
+        return r[0] * dq1, r[1] * dq1, r[2] * dq1
+
+
 class JointMap:
     """Decodes ``joint_states`` into the four slots of :data:`JOINT_SLOTS`, by name.
 
@@ -123,23 +195,23 @@ class JointMap:
     ----------
     names : 4 str
         The configured joint names: wheel left, wheel right, arm left, arm right.
+        Other names in a message are ignored.
     """
 
     __slots__ = ("_map", "_seen", "names", "slot")
-
-    # (names are compared as a list: ROS gives a list, rosbags a list of str too)
 
     def __init__(self, names: Sequence[str]) -> None:
         self.names = tuple(names)
         self.slot = {n: i for i, n in enumerate(self.names)}
         self._seen: list[str] | None = None
-        self._map: list[int] = []
+        self._map: list[tuple[int, int]] = []  # (index in the message, slot)
 
-    def decode(self, msg: Any, out: list[float]) -> str:
-        """Write the four positions of msg into out; '' or the reason it is refused.
+    def decode(self, msg: Any, out: list[float], vel_out: list[float] | None = None) -> str:
+        """Write the four positions (and velocities, if given and present) of msg.
 
-        Refused (out unchanged): array lengths that differ, unknown, missing or
-        duplicate joint names, a non-finite value.
+        Returns '' or the reason the message is refused (out unchanged): array lengths
+        that differ, a configured joint missing or named twice, a non-finite value of a
+        configured joint.
         """
         names = list(msg.name)
         pos = msg.position
@@ -153,23 +225,27 @@ class JointMap:
             reason = self._remap(names)
             if reason:
                 return reason
-        for seq in (pos, msg.velocity, msg.effort):
-            for v in seq:
-                if not _isfinite(v):
-                    return f"non-finite value {v}"
-        for i, slot in enumerate(self._map):
+        for i, _ in self._map:
+            if not _isfinite(pos[i]) or (nv and not _isfinite(msg.velocity[i])):
+                return f"non-finite value of {names[i]}"
+        for i, slot in self._map:
             out[slot] = pos[i]
+        if vel_out is not None and nv:
+            vel = msg.velocity
+            for i, slot in self._map:
+                vel_out[slot] = vel[i]
         return ""
 
     def _remap(self, names: Sequence[str]) -> str:
         slot = self.slot
-        unknown = [n for n in names if n not in slot]
+        mine = [n for n in names if n in slot]
         missing = [n for n in self.names if n not in names]
-        if unknown or missing or len(set(names)) != len(names):
+        if missing or len(set(mine)) != len(mine):
+            twice = sorted({n for n in mine if mine.count(n) > 1})
             return (
-                f"joint names {list(names)!r} do not match {list(self.names)!r} "
-                f"(unknown {unknown}, missing {missing})"
+                f"joint names {list(names)!r} lack or repeat configured joints "
+                f"(missing {missing}, repeated {twice}; configured {list(self.names)!r})"
             )
-        self._map = [slot[n] for n in names]
+        self._map = [(i, slot[n]) for i, n in enumerate(names) if n in slot]
         self._seen = list(names)
         return ""

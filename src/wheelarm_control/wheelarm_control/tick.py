@@ -71,6 +71,10 @@ class Samples:
     gyro_rx_ns : int or None, ns
     joint_pos_rad : list of 4 floats, rad
         Encoder angles in the slots of :data:`wheelarm_control.conventions.JOINT_SLOTS`.
+    joint_vel_rad_s : list of 4 floats, rad/s
+        Encoder velocities in the same slots, when the message carries them.
+    joint_has_vel : bool
+        The last joint sample carried velocities.
     joint_stamp_ns : int, ns
         The sample time of those angles (the message stamp).
     joint_rx_ns : int or None, ns
@@ -83,6 +87,8 @@ class Samples:
     dq1_rad_s: float = _NAN
     gyro_rx_ns: int | None = None
     joint_pos_rad: list[float] = field(default_factory=lambda: [_NAN] * 4)
+    joint_vel_rad_s: list[float] = field(default_factory=lambda: [_NAN] * 4)
+    joint_has_vel: bool = False
     joint_stamp_ns: int = 0
     joint_rx_ns: int | None = None
     input_fault: str = ""
@@ -151,10 +157,17 @@ class TickConfig(NamedTuple):
     timeout_ns: int
     tau_s: float
     limits: InputLimits = InputLimits()
+    use_encoder_velocities: bool = False
 
 
-def tick_config(cfg: ControllerConfig, limits: InputLimits | None = None) -> TickConfig:
-    """The control period, the sensor timeout [ns], the filter constant and the bounds."""
+def tick_config(
+    cfg: ControllerConfig, limits: InputLimits | None = None, use_encoder_velocities: bool = False
+) -> TickConfig:
+    """The control period, the sensor timeout [ns], the filter constant and the bounds.
+
+    With ``use_encoder_velocities`` dq2, dq3 come from the joint_states velocities when
+    the message carries them (dq2 = wheel rate + dq1), else from difference quotients.
+    """
     ctrl = cfg.ctrl
     period_ns = round(1e9 / ctrl.rate_hz)
     return TickConfig(
@@ -163,6 +176,7 @@ def tick_config(cfg: ControllerConfig, limits: InputLimits | None = None) -> Tic
         round(ctrl.sensor_timeout_periods * period_ns),
         ctrl.velocity_filter_tau_s,
         limits or InputLimits(),
+        use_encoder_velocities,
     )
 
 
@@ -178,12 +192,18 @@ class TickState:
         Every sensor has been fresh once since activation (start-up is over).
     epoch_ns : int or None, ns
         The time of the first tick (t = 0 of the run); None before it.
+    seen_rx : 3 ints or None, ns
+        The receive times of the sensors' samples the last tick saw.
+    missed : 3 ints
+        Ticks in a row without a new sample, per sensor.
     """
 
     sup: SupervisorState
     est: EstimatorState
     running: bool = False
     epoch_ns: int | None = None
+    seen_rx: tuple[int | None, int | None, int | None] = (None, None, None)
+    missed: tuple[int, int, int] = (0, 0, 0)
 
 
 def initial_tick_state(epoch_ns: int | None = None) -> TickState:
@@ -233,14 +253,20 @@ class TickOutput(NamedTuple):
         return self.state.sup.switch_time_s
 
 
-def _stale(tc: TickConfig, samples: Samples, now_ns: int) -> str:
-    """Why a sensor is stale ('' if none)."""
+def _stale(tc: TickConfig, samples: Samples, now_ns: int, missed: tuple[int, int, int]) -> str:
+    """Why a sensor is stale ('' if none).
+
+    Stale = older than the timeout AND no new sample for as many ticks: a controller
+    that was itself held up by the scheduler (its tick late, the samples waiting in
+    its queue) sees old receive times, but not that many ticks without a sample.
+    """
     timeout = tc.timeout_ns
-    for topic, rx in zip(
-        SENSORS, (samples.imu_rx_ns, samples.gyro_rx_ns, samples.joint_rx_ns), strict=True
+    ticks = -(-timeout // tc.period_ns)
+    for topic, rx, n in zip(
+        SENSORS, (samples.imu_rx_ns, samples.gyro_rx_ns, samples.joint_rx_ns), missed, strict=True
     ):
         age = now_ns - rx  # type: ignore[operator]
-        if age > timeout:
+        if age > timeout and n >= ticks:
             why = ""
             if samples.rejected[topic]:
                 why = f"; {samples.rejected[topic]} rejected, last: {samples.last_rejection}"
@@ -297,6 +323,11 @@ def tick(
     est = state.est
     running = state.running
     waiting = False
+    rxs = (samples.imu_rx_ns, samples.gyro_rx_ns, samples.joint_rx_ns)
+    missed = tuple(
+        0 if rx != seen else n + 1
+        for rx, seen, n in zip(rxs, state.seen_rx, state.missed, strict=True)
+    )
     if sup.mode != Mode.FAULT:
         if samples.input_fault:
             sup = fault(sup, samples.input_fault)
@@ -308,17 +339,17 @@ def tick(
             )
             running = not waiting
         else:
-            reason = _stale(tc, samples, now_ns)
+            reason = _stale(tc, samples, now_ns, missed)
             if reason:
                 sup = fault(sup, reason)
     x = x_prev or (_NAN,) * 6
     if sup.mode == Mode.FAULT or waiting:
-        new = TickState(sup, est, running, epoch)
+        new = TickState(sup, est, running, epoch, rxs, missed)
         mode = Mode.IDLE if waiting else sup.mode
         return TickOutput(mode, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     reason = _implausible(tc.limits, samples)
     if reason:
-        new = TickState(fault(sup, reason), est, running, epoch)
+        new = TickState(fault(sup, reason), est, running, epoch, rxs, missed)
         return TickOutput(Mode.FAULT, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     q1 = samples.q1_rad
     p = samples.joint_pos_rad
@@ -331,12 +362,15 @@ def tick(
         (samples.joint_stamp_ns - epoch) * 1e-9,
         tc.tau_s,
     )
+    if tc.use_encoder_velocities and samples.joint_has_vel:
+        v = samples.joint_vel_rad_s
+        x = (*x[:4], 0.5 * (v[0] + v[1]) + samples.dq1_rad_s, 0.5 * (v[2] + v[3]))
     rate = tc.limits.joint_rate_rad_s
     if not (abs(x[4]) <= rate and abs(x[5]) <= rate):
         reason = (
             f"joint_states: estimated |dq2|, |dq3| = {x[4]:.4g}, {x[5]:.4g} rad/s beyond {rate:.4g}"
         )
-        new = TickState(fault(sup, reason), est, running, epoch)
+        new = TickState(fault(sup, reason), est, running, epoch, rxs, missed)
         return TickOutput(Mode.FAULT, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     out = step(tc.cfg, sup, x, (now_ns - epoch) * 1e-9)
     sup = out.state
@@ -344,7 +378,7 @@ def tick(
     reason = _guard(sup.mode, out.u_a, (ctrl.i_max_arm_a, ctrl.i_max_wheel_a))
     if reason:
         sup = fault(sup, f"output guard: {reason}")
-    new = TickState(sup, est, running, epoch)
+    new = TickState(sup, est, running, epoch, rxs, missed)
     if sup.mode == Mode.FAULT:
         return TickOutput(sup.mode, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     return TickOutput(
