@@ -24,6 +24,11 @@ simulator:
     frame_id: base_link
     wheel_joints: ["wheel_left", "wheel_right"]   # wheel angle relative to the body, q2 - q1
     arm_joints: ["arm_left", "arm_right"]         # q3
+    # command input: motor_command (wheelarm_msgs/MotorCommand, currents [A]) or effort
+    # (std_msgs/Float64MultiArray on effort_controller/commands, joint efforts [N m] in
+    # command_joints order, as a ros2_control JointGroupEffortController takes them)
+    command_interface: motor_command
+    command_joints: ["wheel_left", "wheel_right", "arm_left", "arm_right"]
     # sensor models: all off by default
     seed: 0                      # seed of the sensor models' generator
     imu_noise_std_rad: 0.0       # white noise on the IMU pitch [rad]

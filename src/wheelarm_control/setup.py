@@ -9,7 +9,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
-        (f"share/{package_name}/config", ["config/robot.yaml", "config/controller.yaml"]),
+        (
+            f"share/{package_name}/config",
+            ["config/robot.yaml", "config/controller.yaml", "config/ros2_control_controllers.yaml"],
+        ),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -20,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "controller = wheelarm_control.node:main",
+            "effort_watchdog = wheelarm_control.effort_watchdog:main",
         ],
     },
 )

@@ -33,7 +33,6 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -41,8 +40,9 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
-from wheelarm_msgs.msg import ControllerState, MotorCommand
+from wheelarm_msgs.msg import ControllerState
 
+from .command_out import CommandOut
 from .conventions import (
     JointMap,
     imu_nonfinite,
@@ -62,7 +62,6 @@ from .node_params import (
     design_lines,
 )
 from .qos import (
-    COMMAND_QOS,
     DIAGNOSTICS_QOS,
     SENSOR_SUB_QOS,
     STATE_QOS,
@@ -115,7 +114,7 @@ class ControllerNode(LifecycleNode):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_post_set_parameters)
 
-        self._cmd_pub: Any = None
+        self._cmd_out: CommandOut | None = None  # motor_command or effort commands
         self._state_pub: Any = None
         self._diag_pub: Any = None
         self._subs: list[Any] = []
@@ -123,7 +122,6 @@ class ControllerNode(LifecycleNode):
         self._clock = self.get_clock()
         drop_builtin_event_handlers(self)  # /parameter_events, /clock: fewer waitables per spin
 
-        self._cmd_msg = MotorCommand()
         self._state_msg = ControllerState()
         self._diag_msg = DiagnosticArray()
         self._reset_run()
@@ -204,8 +202,10 @@ class ControllerNode(LifecycleNode):
         self._rt = rt
         self._log_design(rt)
         drop_builtin_event_handlers(self)  # a /clock subscription made since __init__
-        self._cmd_pub = self.create_publisher(
-            MotorCommand, "motor_command", COMMAND_QOS, event_callbacks=no_events_pub()
+        self._cmd_out = CommandOut(self, rt.command_interface)
+        self.get_logger().info(
+            f"commands: {rt.command_interface} on {self._cmd_out.publisher.topic_name}"
+            + (f", joints {list(rt.effort.joints)}" if rt.command_interface == "effort" else "")
         )
         self._state_pub = self.create_lifecycle_publisher(
             ControllerState, "controller/state", STATE_QOS, event_callbacks=no_events_pub()
@@ -274,9 +274,9 @@ class ControllerNode(LifecycleNode):
         for sub in self._subs:
             self.destroy_subscription(sub)
         self._subs = []
-        if self._cmd_pub is not None:
-            self.destroy_publisher(self._cmd_pub)
-            self._cmd_pub = None
+        if self._cmd_out is not None:
+            self._cmd_out.destroy()
+            self._cmd_out = None
         for attr in ("_state_pub", "_diag_pub"):
             pub = getattr(self, attr)
             if pub is not None:
@@ -403,16 +403,11 @@ class ControllerNode(LifecycleNode):
 
     def _publish(self, out: TickOutput, now_ns: int, w0: float) -> None:
         """Fill the reused command and state messages from a tick and publish them."""
-        cmd = self._cmd_msg
-        set_stamp(cmd.header.stamp, now_ns)
         u1, u2 = out.u_a
-        cmd.arm_current_a = u1
-        cmd.wheel_current_a = u2
-        cmd.mode = int(out.mode)
-        self._cmd_pub.publish(cmd)
+        self._cmd_out.publish(now_ns, u1, u2, out.mode, self._rt.effort)
 
         st = self._state_msg
-        st.header.stamp = cmd.header.stamp
+        set_stamp(st.header.stamp, now_ns)
         st.theta_g_rad = out.theta_g
         st.dtheta_g_rad_s = out.dtheta_g
         st.s1 = out.s1
@@ -439,17 +434,11 @@ class ControllerNode(LifecycleNode):
         With ``wait_acked_s`` > 0 (at process exit) wait up to that long [s, wall] until
         every reliable subscriber has acknowledged it, so it is not lost with the process.
         """
-        pub = self._cmd_pub
-        if pub is None:
+        out = self._cmd_out
+        if out is None:
             return
         try:
-            cmd = self._cmd_msg
-            set_stamp(cmd.header.stamp, self._clock.now().nanoseconds)
-            cmd.arm_current_a = 0.0
-            cmd.wheel_current_a = 0.0
-            cmd.mode = int(mode)
-            pub.publish(cmd)
-            if wait_acked_s > 0.0 and not pub.wait_for_all_acked(Duration(seconds=wait_acked_s)):
+            if not out.send_zero(self._clock.now().nanoseconds, mode, wait_acked_s):
                 self.get_logger().warn("zero current not acknowledged by every subscriber")
         except Exception as err:
             self.get_logger().warn(f"could not send zero current: {err!r}")

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import stability
+from .effort import COMMAND_INTERFACES, DEFAULT_COMMAND_JOINTS, EffortMap, check_command_interface
 from .errors import ParamError
 from .params import CONTROLLER_KEYS, ControllerParams, RobotParams, load_robot_params
 from .share import config_file
@@ -36,6 +37,8 @@ NODE_DEFAULTS: dict[str, Any] = {
     "autostart": True,
     "wheel_joints": ["wheel_left", "wheel_right"],
     "arm_joints": ["arm_left", "arm_right"],
+    "command_interface": COMMAND_INTERFACES[0],
+    "command_joints": list(DEFAULT_COMMAND_JOINTS),
 }
 
 #: ``ros2 param describe`` text of each parameter (unit and rule).
@@ -44,6 +47,11 @@ DESCRIPTIONS: dict[str, str] = {
     "autostart": "configure and activate at start-up",
     "wheel_joints": "[left, right] wheel joint names in joint_states (angle rel. to the body)",
     "arm_joints": "[left, right] arm joint names in joint_states (q3, rel. to the body)",
+    "command_interface": "motor_command (wheelarm_msgs/MotorCommand, currents [A]) or effort "
+    "(std_msgs/Float64MultiArray on effort_controller/commands, joint efforts [N m], "
+    "tau = n Kt i per joint) (read-only)",
+    "command_joints": "order of the 4 joint efforts of an effort command (each wheel and arm "
+    "joint once; = the JointGroupEffortController's joints)",
     "rate_hz": "control rate [Hz], > 0 (read-only)",
     "lambda1": "sliding surface weight on theta_g, Eq. (7) [1/s], > 0",
     "lambda2": "sliding surface weight on dtheta_g, Eq. (7) [-], >= 2 (Proposition 1)",
@@ -67,7 +75,7 @@ DESCRIPTIONS: dict[str, str] = {
 }
 
 #: Parameters that cannot change while the node runs.
-READ_ONLY = frozenset({"rate_hz"})
+READ_ONLY = frozenset({"rate_hz", "command_interface"})
 
 
 # ------------------------------------------------------------------ the runtime config
@@ -91,6 +99,11 @@ class Runtime:
         Theorem 1's gamma (NaN if Assumption 1 cannot be evaluated).
     assumption1 : dict[str, float]
         Margins of Assumption 1 (each must be > 0).
+    command_interface : str
+        ``motor_command`` or ``effort`` (:data:`wheelarm_control.effort.COMMAND_INTERFACES`).
+    effort : EffortMap
+        Currents -> joint efforts in ``command_joints`` order (on ``effort``; on
+        ``motor_command`` unused, in the order of the joint names).
     """
 
     cfg: ControllerConfig
@@ -99,6 +112,8 @@ class Runtime:
     joint_names: tuple[str, str, str, str]
     gamma: float
     assumption1: dict[str, float]
+    command_interface: str
+    effort: EffortMap
 
 
 def _joint_pair(key: str, value: Any) -> tuple[str, str]:
@@ -158,6 +173,11 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
         )
     if not isinstance(values["autostart"], bool):
         raise ParamError(f"controller.autostart = {values['autostart']!r}: must be a bool")
+    interface = check_command_interface("controller", values["command_interface"])
+    # command_joints is checked where it is used (a motor_command node with renamed
+    # joints needs no command_joints)
+    order = values["command_joints"] if interface == "effort" else names
+    effort = EffortMap.make(robot, order, wheels, arms)
     sec = stability.section4(robot, ctrl)
     return Runtime(
         cfg=cfg,
@@ -166,6 +186,8 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
         joint_names=names,  # type: ignore[arg-type]
         gamma=sec.gamma,
         assumption1=stability.assumption1_margins(sec),
+        command_interface=interface,
+        effort=effort,
     )
 
 

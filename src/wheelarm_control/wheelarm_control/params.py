@@ -38,7 +38,14 @@ ROBOT_KEYS: tuple[str, ...] = (
 
 #: Keys of ``config/controller.yaml`` that only the ROS node uses.
 NODE_ONLY_KEYS: frozenset[str] = frozenset(
-    {"robot_params_file", "autostart", "wheel_joints", "arm_joints"}
+    {
+        "robot_params_file",
+        "autostart",
+        "wheel_joints",
+        "arm_joints",
+        "command_interface",
+        "command_joints",
+    }
 )
 
 #: The math keys of ``config/controller.yaml`` (the YAML form of ControllerParams).

@@ -32,6 +32,19 @@ Clocks (``clock_mode``):
   again and it keeps waiting (``wait``), never silently forever.
 * ``realtime``: a wall timer; the plant follows the steady clock, stamps are the
   node's clock (system time), the command is applied when it arrives.
+
+Command input (``command_interface``): ``motor_command`` (wheelarm_msgs/MotorCommand,
+the currents, stamped, with the mode), or ``effort``: ``std_msgs/Float64MultiArray`` on
+``effort_controller/commands``, the four joint efforts [N m] in ``command_joints``
+order, as a ros2_control JointGroupEffortController takes them (converted to currents
+by :class:`wheelarm_control.effort.EffortMap`, with the nominal robot's n Kt). An effort
+command has no stamp and no mode, so: the first non-zero one releases the plant, and in
+lockstep each one is the command of the period whose ``/clock`` was published last: the
+first effort message after the period's ``/clock`` advances it. While the plant is held,
+the periods advance by themselves only until the first effort command; from then on only
+commands (or a ``command_timeout_s`` without one) advance them. A command that arrives
+after its period was run on a timeout (``command_timeout_action: zero``) counts for the
+next period; ``wait`` keeps the stream aligned.
 """
 
 from __future__ import annotations
@@ -51,8 +64,10 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
 
 from wheelarm_control.conventions import pitch_quaternion, set_stamp, stamp_ns
+from wheelarm_control.effort import EFFORT_TOPIC
 from wheelarm_control.errors import ParamError
 from wheelarm_control.qos import (
     CLOCK_PUB_QOS,
@@ -157,10 +172,13 @@ class SimulatorNode(Node):
         self._gyro_pub = publisher(Imu, "gyro/data")
         self._joint_pub = publisher(JointState, "joint_states")
         self._true_pub = publisher(JointState, "sim/true_state")
+        self._effort_seen = False  # an effort command has arrived (command_interface effort)
         self._cmd_sub = self.create_subscription(
-            MotorCommand,
-            "motor_command",
-            self._on_command,
+            *(
+                (Float64MultiArray, EFFORT_TOPIC, self._on_effort)
+                if cfg.effort is not None
+                else (MotorCommand, "motor_command", self._on_command)
+            ),
             COMMAND_QOS,
             event_callbacks=no_events_sub(),
         )
@@ -245,6 +263,36 @@ class SimulatorNode(Node):
         except Exception as err:
             self.get_logger().error(f"command handling failed: {err!r}", throttle_duration_sec=1.0)
 
+    def _on_effort(self, msg: Float64MultiArray) -> None:
+        """Joint efforts (``command_interface: effort``): no stamp and no mode.
+
+        Efforts -> currents with the nominal n Kt (:class:`wheelarm_control.effort.EffortMap`);
+        the first non-zero command releases the plant. Lockstep: each message is the
+        command of the period whose /clock was published last (it advances one period).
+        """
+        try:
+            run = self._run
+            i = self.cfg.effort.currents(msg.data)
+            u = None if i is None else run.currents(*i)
+            if u is None:
+                self.bad_commands += 1
+                self.get_logger().warn(
+                    f"bad effort command {list(msg.data)} (need 4 finite values): applying zero",
+                    throttle_duration_sec=1.0,
+                )
+                u = (0.0, 0.0)
+            self._effort_seen = True
+            if self.done:
+                self.late_commands += 1
+                return
+            if not run.live and u != (0.0, 0.0):
+                self._go_live()
+            run.u = u
+            if self.cfg.lockstep:
+                self._advance_period()
+        except Exception as err:
+            self.get_logger().error(f"command handling failed: {err!r}", throttle_duration_sec=1.0)
+
     def _go_live(self) -> None:
         self._run.release()
         self._wall_live = time.monotonic()
@@ -258,7 +306,10 @@ class SimulatorNode(Node):
             cfg = self.cfg
             waited = time.monotonic() - self._waiting_since
             if not self._run.live:
-                if waited >= 0.9 * cfg.period_s:
+                # effort input (no stamps): once commands flow, they pace the clock alone, so
+                # that a late one is never taken for the next period
+                hold_s = cfg.command_timeout_s if self._effort_seen else 0.9 * cfg.period_s
+                if waited >= hold_s:
                     self._advance_period()
                 return
             if waited < cfg.command_timeout_s:

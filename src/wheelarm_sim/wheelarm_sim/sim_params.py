@@ -14,6 +14,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Self
 
+from wheelarm_control.effort import (
+    COMMAND_INTERFACES,
+    DEFAULT_COMMAND_JOINTS,
+    check_command_interface,
+)
 from wheelarm_control.errors import ParamError
 from wheelarm_control.params import (
     ROBOT_KEYS,
@@ -56,6 +61,8 @@ _DEFAULTS: dict[str, Any] = {
     "frame_id": "base_link",
     "wheel_joints": ["wheel_left", "wheel_right"],
     "arm_joints": ["arm_left", "arm_right"],
+    "command_interface": COMMAND_INTERFACES[0],
+    "command_joints": list(DEFAULT_COMMAND_JOINTS),
     "seed": 0,
     **SensorParams.off().to_mapping(),
     "push_torque_nm": 0.0,
@@ -87,6 +94,10 @@ DESCRIPTIONS: dict[str, str] = {
     "frame_id": "frame_id of the IMU messages",
     "wheel_joints": "[left, right] wheel joint names (angle rel. to the body, q2 - q1)",
     "arm_joints": "[left, right] arm joint names (q3)",
+    "command_interface": "command input: motor_command (wheelarm_msgs/MotorCommand, currents "
+    "[A]) or effort (std_msgs/Float64MultiArray on effort_controller/commands, joint efforts "
+    "[N m], i = tau / (n Kt) per pair)",
+    "command_joints": "effort: the joint of each of the 4 values (each wheel and arm joint once)",
     "seed": "seed of the sensor models' random generator",
     "imu_noise_std_rad": "IMU pitch white noise std [rad], 0 = off",
     "gyro_noise_std_rad_s": "gyro white noise std [rad/s], 0 = off",
@@ -158,6 +169,10 @@ class SimulatorParams:
     wheel_joints: tuple[str, str]
     arm_joints: tuple[str, str]
     """[left, right] joint names in joint_states."""
+    command_interface: str
+    """The command input: 'motor_command' or 'effort'."""
+    command_joints: tuple[str, ...]
+    """effort: the joint of each value of a command (checked only on 'effort')."""
     seed: int
     """Seed of the sensor models' generator, >= 0."""
     sensors: SensorParams
@@ -192,6 +207,10 @@ class SimulatorParams:
         for key in ("robot_params_file", "frame_id"):
             rule(key, isinstance(v[key], str), "must be a string")
         rule("clock_mode", v["clock_mode"] in _CLOCK_MODES, "must be lockstep or realtime")
+        interface = check_command_interface(_SEC, v["command_interface"])
+        wheels = name_pair(_SEC, "wheel_joints", v["wheel_joints"])
+        arms = name_pair(_SEC, "arm_joints", v["arm_joints"])
+        command_joints = _command_joints(v["command_joints"], interface, (*wheels, *arms))
         physics = f["physics_rate_hz"]
         rule("physics_rate_hz", physics > 0, "must be > 0")
         whole_ns = abs(round(1e9 / physics) - 1e9 / physics) <= 1e-6
@@ -229,8 +248,10 @@ class SimulatorParams:
             command_timeout_s=f["command_timeout_s"],
             command_timeout_action=action,
             frame_id=v["frame_id"],
-            wheel_joints=name_pair(_SEC, "wheel_joints", v["wheel_joints"]),
-            arm_joints=name_pair(_SEC, "arm_joints", v["arm_joints"]),
+            wheel_joints=wheels,
+            arm_joints=arms,
+            command_interface=interface,
+            command_joints=command_joints,
             seed=seed,
             sensors=SensorParams.from_mapping({k: v[k] for k in SENSOR_KEYS}),
             push_torque_nm=f["push_torque_nm"],
@@ -254,7 +275,7 @@ class SimulatorParams:
                 out[key] = getattr(self.sensors, key)
             elif key.startswith("plant_scale."):
                 out[key] = self.plant_scale[ROBOT_KEYS.index(key[len("plant_scale.") :])]
-            elif key in ("wheel_joints", "arm_joints"):
+            elif key in ("wheel_joints", "arm_joints", "command_joints"):
                 out[key] = list(getattr(self, key))
             else:
                 out[key] = getattr(self, key)
@@ -264,3 +285,18 @@ class SimulatorParams:
     def plant_scale_factors(self) -> dict[str, float]:
         """The plant_scale factors that are not 1, by robot key (for RobotParams.scaled)."""
         return {k: f for k, f in zip(ROBOT_KEYS, self.plant_scale, strict=True) if f != 1.0}
+
+
+def _command_joints(value: Any, interface: str, names: tuple[str, ...]) -> tuple[str, ...]:
+    """command_joints as a tuple; on 'effort' each configured joint exactly once."""
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__"):
+        raise ParamError(f"{_SEC}.command_joints = {value!r}: must be a list of joint names")
+    joints = tuple(value)
+    if not all(isinstance(n, str) for n in joints):
+        raise ParamError(f"{_SEC}.command_joints = {list(joints)!r}: must be joint names")
+    if interface == "effort" and sorted(joints) != sorted(names):
+        raise ParamError(
+            f"{_SEC}.command_joints = {list(joints)!r}: must name each of the wheel and arm "
+            f"joints {list(names)!r} once"
+        )
+    return joints

@@ -18,6 +18,7 @@ from typing import Any, Self
 import numpy as np
 
 from wheelarm_control.conventions import wheel_encoder_from_q2
+from wheelarm_control.effort import EffortMap
 from wheelarm_control.model import model_constants
 from wheelarm_control.params import RobotParams, load_robot_params
 from wheelarm_control.share import config_file
@@ -62,6 +63,11 @@ class SimConfig:
     i_max_arm_a: float
     i_max_wheel_a: float
     """Drive current limits [A]; inf = none."""
+    effort: EffortMap | None = None
+    """The command input is joint efforts (``command_interface: effort``): efforts ->
+    currents with the nominal robot's n Kt (the plant's own, mismatched constants then
+    make the torque, as on a robot whose driver converts with its nominal constants);
+    None = ``motor_command``."""
 
     @classmethod
     def from_params(cls, p: SimulatorParams, robot: RobotParams | None = None) -> Self:
@@ -106,12 +112,20 @@ class SimConfig:
             push_end_step=push_start + round(p.push_duration_s * physics),
             i_max_arm_a=p.plant_i_max_arm_a if p.plant_i_max_arm_a > 0 else math.inf,
             i_max_wheel_a=p.plant_i_max_wheel_a if p.plant_i_max_wheel_a > 0 else math.inf,
+            effort=_effort_map(p, robot),
         )
 
     @property
     def period_s(self) -> float:
         """The controller period [s]."""
         return self.steps_per_period * self.dt_ns * 1e-9
+
+
+def _effort_map(p: SimulatorParams, robot: RobotParams) -> EffortMap | None:
+    """The effort input's map with the nominal robot's n Kt; None on motor_command."""
+    if p.command_interface != "effort":
+        return None
+    return EffortMap.make(robot, p.command_joints, p.wheel_joints, p.arm_joints, "simulator")
 
 
 def _clip(v: float, lim: float) -> float:
