@@ -443,6 +443,23 @@ def test_recover_reports_a_truncated_one_file_bag(tmp_path):
         assert sum(1 for _ in reader.messages()) == report.found_messages
 
 
+def test_recover_reports_a_killed_one_file_bag_cut_below_its_checkpoint(tmp_path, capsys):
+    """SIGKILL, then the file lost more than its unflushed tail (cut short on the way)."""
+    bag, killed = tmp_path / "bag", tmp_path / "killed"
+    write_bag(bag, 400, close=False, snapshot=killed)
+    listed = read_metadata(killed)["rosbag2_bagfile_information"]["message_count"]
+    _damage(killed / "bag_0.mcap", "truncated")
+    assert recover_main([str(killed)]) == EXIT_DATA_LOST
+    out = capsys.readouterr().out
+    assert "bag_0.mcap: truncated" in out and "DATA LOST" in out
+    result = recover(killed)
+    (report,) = result.reports
+    assert report.status == "truncated" and report.listed_messages == listed
+    assert report.lost_messages == listed - report.found_messages > 0
+    assert 0 < report.lost_s < 4.0
+    assert assert_prefix(killed) * N_TOPICS <= report.found_messages
+
+
 def test_recover_is_idempotent_on_a_good_bag(tmp_path, capsys):
     bag = tmp_path / "bag"
     write_bag(bag, 150)

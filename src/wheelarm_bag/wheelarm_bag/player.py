@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -73,6 +74,19 @@ class Player(Node):
         if self._clock_pub is not None:
             pubs.append(self._clock_pub)
         return all(p.get_subscription_count() > 0 for p in pubs)
+
+    def wait_delivered(self, timeout_s: float) -> bool:
+        """Wait (up to ``timeout_s`` wall in all) until every subscriber has acknowledged
+        everything published: a player that exits at once loses its last messages."""
+        pubs = list(self._pubs.values())
+        if self._clock_pub is not None:
+            pubs.append(self._clock_pub)
+        deadline = time.monotonic() + timeout_s
+        ok = True
+        for pub in pubs:
+            left = max(0.0, deadline - time.monotonic())
+            ok = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and ok
+        return ok
 
     def publish(self, record: RawRecord) -> None:
         """Publish (the clock at its stamp and) one raw record."""
@@ -237,6 +251,7 @@ def _play(args: Any, args_all: list[str]) -> int:
         n = play(
             node, iter_raw(args.bag, topics), rate=args.rate, stop=lambda: bool(stop["signal"])
         )
+        node.wait_delivered(5.0)
         print(f"player: {n} messages from {args.bag}", file=sys.stderr)
         return 0
     finally:

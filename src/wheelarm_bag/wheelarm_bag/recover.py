@@ -515,15 +515,19 @@ def recover(bag: Path | str) -> RecoverResult:
             scan = scan_db3(place)  # what is left after the rollback
         else:
             shutil.rmtree(work, ignore_errors=True)
-            work.mkdir(parents=True)
-            out = _rewrite_mcap(scan, topics, work)
-            keep = bag / (name + SALVAGED_SUFFIX)
-            if not keep.exists():
-                os.link(scan.path, keep)  # the original stays, under another name
-            out.replace(place)  # atomically: the place is never empty
-            if scan.path != place:
-                scan.path.unlink()
-            shutil.rmtree(work, ignore_errors=True)
+            try:
+                work.mkdir(parents=True)
+                out = _rewrite_mcap(scan, topics, work)
+                keep = bag / (name + SALVAGED_SUFFIX)
+                if not keep.exists():
+                    os.link(scan.path, keep)  # the original stays, under another name
+                out.replace(place)  # atomically: the place is never empty
+                if scan.path != place:
+                    scan.path.unlink()
+            except OSError as err:
+                raise BagError(f"{scan.path}: cannot repair it: {err.strerror or err}") from None
+            finally:
+                shutil.rmtree(work, ignore_errors=True)
             salvaged += scan.info.message_count
         final_scans.append(scan._replace(path=place, topics=topics, complete=True))
 

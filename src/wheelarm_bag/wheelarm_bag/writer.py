@@ -236,7 +236,7 @@ class BagWriter:
         if f is not None:
             self._finish_at_checkpoint(f)
         self._open = False
-        self.dropped = total - self.message_count
+        self.dropped = total - self.durable_count
         with suppress(BagError):
             self._write_metadata()
         if self._left_open is None:
