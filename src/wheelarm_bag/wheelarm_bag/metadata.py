@@ -1,8 +1,10 @@
-"""rosbag2 ``metadata.yaml`` (version 9) for a bag split into several storage files.
+"""rosbag2 ``metadata.yaml`` (version 9) for a bag of one or more storage files.
 
 The layout is what rosbag2 (and rosbags) write, so ``ros2 bag info``, rosbags'
 Reader and ``ros2 bag play`` accept it: ``relative_file_paths`` and ``files`` list
-every closed split, ``topics_with_message_count`` sums over them.
+every storage file (while recording: the open one as its last checkpoint left it),
+``topics_with_message_count`` sums over them, and each topic carries rosbag2 v9's
+``offered_qos_profiles`` (the publishers' QoS) and ``type_description_hash`` (RIHS01).
 """
 
 from __future__ import annotations

@@ -50,8 +50,6 @@ PARTIAL_DIR = ".partial"
 RESERVE_NAME = "disk-reserve"
 #: Wall time between checkpoints [s]: a hard kill loses at most this plus a flush.
 DEFAULT_FLUSH_PERIOD_S = 0.5
-#: Kept for callers of the split-file writer: the split period they used to get.
-DEFAULT_SPLIT_PERIOD_S = 0.5
 #: Disk space held back for closing the bag when the disk fills up [bytes].
 DEFAULT_RESERVE_BYTES = 256 * 1024
 STORAGES: dict[str, tuple[StoragePlugin, str]] = {
