@@ -230,7 +230,16 @@ def lockstep(kids: Children, tree: Tree, duration_s: float, domain_id: int) -> d
     )
     try:
         rc, out, err = kids.run(
-            [sys.executable, "-c", _SIMULATOR, "--ros-args", "-p", f"duration_s:={duration_s}"],
+            [
+                sys.executable,
+                "-c",
+                _SIMULATOR,
+                "--ros-args",
+                "-p",
+                "clock_mode:=lockstep",  # explicit: the default is now realtime
+                "-p",
+                f"duration_s:={duration_s}",
+            ],
             env,
             timeout_s=180.0,
         )

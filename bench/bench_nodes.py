@@ -80,6 +80,8 @@ def lockstep(duration_s: float, executor: str, domain_id: int) -> dict:
                 executor,
                 "--ros-args",
                 "-p",
+                "clock_mode:=lockstep",
+                "-p",
                 f"duration_s:={duration_s}",
             ],
             env=env,

@@ -2,7 +2,9 @@
 #   --ros-args --params-file config/controller.yaml).
 # The paper's design (Section V): lambda1=4, lambda2=2, lambda3=1, K=diag(2,2), c=1,
 # P = R diag(40,1) R^T with R = rot(pi/100); LQR (27)-(28) with Qlq, Rlq below.
-controller:
+# "/**" applies the file to the node under any namespace and name (-r __ns:=/r1,
+# -r __node:=ctl1); a key "controller:" would apply only to the node /controller.
+/**:
   ros__parameters:
     robot_params_file: ""        # robot YAML; empty = config/robot.yaml installed with the package
     rate_hz: 100.0               # control rate [Hz] (read-only at run time)

@@ -2,12 +2,15 @@
 #   --ros-args --params-file config/simulator.yaml). All are read-only at run time.
 # The plant is held in its initial pose (resting on four wheels) until the first
 # SMC/LQR command; plant time (push_start_s, duration_s) counts from that command.
-simulator:
+# "/**" applies the file to the node under any namespace and name (-r __ns:=/r1,
+# -r __node:=sim1); a key "simulator:" would apply only to the node /simulator.
+/**:
   ros__parameters:
     robot_params_file: ""        # robot YAML; empty = config/robot.yaml of wheelarm_control
-    # clock: lockstep = publish /clock and advance one controller period per command
-    # (run the controller with use_sim_time:=true); realtime = wall timer
-    clock_mode: lockstep
+    # clock: realtime = wall timer (the default: the controller's default is wall time too);
+    # lockstep = publish /clock and advance one controller period per command (run the
+    # controller with use_sim_time:=true; one lockstep robot per ROS domain, or remap /clock)
+    clock_mode: realtime
     controller_rate_hz: 100.0    # lockstep: one 1/controller_rate_hz per command [Hz]
     physics_rate_hz: 1000.0      # RK4 rate [Hz]; every rate below must divide it
     command_timeout_s: 1.0       # lockstep: wall time to wait for a command before reporting [s]

@@ -42,7 +42,10 @@ def run_loop(ros, duration_s=10.0, sim_params=None, ctrl_params=None):
     sim = ros.add(
         SimulatorNode(
             context=ros.context,
-            parameter_overrides=[Parameter("duration_s", value=duration_s)]
+            parameter_overrides=[
+                Parameter("clock_mode", value="lockstep"),
+                Parameter("duration_s", value=duration_s),
+            ]
             + [Parameter(k, value=v) for k, v in (sim_params or {}).items()],
         )
     )

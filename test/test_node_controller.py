@@ -254,7 +254,7 @@ def test_qlq_change_recomputes_lqr_gain(rig, ros):
 def test_params_file_gives_the_node_its_values(ros):
     data = yaml.safe_load((CONFIG_DIR / "controller.yaml").read_text())
     ctrl = ros.add(_from_params_file(ros, CONFIG_DIR / "controller.yaml"))
-    for key, value in data["controller"]["ros__parameters"].items():
+    for key, value in data["/**"]["ros__parameters"].items():
         got = ctrl.get_parameter(key).value
         assert (list(got) if isinstance(value, list) else got) == value, key
     assert ctrl.lifecycle_state() == "active"  # autostart: true in the file
@@ -262,9 +262,7 @@ def test_params_file_gives_the_node_its_values(ros):
 
 def test_changed_params_file_changes_the_node(ros, tmp_path):
     data = yaml.safe_load((CONFIG_DIR / "controller.yaml").read_text())
-    data["controller"]["ros__parameters"].update(
-        lambda1=5.5, switch_q3_deg=7.0, k2=3, autostart=False
-    )
+    data["/**"]["ros__parameters"].update(lambda1=5.5, switch_q3_deg=7.0, k2=3, autostart=False)
     path = tmp_path / "controller.yaml"
     path.write_text(yaml.safe_dump(data))
     ctrl = ros.add(_from_params_file(ros, path))

@@ -67,10 +67,12 @@ class FakeController:
 
 
 def make_sim(ros, **params):
+    """A simulator node in lockstep unless ``clock_mode`` is given (the default is realtime)."""
     from rclpy.parameter import Parameter
 
     from wheelarm_sim.node import SimulatorNode
 
+    params = {"clock_mode": "lockstep", **params}
     overrides = [Parameter(k, value=v) for k, v in params.items()]
     return ros.add(SimulatorNode(context=ros.context, parameter_overrides=overrides))
 
@@ -184,7 +186,10 @@ def test_duration_ends_the_run_with_a_summary(ros):
         SimulatorNode(
             context=ros.context,
             on_done=summaries.append,
-            parameter_overrides=[Parameter("duration_s", value=0.05)],
+            parameter_overrides=[
+                Parameter("clock_mode", value="lockstep"),
+                Parameter("duration_s", value=0.05),
+            ],
         )
     )
     ctrl.wait_clock(PERIOD_NS)

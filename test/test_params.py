@@ -28,7 +28,7 @@ def robot_mapping() -> dict:
 
 def controller_mapping() -> dict:
     with open(CONFIG / "controller.yaml", encoding="utf-8") as fh:
-        params = yaml.safe_load(fh)["controller"]["ros__parameters"]
+        params = yaml.safe_load(fh)["/**"]["ros__parameters"]
     return {k: v for k, v in params.items() if k not in NODE_ONLY_KEYS}
 
 

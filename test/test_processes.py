@@ -73,7 +73,14 @@ def test_two_processes_complete_the_transformation_in_lockstep(ros, ros_env, tmp
             )
             with open(tmp_path / "sim.out", "w") as sout, open(tmp_path / "sim.log", "w") as slog:
                 sim = subprocess.Popen(
-                    [str(SIMULATOR), "--ros-args", "-p", "duration_s:=10.0"],
+                    [
+                        str(SIMULATOR),
+                        "--ros-args",
+                        "-p",
+                        "clock_mode:=lockstep",
+                        "-p",
+                        "duration_s:=10.0",
+                    ],
                     env=env,
                     stdout=sout,
                     stderr=slog,

@@ -32,7 +32,7 @@ def flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def yaml_values() -> dict[str, Any]:
     with open(CONFIG / "simulator.yaml", encoding="utf-8") as fh:
-        return flatten(yaml.safe_load(fh)["simulator"]["ros__parameters"])
+        return flatten(yaml.safe_load(fh)["/**"]["ros__parameters"])
 
 
 def test_defaults_are_config_simulator_yaml():
@@ -109,6 +109,7 @@ def test_sim_config_in_steps_and_nanoseconds():
     p = SimulatorParams.from_mapping(
         {
             **SimulatorParams.defaults().to_mapping(),
+            "clock_mode": "lockstep",
             "imu_rate_hz": 50.0,
             "duration_s": 2.5,
             "push_start_s": 0.5,

@@ -70,8 +70,9 @@ from .qos import (
     no_events_sub,
 )
 from .spin import make_executor, parse_node_args, spin_until_signal
+from .startup_watch import StartupWatch
 from .supervisor import Mode, SupervisorState, fault
-from .tick import Samples, TickOutput, initial_tick_state, tick
+from .tick import SENSORS, Samples, TickOutput, initial_tick_state, tick
 
 __all__ = ["ControllerNode", "main"]
 
@@ -129,6 +130,8 @@ class ControllerNode(LifecycleNode):
         self.create_service(Trigger, "~/start", self._srv_start)
         self.create_service(Trigger, "~/stop", self._srv_stop)
         self.create_service(Trigger, "~/reset", self._srv_reset)
+        # names a clock mismatch or a missing sensor in one WARN line (steady timer, 1 Hz)
+        self._watch = StartupWatch(self, SENSORS, self._startup_phase)
 
         if (
             self.get_parameter("autostart").value is True
@@ -235,7 +238,12 @@ class ControllerNode(LifecycleNode):
         assert self._rt is not None
         self._reset_run()
         self._timer = self.create_timer(self._rt.tick.period_ns * 1e-9, self._on_tick)
-        self.get_logger().info(f"active at {self._rt.cfg.ctrl.rate_hz:g} Hz")
+        self.get_logger().info(
+            f"active at {self._rt.cfg.ctrl.rate_hz:g} Hz on "
+            + ("sim time (/clock)" if self.get_parameter("use_sim_time").value else "wall time")
+            + f"; waiting for {', '.join(self._watch.sensor_names())} (zero current until "
+            "each has arrived)"
+        )
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -308,6 +316,14 @@ class ControllerNode(LifecycleNode):
                 log.warn(line)
 
     # ---------------------------------------------------------------- run state
+
+    def _startup_phase(self) -> tuple[str, tuple[bool, bool, bool]]:
+        """For the start-up watch: off | waiting | running, and which sensors arrived."""
+        sm = self._samples
+        got = (sm.imu_rx_ns is not None, sm.gyro_rx_ns is not None, sm.joint_rx_ns is not None)
+        if self.lifecycle_state() != "active":
+            return "off", got
+        return ("running" if self._state.running else "waiting"), got
 
     def _reset_run(self) -> None:
         """Forget the measurements and restart the estimator and supervisor."""
@@ -451,7 +467,8 @@ class ControllerNode(LifecycleNode):
             self._ticks, self._saturated_ticks, self._compute_max_s,
         )  # fmt: skip
         status = DiagnosticStatus()
-        status.name = f"{self.get_name()}: transformation controller"
+        # the full name: /diagnostics is global, shared by the robots of a domain
+        status.name = f"{self.get_fully_qualified_name()}: transformation controller"
         status.hardware_id = "wheelarm"
         status.level = _LEVELS[level]
         status.message = message

@@ -206,10 +206,22 @@ class SimulatorNode(Node):
         self._run.start()
         if cfg.lockstep:
             self._publish_clock()
+        p = self.params
         self.get_logger().info(
-            f"{'lockstep' if cfg.lockstep else 'realtime'} simulation from "
-            f"q1 = {math.degrees(cfg.x0[0]):g} deg, q3 = {math.degrees(cfg.x0[2]):g} deg; "
-            f"RK4 at {1e9 / cfg.dt_ns:g} Hz"
+            f"{'lockstep' if cfg.lockstep else 'realtime'} simulation, RK4 at "
+            f"{1e9 / cfg.dt_ns:g} Hz, from q1 = {math.degrees(cfg.x0[0]):g} deg, "
+            f"q3 = {math.degrees(cfg.x0[2]):g} deg; publishing "
+            f"{self._imu_pub.topic_name} ({p.imu_rate_hz:g} Hz), "
+            f"{self._gyro_pub.topic_name} ({p.gyro_rate_hz:g} Hz), "
+            f"{self._joint_pub.topic_name} ({p.joint_states_rate_hz:g} Hz), "
+            f"{self._true_pub.topic_name} ({p.true_state_rate_hz:g} Hz)"
+            + (
+                f" and {self._clock_pub.topic_name} (run the controller with use_sim_time:=true)"
+                if cfg.lockstep
+                else " on wall time (run the controller with use_sim_time:=false, its default)"
+            )
+            + "; the plant rests on its four wheels until the first SMC/LQR (effort: "
+            f"non-zero) command on {self._cmd_sub.topic_name}"
         )
 
     # ---------------------------------------------------------------- state access

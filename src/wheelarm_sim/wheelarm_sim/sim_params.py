@@ -46,7 +46,7 @@ RATE_KEYS: tuple[str, ...] = (
 # Every default, once (= config/simulator.yaml); the sensor models' from SensorParams.
 _DEFAULTS: dict[str, Any] = {
     "robot_params_file": "",
-    "clock_mode": "lockstep",
+    "clock_mode": "realtime",
     "controller_rate_hz": 100.0,
     "physics_rate_hz": 1000.0,
     "imu_rate_hz": 100.0,
@@ -79,7 +79,8 @@ SIMULATOR_KEYS: tuple[str, ...] = tuple(_DEFAULTS)
 #: ``ros2 param describe`` text of each parameter (unit and rule).
 DESCRIPTIONS: dict[str, str] = {
     "robot_params_file": "robot YAML; empty = config/robot.yaml of wheelarm_control",
-    "clock_mode": "lockstep (publish /clock, wait for each command) or realtime (wall timer)",
+    "clock_mode": "realtime (wall timer; the default, as the controller's wall time) or "
+    "lockstep (publish /clock, wait for each command; controller use_sim_time:=true)",
     "controller_rate_hz": "lockstep: advance one 1/controller_rate_hz per command [Hz]",
     "physics_rate_hz": "RK4 rate [Hz]; the other rates must divide it",
     "imu_rate_hz": "imu/data rate [Hz]",

@@ -195,7 +195,8 @@ def run_demo(
         start(
             "simulator",
             [str(executable("wheelarm_sim", "simulator")), "--ros-args",
-             "--params-file", str(files["simulator.yaml"]), "-p", f"duration_s:={duration_s}"],
+             "--params-file", str(files["simulator.yaml"]), "-p", "clock_mode:=lockstep",
+             "-p", f"duration_s:={duration_s}"],
             stdout=sim_out,
         )  # fmt: skip
         start(

@@ -1,0 +1,174 @@
+"""Why a controller idles: a clock that does not match, or a sensor that never came.
+
+A controller on wall time beside a lockstep simulator, or one on ``use_sim_time`` with
+nothing publishing ``/clock``, leaves the robot lying still without any error: the
+first never produces a command the simulator takes (wrong time base), the second never
+ticks. A sensor topic that is not connected (a namespace or remap mismatch) keeps the
+controller in IDLE. :class:`StartupWatch` checks these once a second on a steady
+(wall) timer, whatever ROS time does, and names each in one WARN line when it starts
+to hold; a condition that clears and comes back is named again.
+
+The checks themselves are pure functions (:func:`clock_mismatch`,
+:func:`missing_sensors`), so they can be tested without ROS.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+
+__all__ = ["CHECK_PERIOD_S", "SILENCE_S", "StartupWatch", "clock_mismatch", "missing_sensors"]
+
+#: How often the watch looks [s, wall].
+CHECK_PERIOD_S = 1.0
+#: How long ROS time may stand still under use_sim_time, or a sensor stay missing
+#: after activation, before it is named [s, wall].
+SILENCE_S = 3.0
+
+
+def clock_mismatch(
+    use_sim_time: bool,
+    clock_publishers: int,
+    clock_still_s: float,
+    silence_s: float = SILENCE_S,
+    clock: str = "/clock",
+) -> str:
+    """The clock mismatch to name (one line), or '' if there is none.
+
+    Parameters
+    ----------
+    use_sim_time : bool
+        The node's ``use_sim_time``.
+    clock_publishers : int
+        How many publishers ``/clock`` has.
+    clock_still_s : float
+        For how long [s, wall] the node's ROS time has not advanced.
+    silence_s : float
+        How long ROS time may stand still under use_sim_time [s].
+    clock : str
+        The clock topic as the node resolves it (``/clock`` unless remapped).
+    """
+    if not use_sim_time and clock_publishers > 0:
+        return (
+            f"clock mismatch: use_sim_time is false (wall time) but {clock} has "
+            f"{clock_publishers} publisher(s), e.g. a lockstep simulator, which takes only "
+            "commands stamped in its own time and so never advances: run the controller "
+            "with -p use_sim_time:=true, or the simulator with -p clock_mode:=realtime"
+        )
+    if use_sim_time and clock_still_s >= silence_s:
+        return (
+            f"clock mismatch: use_sim_time is true but ROS time has not advanced for "
+            f"{clock_still_s:.0f} s ({clock} has {clock_publishers} publisher(s)), so the "
+            "control timer does not run: no lockstep simulator, or it has stopped; start the "
+            "simulator with -p clock_mode:=lockstep (or a player with --clock), or run the "
+            "controller with -p use_sim_time:=false"
+        )
+    return ""
+
+
+def missing_sensors(received: Sequence[tuple[str, bool, int]]) -> str:
+    """The sensors still waited for, or '' if every one has arrived.
+
+    ``received`` holds (resolved topic name, received once, publisher count) per sensor.
+    """
+    missing = [f"{name} ({n} publisher(s))" for name, got, n in received if not got]
+    if not missing:
+        return ""
+    return (
+        f"still waiting for {', '.join(missing)}: the command stays zero until every "
+        "sensor has arrived once; check the topic names, the namespace and the remaps"
+    )
+
+
+class StartupWatch:
+    """A steady timer on ``node`` that names a clock mismatch or missing sensors once.
+
+    Parameters
+    ----------
+    node : rclpy Node (the controller)
+    sensors : sequence of str
+        The sensor topics (relative names, resolved against the node).
+    sample_state : callable
+        Returns (phase, which sensors have arrived: a sequence of bool in ``sensors``
+        order); phase is ``"off"`` (not active), ``"waiting"`` (active, in start-up:
+        not every sensor fresh yet) or ``"running"``.
+    silence_s : float
+
+    Besides the WARN lines, the first check that finds the run going (every sensor in)
+    logs one INFO line, so the log tells when the transformation really started.
+    """
+
+    def __init__(
+        self,
+        node: Any,
+        sensors: Sequence[str],
+        sample_state: Callable[[], tuple[bool, Sequence[bool]]],
+        silence_s: float = SILENCE_S,
+    ) -> None:
+        self._node = node
+        self._sensors = tuple(sensors)
+        self._sample_state = sample_state
+        self._silence_s = silence_s
+        self._ros_ns: int | None = None
+        self._ros_moved = time.monotonic()
+        self._waiting_since: float | None = None
+        self._phase = "off"
+        self._named: dict[str, str] = {}  # condition -> the line logged while it holds
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer = node.create_timer(CHECK_PERIOD_S, self._on_timer, clock=steady)
+
+    def sensor_names(self) -> list[str]:
+        """The sensor topics as the node resolves them (namespace and remaps applied)."""
+        return [self._node.resolve_topic_name(t) for t in self._sensors]
+
+    def _on_timer(self) -> None:
+        try:
+            self.check()
+        except Exception as err:  # a diagnostic aid must never take the node down
+            self._node.get_logger().warn(f"start-up watch failed: {err!r}", once=True)
+
+    def check(self) -> dict[str, str]:
+        """Run the checks now; log what newly holds; return what holds (condition -> line)."""
+        node = self._node
+        now = time.monotonic()
+        ros_ns = node.get_clock().now().nanoseconds
+        if ros_ns != self._ros_ns:
+            self._ros_ns, self._ros_moved = ros_ns, now
+        use_sim_time = bool(node.get_parameter("use_sim_time").value)
+        holds: dict[str, str] = {}
+        clock = node.resolve_topic_name("/clock")  # as remapped (-r /clock:=/r1/clock)
+        line = clock_mismatch(
+            use_sim_time,
+            node.count_publishers(clock),
+            now - self._ros_moved,
+            self._silence_s,
+            clock,
+        )
+        if line:
+            holds[f"clock, use_sim_time={use_sim_time}"] = line
+        phase, got = self._sample_state()
+        if phase == "running" and self._phase != "running":
+            node.get_logger().info(
+                f"every sensor received ({', '.join(self.sensor_names())}): running"
+            )
+        self._phase = phase
+        if phase != "waiting":
+            self._waiting_since = None
+        else:
+            if self._waiting_since is None:
+                self._waiting_since = now
+            if now - self._waiting_since >= self._silence_s:
+                names = self.sensor_names()
+                line = missing_sensors(
+                    [(n, g, node.count_publishers(n)) for n, g in zip(names, got, strict=True)]
+                )
+                if line:
+                    holds["sensors"] = line
+        for key, text in holds.items():
+            if key not in self._named:
+                node.get_logger().warn(text)
+        self._named = holds
+        return holds
