@@ -16,13 +16,15 @@
   <exec_depend>wheelarm_msgs</exec_depend>
   <exec_depend>wheelarm_control</exec_depend>
   <exec_depend>wheelarm_sim</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
+  <!-- rosdep keys as rosdistro defines them (test/test_rosdep.py lists where): rosbags is
+       packaged for pip only; the mcap reader (recover.py) has no key of its own, and
+       mcap-ros2-support (pip) requires it, so that key brings both -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
