@@ -2,6 +2,8 @@
 #   --ros-args --params-file config/controller.yaml).
 # The paper's design (Section V): lambda1=4, lambda2=2, lambda3=1, K=diag(2,2), c=1,
 # P = R diag(40,1) R^T with R = rot(pi/100); LQR (27)-(28) with Qlq, Rlq below.
+# Every number has a range (ros2 param describe /controller <name>); a value outside it
+# is refused with the reason. An integer is taken for a number (k2: 3 is 3.0).
 # "/**" applies the file to the node under any namespace and name (-r __ns:=/r1,
 # -r __node:=ctl1); a key "controller:" would apply only to the node /controller.
 /**:
@@ -27,7 +29,8 @@
     switch_dq2_deg_s: 10.0       # |dq2| below [deg/s]
     q_lq: [5.0, 8.0, 3.0, 5.0, 1.0, 1.0]   # Qlq diagonal, Eq. (28)
     r_lq: [20.0, 10.0]                     # Rlq diagonal, Eq. (28)
-    # motor current limits [A] (each motor); commands are clipped and flagged
+    # motor current limits [A] (each motor); commands are clipped and flagged; at most the
+    # drives' rated 20 A (an assumption: the reference robot names no drive)
     i_max_arm_a: 4.0             # nominal run (-120 deg, c=1, 100 Hz) peaks at 2.58 A (t=0): not hit
     i_max_wheel_a: 12.0          # nominal run peaks at 8.57 A (t=0): not hit; q3(0) = -100 deg needs 14 A
     # estimator and safety

@@ -241,6 +241,101 @@ def test_set_parameters_service_rejects_and_keeps_old(rig, ros):
     assert robot.tick(4 * PERIOD_NS).mode == SMC
 
 
+def test_describe_shows_every_range(rig, ros):
+    """What `ros2 param describe /controller <name>` prints: type, range, description."""
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import DescribeParameters
+
+    from wheelarm_control.node_params import SCHEMA
+
+    _ctrl, robot = rig
+    req = DescribeParameters.Request(names=list(SCHEMA))
+    res = call(ros, robot.node, DescribeParameters, "/controller/describe_parameters", req)
+    assert len(res.descriptors) == len(SCHEMA)
+    for desc in res.descriptors:
+        spec = SCHEMA[desc.name]
+        assert desc.description == spec.describe()
+        assert desc.read_only == spec.read_only
+        assert not desc.dynamic_typing, desc.name  # statically typed
+        if spec.kind in ("float", "floats"):
+            want = ParameterType.PARAMETER_DOUBLE
+            if spec.kind == "floats":
+                want = ParameterType.PARAMETER_DOUBLE_ARRAY
+            assert desc.type == want, desc.name
+            (rng,) = desc.floating_point_range
+            assert (rng.from_value, rng.to_value) == (spec.lo, spec.hi), desc.name
+            assert spec.range_text() in desc.additional_constraints
+        else:
+            assert not desc.floating_point_range and not desc.integer_range, desc.name
+    by_name = {d.name: d for d in res.descriptors}
+    (lam2,) = by_name["lambda2"].floating_point_range
+    assert (lam2.from_value, lam2.to_value) == (2.0, 1000.0)
+    assert "Proposition 1" in by_name["lambda2"].description
+
+
+def test_an_integer_for_a_double_is_converted(rig, ros):
+    """`ros2 param set /controller lambda2 3` sends an INTEGER: it becomes the double 3.0."""
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    ctrl, robot = rig
+    req = SetParameters.Request()
+    req.parameters = [
+        ParameterMsg(
+            name="lambda2",
+            value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=3),
+        ),
+        ParameterMsg(
+            name="q_lq",
+            value=ParameterValue(
+                type=ParameterType.PARAMETER_INTEGER_ARRAY, integer_array_value=[50, 8, 3, 5, 1, 1]
+            ),
+        ),
+    ]
+    res = call(ros, robot.node, SetParameters, "/controller/set_parameters", req)
+    assert all(r.successful for r in res.results), [r.reason for r in res.results]
+    got = ctrl.get_parameter("lambda2")
+    assert got.type_ == Parameter.Type.DOUBLE and got.value == 3.0
+    q = ctrl.get_parameter("q_lq")
+    assert q.type_ == Parameter.Type.DOUBLE_ARRAY and list(q.value) == [50.0, 8, 3, 5, 1, 1]
+    assert ctrl.runtime.cfg.ctrl.lambda2 == 3.0 and ctrl.runtime.cfg.ctrl.q_lq[0] == 50.0
+    # an integer outside the range is refused like the double, and a bool or a string
+    # is no number
+    for bad in ({"lambda2": 1}, {"lambda2": True}, {"lambda2": "3"}, {"i_max_wheel_a": 25}):
+        (r,) = _set(ros, robot, **bad)
+        assert not r.successful, bad
+    assert ctrl.get_parameter("lambda2").value == 3.0
+    assert robot.tick(4 * PERIOD_NS).mode == SMC
+
+
+def test_values_outside_the_range_are_refused(rig, ros):
+    ctrl, robot = rig
+    rt0 = ctrl.runtime
+    for bad in (
+        {"k1": 1e300},  # the commands reached 1e298 A
+        {"i_max_wheel_a": 1e300},
+        {"i_max_arm_a": 20.5},  # above the drive's rating
+        {"sensor_timeout_periods": 1e9},  # the watchdog off
+        {"sensor_timeout_periods": 0.5},  # below one period
+        {"c": -1.0},
+        {"q_lq": [1e9, 8.0, 3.0, 5.0, 1.0, 1.0]},
+        {"q_lq": [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]},  # no stabilising Riccati solution
+        {"r_lq": [1e-9, 10.0]},
+        {"p_rotation_rad": 4.0},
+        {"velocity_filter_tau_s": 100.0},
+    ):
+        (res,) = _set(ros, robot, **bad)
+        assert not res.successful, bad
+        (name,) = bad
+        assert name in res.reason, (bad, res.reason)
+        assert ctrl.runtime is rt0, bad
+    (res,) = _set(ros, robot, q_lq=[1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert "Riccati" in res.reason
+    assert robot.tick(4 * PERIOD_NS).mode == SMC
+
+
 def test_qlq_change_recomputes_lqr_gain(rig, ros):
     ctrl, robot = rig
     k0 = ctrl.runtime.cfg.K_lq.copy()

@@ -26,13 +26,20 @@ restarts the transformation when active; ``~/stop`` deactivates (zero current);
 from __future__ import annotations
 
 import math
+import re
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -54,13 +61,19 @@ from .conventions import (
 from .diagnostics import controller_status
 from .errors import ParamError
 from .node_params import (
-    DESCRIPTIONS,
-    READ_ONLY,
+    SCHEMA,
     Runtime,
-    all_defaults,
     build_runtime,
+    coerce_integers,
     design_lines,
+    one_line,
+    override_problem,
+    params_file_warning,
+    params_files,
+    plain,
+    unknown_parameter_warning,
 )
+from .params import ParamSpec
 from .qos import (
     DIAGNOSTICS_QOS,
     SENSOR_SUB_QOS,
@@ -88,6 +101,30 @@ _LEVELS = {
 # ------------------------------------------------------------------ the node
 
 
+def _descriptor(name: str, spec: ParamSpec) -> ParameterDescriptor:
+    """The parameter's descriptor from its schema row (``ros2 param describe`` shows it)."""
+    desc = ParameterDescriptor(
+        name=name, description=spec.describe(), read_only=spec.read_only, dynamic_typing=False
+    )
+    if spec.lo is not None and spec.hi is not None:
+        rng = spec.range_text()
+        if spec.kind == "int":
+            desc.integer_range = [
+                IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=0)
+            ]
+        else:  # a double, or each element of a double array
+            desc.floating_point_range = [
+                FloatingPointRange(from_value=spec.lo, to_value=spec.hi, step=0.0)
+            ]
+        each = "each element " if spec.kind == "floats" else ""
+        desc.additional_constraints = (
+            f"{each}in {rng}; an integer is accepted and converted to a double"
+            if spec.kind in ("float", "floats")
+            else f"in {rng}"
+        )
+    return desc
+
+
 class ControllerNode(LifecycleNode):
     """The lifecycle controller node.
 
@@ -106,12 +143,27 @@ class ControllerNode(LifecycleNode):
     zero current.
     """
 
-    def __init__(self, node_name: str = "controller", **kwargs: Any) -> None:
+    def __init__(
+        self,
+        node_name: str = "controller",
+        *,
+        global_args: Sequence[str] | None = None,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(node_name, **kwargs)
         self._names: list[str] = []
+        #: start-up values that could not be declared: name -> reason (configure refuses)
+        self._bad_overrides: dict[str, str] = {}
+        #: why the last configure or activate failed ('' if it did not)
+        self.start_failure = ""
         self._declare_parameters()
+        args = list(kwargs.get("cli_args") or ())
+        if kwargs.get("use_global_arguments", True):
+            args += list(global_args or ())
+        self._warn_start_values(args)
         self._rt: Runtime | None = None
         self._pending: tuple[Runtime, dict[str, Any]] | None = None
+        self.add_pre_set_parameters_callback(self._on_pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_post_set_parameters)
 
@@ -142,20 +194,56 @@ class ControllerNode(LifecycleNode):
     # ---------------------------------------------------------------- parameters
 
     def _declare_parameters(self) -> None:
-        """Declare every parameter with a descriptor (unit and rule in the description)."""
-        for name, default in all_defaults().items():
-            numeric = isinstance(default, float) or (
-                isinstance(default, list) and isinstance(default[0], float)
-            )
-            desc = ParameterDescriptor(
-                name=name,
-                description=DESCRIPTIONS.get(name, ""),
-                read_only=name in READ_ONLY,
-                # numbers: accept 2 as well as 2.0 (the value is checked as a whole)
-                dynamic_typing=numeric,
-            )
-            self.declare_parameter(name, default, desc)
+        """Declare every parameter of the schema with its range in the descriptor.
+
+        Numbers are statically typed doubles: an integer is converted (at start-up here,
+        later by :meth:`_on_pre_set_parameters`), anything else of another type is
+        refused. A start-up value that cannot be declared (wrong type, out of range) is
+        not applied: the default is declared, the reason is kept, and configure fails
+        with it until the parameter is set to a valid value.
+        """
+        overrides = self._parameter_overrides
+        for name, spec in SCHEMA.items():
+            if name in overrides:
+                value = coerce_integers(name, plain(overrides[name].value))
+                problem = override_problem(name, value)
+                if problem:
+                    self._bad_overrides[name] = problem
+                    del overrides[name]
+                else:
+                    overrides[name] = Parameter(name, value=value)
+            try:
+                self.declare_parameter(name, spec.default, _descriptor(name, spec))
+            except Exception as err:  # what the check above did not foresee
+                self._bad_overrides[name] = f"controller.{name}: {one_line(str(err))}"
+                overrides.pop(name, None)
+                self.declare_parameter(name, spec.default, _descriptor(name, spec))
             self._names.append(name)
+
+    def _warn_start_values(self, args: list[str]) -> None:
+        """WARN about start-up values that go nowhere: unknown names, files for other nodes."""
+        log = self.get_logger()
+        declared = set(self._parameters)
+        for name in sorted(set(self._parameter_overrides) - declared):
+            log.warn(unknown_parameter_warning(name, declared))
+        fqn = self.get_fully_qualified_name()
+        for path in params_files(args):
+            text = params_file_warning(path, fqn, declared)
+            if text:
+                log.warn(text)
+
+    def _on_pre_set_parameters(self, params: list[Parameter]) -> list[Parameter]:
+        """An integer for a float parameter becomes the same double (``ros2 param set k1 3``)."""
+        out = []
+        for p in params:
+            if p.name in SCHEMA and p.type_ in (
+                Parameter.Type.INTEGER,
+                Parameter.Type.INTEGER_ARRAY,
+            ):
+                value = coerce_integers(p.name, plain(p.value))
+                p = Parameter(p.name, value=value) if value is not p.value else p
+            out.append(p)
+        return out
 
     def _values(self) -> dict[str, Any]:
         """Current values of the node's own parameters."""
@@ -183,6 +271,8 @@ class ControllerNode(LifecycleNode):
 
     def _on_post_set_parameters(self, params: list[Parameter]) -> None:
         """Apply the validated candidate atomically (one assignment)."""
+        for p in params:
+            self._bad_overrides.pop(p.name, None)  # set to a valid value since
         pending, self._pending = self._pending, None
         if pending is None or self._rt is None:
             return  # unconfigured: configure reads the values
@@ -196,12 +286,35 @@ class ControllerNode(LifecycleNode):
     # ---------------------------------------------------------------- lifecycle
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Build and check the config; SUCCESS -> inactive, FAILURE -> unconfigured."""
+        """Build and check the config; SUCCESS -> inactive, FAILURE -> unconfigured.
+
+        Every failure (a rule, a start-up value that could not be applied, an LQR
+        without solution, anything unforeseen) is one ERROR line ``configure failed:
+        <reason>`` (also in :attr:`start_failure`), undoes what was made, and FAILURE:
+        rclpy would turn an escaping exception into ERROR without a word.
+        """
         try:
-            rt = build_runtime(self._values())
-        except ParamError as err:
-            self.get_logger().error(f"configure failed: {err}")
-            return TransitionCallbackReturn.FAILURE
+            if self._bad_overrides:
+                raise ParamError(
+                    "; ".join(self._bad_overrides.values()) + " (given at start-up, not applied)"
+                )
+            result = self._configure()
+        except Exception as err:
+            self._teardown()
+            return self._start_failed("configure", err)
+        self.start_failure = ""
+        return result
+
+    def _start_failed(self, what: str, err: Exception) -> TransitionCallbackReturn:
+        """Log ``<what> failed: <reason>`` as one ERROR line; FAILURE."""
+        reason = str(err) if isinstance(err, ParamError) else f"{type(err).__name__}: {err}"
+        self.start_failure = f"{what} failed: {one_line(reason)}"
+        self.get_logger().error(self.start_failure)
+        return TransitionCallbackReturn.FAILURE
+
+    def _configure(self) -> TransitionCallbackReturn:
+        """What configure does; raises on a failure (on_configure reports it)."""
+        rt = build_runtime(self._values())
         self._rt = rt
         self._log_design(rt)
         drop_builtin_event_handlers(self)  # a /clock subscription made since __init__
@@ -234,8 +347,23 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Reset the run and start the timer; SUCCESS -> active."""
-        assert self._rt is not None
+        """Reset the run and start the timer; SUCCESS -> active.
+
+        A failure is one ERROR line ``activate failed: <reason>``, no timer, FAILURE
+        (the node stays inactive).
+        """
+        try:
+            result = self._activate(state)
+        except Exception as err:
+            self._stop_timer()
+            return self._start_failed("activate", err)
+        self.start_failure = ""
+        return result
+
+    def _activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """What activate does; raises on a failure (on_activate reports it)."""
+        if self._rt is None:
+            raise RuntimeError("not configured")
         self._reset_run()
         self._timer = self.create_timer(self._rt.tick.period_ns * 1e-9, self._on_tick)
         self.get_logger().info(
@@ -531,24 +659,47 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run wheelarm_control controller``.
 
     ``argv`` is the whole command line (as ``sys.argv``), ROS arguments included.
-    SIGINT and SIGTERM end it normally, after one zero-current command.
+    SIGINT and SIGTERM end it normally, after one zero-current command (exit status 0).
+
+    A start-up failure ends it with exit status 1 and one line on stderr, no
+    traceback: ROS arguments or a params file that rcl cannot parse
+    (``controller: error: ...``), or, with ``autostart``, a configure or activate that
+    fails (the node's ERROR line ``configure failed: <reason>``).
     """
-    args = parse_node_args("controller", argv)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    argv = list(sys.argv if argv is None else argv)
     try:
-        node = ControllerNode()
-        executor = make_executor(args.executor)
-        executor.add_node(node)
-        spin_until_signal(executor)
+        args = parse_node_args("controller", argv)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # (argparse exits by itself on its own arguments)
+        print(f"controller: error: {_rcl_message(err)}", file=sys.stderr)
+        return 1
+    node = None
+    code = 0
+    try:
+        node = ControllerNode(global_args=argv)
+        if node.start_failure and node.get_parameter("autostart").value is True:
+            code = 1  # the ERROR line is out; nothing to run
+        else:
+            executor = make_executor(args.executor)
+            executor.add_node(node)
+            spin_until_signal(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception as err:
+        print(f"controller: error: {_rcl_message(err)}", file=sys.stderr)
+        code = 1
     finally:
         if node is not None:
             node.send_zero(Mode.IDLE, wait_acked_s=EXIT_ACK_TIMEOUT_S)
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
+
+
+def _rcl_message(err: Exception) -> str:
+    """An rcl/rclpy error as one line, without rcl's C source locations."""
+    text = re.sub(r",? at /\S+\.(c|cpp|h|hpp):\d+", "", str(err))
+    return one_line(text) or type(err).__name__
 
 
 if __name__ == "__main__":

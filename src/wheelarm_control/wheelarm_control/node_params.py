@@ -8,14 +8,29 @@ node swaps whole. No ROS import: the node declares what this module lists.
 
 from __future__ import annotations
 
+import difflib
 import os
+import re
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
+import yaml
 
 from . import stability
 from .effort import COMMAND_INTERFACES, DEFAULT_COMMAND_JOINTS, EffortMap, check_command_interface
 from .errors import ParamError
-from .params import CONTROLLER_KEYS, ControllerParams, RobotParams, load_robot_params
+from .params import (
+    CONTROLLER_KEYS,
+    CONTROLLER_SCHEMA,
+    ControllerParams,
+    ParamSpec,
+    RobotParams,
+    check_drive_limits,
+    check_value,
+    load_robot_params,
+)
 from .share import config_file
 from .supervisor import ControllerConfig, make_config
 from .tick import TickConfig, tick_config
@@ -23,59 +38,63 @@ from .tick import TickConfig, tick_config
 __all__ = [
     "DESCRIPTIONS",
     "NODE_DEFAULTS",
+    "NODE_SCHEMA",
     "READ_ONLY",
+    "SCHEMA",
     "Runtime",
     "all_defaults",
     "build_runtime",
+    "coerce_integers",
     "design_lines",
+    "node_key_matches",
+    "one_line",
+    "override_problem",
+    "params_file_sections",
+    "params_file_warning",
+    "params_files",
     "plain",
+    "unknown_parameter_warning",
 ]
 
-#: Node-only parameters and their defaults (the math keys come from ControllerParams).
-NODE_DEFAULTS: dict[str, Any] = {
-    "robot_params_file": "",
-    "autostart": True,
-    "wheel_joints": ["wheel_left", "wheel_right"],
-    "arm_joints": ["arm_left", "arm_right"],
-    "command_interface": COMMAND_INTERFACES[0],
-    "command_joints": list(DEFAULT_COMMAND_JOINTS),
+#: The node's own parameters (the math keys are params.CONTROLLER_SCHEMA): one row each.
+NODE_SCHEMA: dict[str, ParamSpec] = {
+    "robot_params_file": ParamSpec(
+        "", "robot YAML (17 keys, SI); empty = config/robot.yaml of the package"
+    ),
+    "autostart": ParamSpec(True, "configure and activate at start-up"),
+    "wheel_joints": ParamSpec(
+        ["wheel_left", "wheel_right"],
+        "[left, right] wheel joint names in joint_states (angle rel. to the body)",
+    ),
+    "arm_joints": ParamSpec(
+        ["arm_left", "arm_right"],
+        "[left, right] arm joint names in joint_states (q3, rel. to the body)",
+    ),
+    "command_interface": ParamSpec(
+        COMMAND_INTERFACES[0],
+        "motor_command (wheelarm_msgs/MotorCommand, currents [A]) or effort "
+        "(std_msgs/Float64MultiArray on effort_controller/commands, joint efforts [N m], "
+        "tau = n Kt i per joint)",
+        read_only=True,
+    ),
+    "command_joints": ParamSpec(
+        list(DEFAULT_COMMAND_JOINTS),
+        "order of the 4 joint efforts of an effort command (each wheel and arm "
+        "joint once; = the JointGroupEffortController's joints)",
+    ),
 }
 
-#: ``ros2 param describe`` text of each parameter (unit and rule).
-DESCRIPTIONS: dict[str, str] = {
-    "robot_params_file": "robot YAML (17 keys, SI); empty = config/robot.yaml of the package",
-    "autostart": "configure and activate at start-up",
-    "wheel_joints": "[left, right] wheel joint names in joint_states (angle rel. to the body)",
-    "arm_joints": "[left, right] arm joint names in joint_states (q3, rel. to the body)",
-    "command_interface": "motor_command (wheelarm_msgs/MotorCommand, currents [A]) or effort "
-    "(std_msgs/Float64MultiArray on effort_controller/commands, joint efforts [N m], "
-    "tau = n Kt i per joint) (read-only)",
-    "command_joints": "order of the 4 joint efforts of an effort command (each wheel and arm "
-    "joint once; = the JointGroupEffortController's joints)",
-    "rate_hz": "control rate [Hz], > 0 (read-only)",
-    "lambda1": "sliding surface weight on theta_g, Eq. (7) [1/s], > 0",
-    "lambda2": "sliding surface weight on dtheta_g, Eq. (7) [-], >= 2 (Proposition 1)",
-    "lambda3": "sliding surface weight on q3, Eq. (7) [1/s], > 0",
-    "k1": "reaching gain of s1, Eq. (11) [rad/s^2], > 0",
-    "k2": "reaching gain of s2, Eq. (11) [rad/s^2], > 0",
-    "c": "tanh(c s) slope in place of sgn(s) [s/rad], >= 0; 0 = sgn",
-    "p_diag": "eigenvalues of P = R diag(p_diag) R^T, Theorem 1 [2 values > 0]",
-    "p_rotation_rad": "rotation of R in P = R diag(p_diag) R^T [rad]",
-    "switch_enabled": "use the SMC -> LQR switch near the target",
-    "switch_theta_g_deg": "switch when |theta_g| below [deg], > 0",
-    "switch_q3_deg": "switch when |q3| below [deg], > 0",
-    "switch_dq2_deg_s": "switch when |dq2| below [deg/s], > 0",
-    "q_lq": "diagonal of Qlq, Eq. (28) [6 values >= 0]; a change recomputes the LQR gain",
-    "r_lq": "diagonal of Rlq, Eq. (28) [2 values > 0]; a change recomputes the LQR gain",
-    "i_max_arm_a": "arm motor current limit [A], > 0",
-    "i_max_wheel_a": "wheel motor current limit [A], > 0",
-    "velocity_filter_tau_s": "first-order filter of the encoder difference quotients [s], 0 = off",
-    "sensor_timeout_periods": "a sensor not received for this many control periods faults [-], > 0",
-    "q1_limit_deg": "|q1| beyond this faults [deg], in (0, 180]",
-}
+#: Every parameter of the node: its own, then the math keys (one row each).
+SCHEMA: dict[str, ParamSpec] = {**NODE_SCHEMA, **CONTROLLER_SCHEMA}
+
+#: Node-only parameters and their defaults (the math keys come from ControllerParams).
+NODE_DEFAULTS: dict[str, Any] = {k: s.default for k, s in NODE_SCHEMA.items()}
+
+#: ``ros2 param describe`` text of each parameter (meaning, unit, range and its reasons).
+DESCRIPTIONS: dict[str, str] = {k: s.describe() for k, s in SCHEMA.items()}
 
 #: Parameters that cannot change while the node runs.
-READ_ONLY = frozenset({"rate_hz", "command_interface"})
+READ_ONLY = frozenset(k for k, s in SCHEMA.items() if s.read_only)
 
 
 # ------------------------------------------------------------------ the runtime config
@@ -143,6 +162,19 @@ def _load_robot(path: str) -> RobotParams:
     return _robot_cache[key]
 
 
+def _make_config(robot: RobotParams, ctrl: ControllerParams) -> ControllerConfig:
+    """make_config, with a Riccati equation that has no solution as a ParamError."""
+    try:
+        return make_config(robot, ctrl)
+    except (np.linalg.LinAlgError, ValueError) as err:
+        if isinstance(err, ParamError):
+            raise
+        raise ParamError(
+            f"controller.q_lq = {list(ctrl.q_lq)!r}, r_lq = {list(ctrl.r_lq)!r}: the LQR "
+            f"Riccati equation (28) has no stabilising solution ({one_line(str(err))})"
+        ) from None
+
+
 def build_runtime(values: dict[str, Any]) -> Runtime:
     """Validate a complete set of the node's parameter values and precompute the gains.
 
@@ -163,7 +195,8 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
     ctrl = ControllerParams.from_mapping({k: plain(values[k]) for k in CONTROLLER_KEYS})
     robot_file = str(values["robot_params_file"]) or str(config_file("robot.yaml"))
     robot = _load_robot(robot_file)
-    cfg = make_config(robot, ctrl)
+    check_drive_limits(ctrl)
+    cfg = _make_config(robot, ctrl)
     wheels = _joint_pair("wheel_joints", values["wheel_joints"])
     arms = _joint_pair("arm_joints", values["arm_joints"])
     names = (*wheels, *arms)
@@ -225,3 +258,160 @@ def design_lines(rt: Runtime) -> list[tuple[bool, str]]:
         ),
         (True, f"Theorem 1: gamma = {rt.gamma:.6g}; K_lq = {rt.cfg.K_lq.round(4).tolist()}"),
     ]
+
+
+# ------------------------------------------------------------------ start-up checks
+
+
+def one_line(text: str) -> str:
+    """text on one line (a YAML error's line breaks become '; '), for a single log line."""
+    return "; ".join(part.strip() for part in text.splitlines() if part.strip())
+
+
+def coerce_integers(name: str, value: Any) -> Any:
+    """An integer (or a list of integers) given for a float parameter, as float(s).
+
+    ``ros2 param set /controller lambda2 2`` and ``k2: 3`` in a params file send an
+    INTEGER; every float parameter takes it as the same double. Anything else is
+    returned unchanged (and checked as it is).
+    """
+    spec = SCHEMA.get(name)
+    if spec is None:
+        return value
+    if spec.kind == "float" and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if (
+        spec.kind == "floats"
+        and not isinstance(value, str | bytes)
+        and hasattr(value, "__len__")
+        and len(value) > 0
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    ):
+        return [float(v) for v in value]
+    return value
+
+
+def override_problem(name: str, value: Any) -> str:
+    """Why a start-up value (params file, ``-p``) cannot even be declared ('' if it can).
+
+    That is a value of the wrong type, or a number outside its declared range (rclpy
+    refuses both when it declares the parameter). Other rules are left to
+    :func:`build_runtime` at configure time. ``value`` after :func:`coerce_integers`.
+    """
+    spec = SCHEMA[name]
+    kind = spec.kind
+    if kind in ("float", "int", "bool", "str"):
+        try:
+            check_value("controller", name, spec, value)
+        except ParamError as err:
+            return str(err)
+        return ""
+    ok_type = (
+        not isinstance(value, str | bytes)
+        and hasattr(value, "__len__")
+        and len(value) > 0
+        and all(isinstance(v, float) if kind == "floats" else isinstance(v, str) for v in value)
+    )
+    if not ok_type:
+        what = "numbers" if kind == "floats" else "names"
+        return f"controller.{name} = {value!r}: must be a list of {spec.size} {what}"
+    return ""
+
+
+def params_files(args: Sequence[str] | None) -> list[str]:
+    """The ``--params-file`` paths among the ROS arguments of a command line."""
+    out: list[str] = []
+    in_ros = False
+    items = list(args or ())
+    for i, arg in enumerate(items):
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--" and in_ros:
+            in_ros = False
+        elif in_ros and arg == "--params-file" and i + 1 < len(items):
+            out.append(items[i + 1])
+    return out
+
+
+def node_key_matches(key: str, fqn: str) -> bool:
+    """Whether a params-file node key (``controller``, ``/ns/controller``, ``/**``,
+    ``/*/controller``...) applies to the node of fully qualified name fqn (as rcl does:
+    a missing leading '/' is added, ``*`` is one name, ``**`` any number of them)."""
+    key = key if key.startswith("/") else "/" + key
+    parts = []
+    for token in key.strip("/").split("/"):
+        if token == "**":
+            parts.append(r"(/\w+)*")
+        elif token == "*":
+            parts.append(r"(/\w+)")
+        else:
+            parts.append("/" + re.escape(token))
+    return re.fullmatch("".join(parts), fqn) is not None
+
+
+def params_file_sections(data: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
+    """(node key, its ros__parameters) of each node section of a params file's YAML."""
+    if not isinstance(data, Mapping):
+        return
+    for key, value in data.items():
+        name = f"{prefix}/{str(key).strip('/')}" if prefix else str(key)
+        if isinstance(value, Mapping):
+            if "ros__parameters" in value:
+                yield name, value["ros__parameters"]
+            else:
+                yield from params_file_sections(value, name)
+
+
+def _flat_names(params: Any, prefix: str = "") -> list[str]:
+    """Parameter names of a ros__parameters mapping (nested keys joined with '.')."""
+    if not isinstance(params, Mapping):
+        return []
+    out: list[str] = []
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out += _flat_names(value, name + ".")
+        else:
+            out.append(name)
+    return out
+
+
+def params_file_warning(path: str, fqn: str, declared: set[str] | frozenset[str]) -> str:
+    """Why a params file gives this node nothing ('' if it names one of its parameters).
+
+    Parameters
+    ----------
+    path : str
+        The ``--params-file`` (rcl has parsed it already: an unreadable file is '').
+    fqn : str
+        The node's fully qualified name, e.g. ``/controller``.
+    declared : set of str
+        The node's parameter names.
+    """
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+    except (OSError, yaml.YAMLError):
+        return ""
+    sections = list(params_file_sections(data))
+    matching = [(k, p) for k, p in sections if node_key_matches(k, fqn)]
+    if not matching:
+        keys = ", ".join(repr(k) for k, _ in sections) or "none"
+        return (
+            f"params file {path}: no section for this node {fqn} (node sections: {keys}; "
+            f"use '{fqn}:' or '/**:'): none of its values apply"
+        )
+    names = {n for _, p in matching for n in _flat_names(p)}
+    if not names & set(declared):
+        return (
+            f"params file {path}: the section(s) for {fqn} "
+            f"({', '.join(repr(k) for k, _ in matching)}) name no parameter of this node"
+        )
+    return ""
+
+
+def unknown_parameter_warning(name: str, declared: set[str] | frozenset[str]) -> str:
+    """The warning for a start-up value (params file, ``-p``) of no parameter of the node."""
+    close = difflib.get_close_matches(name, sorted(declared), n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return f"parameter {name!r} is not a parameter of this node and is ignored{hint}"
