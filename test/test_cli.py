@@ -71,7 +71,8 @@ def test_errors_exit_1_with_message(capsys, tmp_path: Path) -> None:
     bad.write_text("m1: 18.0\n")
     assert main(["stability", "--robot", str(bad)]) == 1
     err = capsys.readouterr().err
-    assert err.startswith("error: ") and "missing key" in err
+    assert err.startswith("wheelarm stability: error: ") and "missing key" in err
+    assert err.count("\n") == 1
     assert main(["stability", "--robot", str(tmp_path / "none.yaml")]) == 1
 
 

@@ -20,8 +20,8 @@ def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict:
     return json.loads(capsys.readouterr().out)
 
 
-def test_simulate_from_minus_120(capsys):
-    r = run_json(capsys, "simulate", "--q3-0", "-120")
+def test_simulate_from_minus_120(capsys, tmp_path):
+    r = run_json(capsys, "simulate", "--q3-0", "-120", "--out", str(tmp_path))
     assert r["switch_time_s"] == pytest.approx(3.29, abs=1e-9)
     assert r["max_wheel_angle_deg"] == pytest.approx(212.8, abs=0.05)
     assert r["max_travel_m"] == pytest.approx(0.74, abs=0.005)

@@ -21,6 +21,11 @@ the plant's response does not change; the numbers say what the new gains would
 have commanded along the old trajectory (valid only near it). ``--closed-loop``
 adds the answer to "what would the robot have done": ``closed_loop.simulate`` from the
 run's initial state with the old and the new parameters.
+
+Errors are one line on stderr (``rerun: error: ...``) and exit 1, usage errors exit 2
+(:mod:`wheelarm_bag.tool`): a missing or unreadable bag, a bag without the topics a
+re-run needs, a ``--set`` with an unknown key or a value its rule refuses. It writes
+nothing but its result on stdout.
 """
 
 from __future__ import annotations
@@ -35,7 +40,6 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
-from wheelarm_control.errors import WheelarmError
 from wheelarm_control.params import CONTROLLER_KEYS, ControllerParams
 from wheelarm_control.supervisor import ControllerConfig, Mode, initial_state, make_config
 from wheelarm_control.supervisor import step as supervisor_step
@@ -43,6 +47,9 @@ from wheelarm_control.tick import Samples, initial_tick_state, tick, tick_config
 
 from .errors import BagError
 from .series import BagRun, SensorSeries, StateSeries, load_run, run_robot
+from .tool import OneLineParser, run
+
+PROG = "rerun"
 
 
 class RerunResult(NamedTuple):
@@ -200,7 +207,10 @@ def parse_set(items: list[str]) -> dict[str, Any]:
             raise BagError(
                 f"--set {item!r}: expected KEY=VALUE with KEY one of {', '.join(CONTROLLER_KEYS)}"
             )
-        out[key] = yaml.safe_load(value)
+        try:
+            out[key] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise BagError(f"--set {item!r}: the value is not a YAML scalar or list") from None
     return out
 
 
@@ -211,6 +221,7 @@ def analyse(run: BagRun, changes: dict[str, Any], closed_loop: bool = False) -> 
     robot = run_robot(run)
     ctrl, _ = run_params(run)
     cfg = make_config(robot, ctrl)
+    new_ctrl = ctrl.replace(**changes) if changes else ctrl  # a refused value: before any work
     state = run.state
     live = state.mode != int(Mode.IDLE)
     epoch = int(state.stamp_ns[0])
@@ -226,7 +237,6 @@ def analyse(run: BagRun, changes: dict[str, Any], closed_loop: bool = False) -> 
         "rerun_switch_time_s": _nan_none(base.switch_time_s),
     }
     if changes:
-        new_ctrl = ctrl.replace(**changes)
         new = rerun(
             make_config(robot, new_ctrl),
             new_ctrl.velocity_filter_tau_s,
@@ -275,9 +285,7 @@ def _closed_loop(
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="rerun", description="Re-run a bag's sensors through the controller core."
-    )
+    p = OneLineParser(prog=PROG, description="Re-run a bag's sensors through the controller core.")
     p.add_argument("bag", type=Path)
     p.add_argument(
         "--set",
@@ -290,11 +298,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tolerance-a", type=float, default=1e-6, help="pipeline check: max |du| [A]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     args = p.parse_args(argv)
-    try:
-        result = analyse(load_run(args.bag), parse_set(args.set), args.closed_loop)
-    except WheelarmError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+    return run(PROG, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.tolerance_a) and args.tolerance_a >= 0):
+        raise BagError(f"--tolerance-a {args.tolerance_a:g}: must be a finite number >= 0 A")
+    changes = parse_set(args.set)  # before the bag is read: a typo costs nothing
+    result = analyse(load_run(args.bag), changes, args.closed_loop)
     pipe = result["pipeline"]
     result["deterministic"] = (
         max(pipe["max_abs_du_arm_a"], pipe["max_abs_du_wheel_a"]) <= args.tolerance_a

@@ -215,6 +215,12 @@ def load_run(
     true = None
     if msgs.get(TRUE_TOPIC):
         tr = [m for _, m in msgs[TRUE_TOPIC]]
+        for k, m in enumerate(tr):
+            if len(m.position) < 3 or len(m.velocity) < 3:
+                raise BagError(
+                    f"{TRUE_TOPIC}: message {k} has {len(m.position)} positions and "
+                    f"{len(m.velocity)} velocities, expected 3 each (q1, q2, q3)"
+                )
         stamp = np.array([_ns(m.header.stamp) for m in tr], dtype=np.int64)
         true = TrueSeries(
             stamp,

@@ -2,8 +2,10 @@
 
 A user error is one line on stderr (``<tool>: error: <what is wrong>``) and a non-zero
 exit, never a traceback: argparse's usage block is replaced by one line, a
-``BagError`` is printed as it is, and anything unexpected is reported as an internal
-error in one line too (``WHEELARM_DEBUG=1`` re-raises it, with its traceback).
+``WheelarmError`` (``BagError``, ``ParamError``, ...) is printed as it is, an ``OSError``
+that reached the top as its path and reason, and anything unexpected is reported as an
+internal error in one line too (``WHEELARM_DEBUG=1`` re-raises it, with its traceback).
+The wheelarm_tools commands (``wheelarm``, ``report``, ``demo``) use the same helpers.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import NoReturn
 
-from .errors import BagError
+from wheelarm_control.errors import WheelarmError
 
 #: Exit codes: 0 done, 1 error (nothing done, or stopped by it), 2 usage error;
 #: ``recover`` also exits with DATA_LOST when it repaired a bag that had lost data.
@@ -65,11 +67,14 @@ def fail(prog: str, message: str, code: int = EXIT_ERROR) -> int:
 
 
 def run(prog: str, body: Callable[[], int]) -> int:
-    """Call ``body()``; turn a BagError or an unexpected exception into one stderr line."""
+    """Call ``body()``; turn a WheelarmError, an OSError or anything else into one stderr line."""
     try:
         return body()
-    except BagError as err:
+    except WheelarmError as err:
         return fail(prog, str(err))
+    except OSError as err:
+        where = f"{err.filename}: " if err.filename else ""
+        return fail(prog, f"{where}{err.strerror or err}")
     except KeyboardInterrupt:
         return fail(prog, "interrupted", 130)
     except Exception as err:

@@ -4,19 +4,27 @@ Subcommands (``wheelarm <name> --help``)::
 
     wheelarm stability [--json]
     wheelarm simulate [--q3-0 DEG] [--c C] [--rate HZ] [--duration S] [--no-switch]
-                      [--out DIR] [--json]
+                      [--out DIR] [--force] [--json]
     wheelarm sweep [--json]
-    wheelarm plot [--out DIR]
+    wheelarm plot [--out DIR] [--force]
     wheelarm robustness [--n N] [--mismatch M] [--levels M1,M2] [--seed S] [--workers W]
-                        [--engine {process,dask}] [--scheduler ADDRESS] [--out DIR] [--json]
-    wheelarm compare [--out DIR] [--json]
-    wheelarm roa [--out DIR] [--json]
+                        [--engine {process,dask}] [--scheduler ADDRESS] [--out DIR]
+                        [--force] [--json]
+    wheelarm compare [--out DIR] [--force] [--json]
+    wheelarm roa [--out DIR] [--force] [--json]
 
 Every subcommand takes ``--robot PATH`` and ``--controller PATH`` (default: the
 installed ``config/robot.yaml`` and ``config/controller.yaml``). ``--json`` prints
-exactly one JSON object on stdout; logs and the progress bar go to stderr. A
-:class:`~wheelarm_control.errors.WheelarmError` prints ``error: <message>`` and exits
-1; usage errors exit 2.
+exactly one JSON object on stdout; logs and the progress bar go to stderr.
+
+Errors are one line on stderr, ``wheelarm <command>: error: <what is wrong>``, and
+no traceback (``wheelarm_bag.tool``): a
+:class:`~wheelarm_control.errors.WheelarmError` (a bad YAML file, an argument out of
+range, a refused output, too little memory) exits 1, a usage error 2. Everything is
+checked before the work starts (:mod:`wheelarm_tools.preflight`): ``--out DIR`` may be
+an existing directory or a new one, never a file; a file the command would replace is
+refused unless ``--force``; if the command fails, the files and directories it made are
+removed, and every file written is complete (written to a temporary file, renamed).
 
 To add a subcommand, write ``_add_<name>(parser)`` (or reuse ``_add_json``,
 ``_add_out_json``) and ``cmd_<name>(args) -> int`` and append a :class:`Command` to
@@ -37,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from wheelarm_bag.tool import OneLineParser, run
 from wheelarm_control.errors import WheelarmError
 from wheelarm_control.files import write_atomic, write_text_atomic
 from wheelarm_control.params import (
@@ -47,17 +56,33 @@ from wheelarm_control.params import (
 )
 from wheelarm_control.share import config_file
 
+from . import preflight
+from .preflight import check_range
+
 __all__ = ["COMMANDS", "Command", "build_parser", "main"]
 
 
 # ------------------------------------------------------------------ shared helpers
 
 
+def load_params(load: Callable[[Path], Any], path: Path) -> Any:
+    """``load(path)``; a file that is not UTF-8 text is a WheelarmError too."""
+    try:
+        return load(path)
+    except UnicodeDecodeError:
+        raise WheelarmError(f"{path}: not a text (UTF-8 YAML) file") from None
+
+
 def _load(args: argparse.Namespace) -> tuple[RobotParams, ControllerParams]:
     """Robot and controller parameters from --robot and --controller."""
-    robot = load_robot_params(args.robot or config_file("robot.yaml"))
-    ctrl = load_controller_params(args.controller or config_file("controller.yaml"))
+    robot = load_params(load_robot_params, args.robot or config_file("robot.yaml"))
+    ctrl = load_params(load_controller_params, args.controller or config_file("controller.yaml"))
     return robot, ctrl
+
+
+def _outputs(args: argparse.Namespace, *names: str) -> preflight.OutputPlan:
+    """The files this command writes into --out, checked now (see preflight)."""
+    return preflight.plan_outputs(args.out, names, force=args.force)
 
 
 def _print_json(obj: dict[str, Any]) -> None:
@@ -76,8 +101,11 @@ def _add_json(p: argparse.ArgumentParser) -> None:
 
 
 def _add_out(p: argparse.ArgumentParser, help: str, default: Path | None = None) -> None:
-    """--out DIR: where the subcommand writes its files (None: nothing written)."""
+    """--out DIR: where the subcommand writes its files (None: nothing written); --force."""
     p.add_argument("--out", type=Path, default=default, metavar="DIR", help=help)
+    p.add_argument(
+        "--force", action="store_true", help="replace output files that exist already in DIR"
+    )
 
 
 class _Progress:
@@ -161,22 +189,69 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
     _add_json(p)
 
 
+#: The plant's RK4 step in ``simulate`` [s].
+SIMULATE_DT_S = 1e-3
+
+#: Peak memory per recorded sample of one ``simulate`` run [bytes]: measured 0.88-0.97 kB
+#: (the recorder's per-step arrays, then the stacked series and the surfaces), with room
+#: for the npz written from them.
+SIMULATE_BYTES_PER_SAMPLE = 1536
+
+
+def simulate_bytes(duration_s: float, dt_s: float = SIMULATE_DT_S, record_every: int = 1) -> float:
+    """Estimated peak memory of ``closed_loop.simulate`` for one run [bytes]."""
+    return (math.floor(duration_s / dt_s / record_every) + 1) * SIMULATE_BYTES_PER_SAMPLE
+
+
+def _check_simulate_args(args: argparse.Namespace) -> float | None:
+    """Refuse out-of-range arguments before any work; return the rate (None: continuous)."""
+    from wheelarm_sim import plant
+
+    check_range("--q3-0", args.q3_0, -180.0, 0.0, unit="deg")
+    check_range("--c", args.c, 0.0, lo_open=True, unit="s/rad")
+    check_range("--duration", args.duration, 0.0, lo_open=True, unit="s")
+    check_range("--rate", args.rate, 0.0, 1.0 / SIMULATE_DT_S, unit="Hz")
+    try:
+        plant.n_steps_of("--duration", args.duration, SIMULATE_DT_S)
+    except WheelarmError:
+        raise WheelarmError(
+            f"--duration {args.duration:g}: must be a multiple of the {SIMULATE_DT_S * 1e3:g} ms "
+            "plant step"
+        ) from None
+    if args.rate == 0:
+        return None
+    try:
+        plant.steps_per_period(args.rate, SIMULATE_DT_S)
+    except WheelarmError:
+        raise WheelarmError(
+            f"--rate {args.rate:g}: the period 1/rate must be a multiple of the "
+            f"{SIMULATE_DT_S * 1e3:g} ms plant step (e.g. 1000, 500, 200, 100 Hz)"
+        ) from None
+    return args.rate
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """One transformation from (pi/2, 0, q3(0)); writes the time series, prints metrics."""
     from wheelarm_control import metrics, supervisor
     from wheelarm_sim import plant
     from wheelarm_sim.closed_loop import simulate
 
+    rate = _check_simulate_args(args)
     robot, ctrl = _load(args)
     ctrl = ctrl.replace(c=args.c, switch_enabled=not args.no_switch)
     cfg = supervisor.make_config(robot, ctrl)
-    rate = None if args.rate == 0 else args.rate
-    x0 = plant.initial_state(math.radians(args.q3_0))
-    res = simulate(cfg, x0, args.duration, rate_hz=rate)
-    m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=robot.r)
     name = f"simulate_q3_{args.q3_0:g}_c{args.c:g}_{args.rate:g}hz"
-    name += "_smc" if args.no_switch else ""
-    out = write_atomic(args.out / f"{name}.npz", lambda fh: np.savez(fh, **res._asdict()))
+    name += "_smc.npz" if args.no_switch else ".npz"
+    outputs = _outputs(args, name)
+    preflight.check_memory(
+        f"--duration {args.duration:g} s ({args.duration / SIMULATE_DT_S:.3g} samples)",
+        simulate_bytes(args.duration),
+    )
+    x0 = plant.initial_state(math.radians(args.q3_0))
+    res = simulate(cfg, x0, args.duration, dt_s=SIMULATE_DT_S, rate_hz=rate)
+    m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=robot.r)
+    with outputs.writing():
+        out = write_atomic(outputs.path(name), lambda fh: np.savez(fh, **res._asdict()))
     _log(f"wrote {out}")
     if args.json:
         _print_json(m.to_json())
@@ -238,6 +313,20 @@ def _add_plot(p: argparse.ArgumentParser) -> None:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Fig. 4 (E and two trajectories), Fig. 5 (c = 1 and 50), and the LQR-switch run."""
+    robot, ctrl = _load(args)
+    outputs = _outputs(args, *PLOT_FILES)
+    with outputs.writing():
+        figures = _plot(outputs, robot, ctrl)
+    for f in figures:
+        _log(f"wrote {f}")
+    return 0
+
+
+#: The figures of ``wheelarm plot``.
+PLOT_FILES = ("fig4_region_e.png", "fig5_transformation.png", "fig6_switch.png")
+
+
+def _plot(outputs: preflight.OutputPlan, robot: RobotParams, ctrl: ControllerParams) -> list[Path]:
     from wheelarm_control import stability, supervisor
     from wheelarm_sim import plant
     from wheelarm_sim.closed_loop import simulate
@@ -245,7 +334,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     from . import plots
 
-    robot, ctrl = _load(args)
     sec = stability.section4(robot, ctrl)
     ideal = section5_config(robot, ctrl)
     q30 = np.radians([-76.7, 0.0])
@@ -253,7 +341,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     fig4 = plots.plot_region_e(
         sec,
         [(f"q3(0) = {d:g} deg", r4.theta_g[i], r4.dtheta_g[i]) for i, d in enumerate([-76.7, 0])],
-        args.out / "fig4_region_e.png",
+        outputs.path("fig4_region_e.png"),
     )
     x0 = plant.initial_state(math.radians(-120.0))
     runs = []
@@ -262,21 +350,47 @@ def cmd_plot(args: argparse.Namespace) -> int:
         runs.append((f"c = {c:g}", simulate(cfg, x0, 10.0)))
     fig5 = plots.plot_transformation(
         runs,
-        args.out / "fig5_transformation.png",
+        outputs.path("fig5_transformation.png"),
         title="Fig. 5: SMC alone from q3(0) = -120 deg (simulation, 100 Hz controller)",
     )
     cfg = supervisor.make_config(robot, ctrl.replace(c=1.0, switch_enabled=True))
     fig6 = plots.plot_transformation(
         [("c = 1, switch to LQR", simulate(cfg, x0, 10.0))],
-        args.out / "fig6_switch.png",
+        outputs.path("fig6_switch.png"),
         title="As on the robot (Fig. 6): SMC then LQR, current limits, from q3(0) = -120 deg",
     )
-    for f in (fig4, fig5, fig6):
-        _log(f"wrote {f}")
-    return 0
+    return [fig4, fig5, fig6]
 
 
 # ------------------------------------------------------------------ robustness, compare, roa
+
+
+def comma_separated_numbers(text: str) -> list[float]:
+    """``"0,0.05,0.1"`` -> [0.0, 0.05, 0.1] (argparse names this function in its error)."""
+    return [float(x) for x in text.split(",")]
+
+
+#: Memory kept per Monte Carlo run until the end of a study [bytes] (its ChunkResult
+#: row is about 0.2 kB; with the index arrays and the chunks' bookkeeping, rounded up).
+ROBUSTNESS_BYTES_PER_RUN = 1024
+
+#: The outputs of ``wheelarm robustness --out``.
+ROBUSTNESS_FILES = ("robustness.png", "robustness.json")
+
+
+def _check_robustness_args(args: argparse.Namespace) -> None:
+    check_range("--n", args.n, 1)
+    check_range("--mismatch", args.mismatch, 0.0, 0.9)
+    for m in args.levels:
+        check_range("--levels: level", m, 0.0, 0.9)
+    check_range("--seed", args.seed, 0)
+    if args.workers is not None:
+        check_range("--workers", args.workers, 1)
+    if args.scheduler is not None and args.engine != "dask":
+        raise WheelarmError("--scheduler: only with --engine dask")
+    levels = {m for m in args.levels if m != args.mismatch}
+    runs = args.n * (1 + len(levels))
+    preflight.check_memory(f"--n {args.n} ({runs} runs)", runs * ROBUSTNESS_BYTES_PER_RUN)
 
 
 def _add_robustness(p: argparse.ArgumentParser) -> None:
@@ -286,7 +400,7 @@ def _add_robustness(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--levels",
-        type=lambda v: [float(x) for x in v.split(",")],
+        type=comma_separated_numbers,
         default=[],
         metavar="M1,M2,...",
         help="also run these mismatch levels for the figure (e.g. 0,0.05,0.1,0.2)",
@@ -304,7 +418,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     """Monte Carlo: success rate under plant mismatch, sensor noise and random q3(0)."""
     from . import robustness as rb
 
+    _check_robustness_args(args)
     robot, ctrl = _load(args)
+    outputs = _outputs(args, *ROBUSTNESS_FILES) if args.out is not None else None
     kw = {"n_runs": args.n, "mismatch": args.mismatch, "seed": args.seed}
     spec = rb.StudySpec(robot, ctrl, **kw, sensors=None if args.no_noise else rb.DEFAULT_SENSORS)
     eng = {"engine": args.engine, "workers": args.workers, "scheduler": args.scheduler}
@@ -316,9 +432,13 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         {"mismatch": r.spec.mismatch, "successes": r.n_success, "ci95_wilson": list(r.interval())}
         for r in sweep
     ]
-    if args.out is not None:
-        _log(f"wrote {rb.plot_robustness(res, sweep, args.out / 'robustness.png')}")
-        write_text_atomic(args.out / "robustness.json", json.dumps(summary, indent=1) + "\n")
+    if outputs is not None:
+        with outputs.writing():
+            png = rb.plot_robustness(res, sweep, outputs.path("robustness.png"))
+            text = json.dumps(summary, indent=1) + "\n"
+            js = write_text_atomic(outputs.path("robustness.json"), text)
+        _log(f"wrote {png}")
+        _log(f"wrote {js}")
     if args.json:
         _print_json(summary)
         return 0
@@ -349,11 +469,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from . import compare
 
     robot, ctrl = _load(args)
+    outputs = _outputs(args, "compare_q2.png", "compare.md") if args.out is not None else None
     cmp = compare.compare(robot, ctrl)
     table = compare.markdown_table(cmp)
-    if args.out is not None:
-        _log(f"wrote {compare.plot_compare(cmp, args.out / 'compare_q2.png')}")
-        _log(f"wrote {write_text_atomic(args.out / 'compare.md', table)}")
+    if outputs is not None:
+        with outputs.writing():
+            png = compare.plot_compare(cmp, outputs.path("compare_q2.png"))
+            md = write_text_atomic(outputs.path("compare.md"), table)
+        _log(f"wrote {png}")
+        _log(f"wrote {md}")
     if args.json:
         _print_json(cmp.summary())
         return 0
@@ -366,10 +490,13 @@ def cmd_roa(args: argparse.Namespace) -> int:
     from . import roa
 
     robot, ctrl = _load(args)
+    outputs = _outputs(args, "roa.png") if args.out is not None else None
     res = roa.region_of_attraction(robot, ctrl)
     summary = res.summary()
-    if args.out is not None:
-        _log(f"wrote {roa.plot_roa(res, robot, ctrl, args.out / 'roa.png')}")
+    if outputs is not None:
+        with outputs.writing():
+            png = roa.plot_roa(res, robot, ctrl, outputs.path("roa.png"))
+        _log(f"wrote {png}")
     if args.json:
         _print_json(summary)
         return 0
@@ -410,7 +537,7 @@ COMMANDS: list[Command] = [
 
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser with one subparser per entry of :data:`COMMANDS`."""
-    common = argparse.ArgumentParser(add_help=False)
+    common = OneLineParser(add_help=False)
     for name in ("robot", "controller"):  # read by _load
         common.add_argument(
             f"--{name}",
@@ -418,7 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="PATH",
             help=f"{name} parameters YAML (default: config/{name}.yaml)",
         )
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="wheelarm",
         description="Transformation of a wheel-arm robot to the inverted pendulum mode: "
         "analysis, simulation and figures (Fukushima, Muro, Matsuno 2015).",
@@ -432,17 +559,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``wheelarm``; return the exit code (0 ok, 1 error, 2 usage)."""
+    """Run ``wheelarm``; return the exit code (0 ok, 1 error, 2 usage).
+
+    Every error is one line on stderr, ``wheelarm <command>: error: ...``
+    (``wheelarm_bag.tool.run``; ``WHEELARM_DEBUG=1`` shows the traceback of an
+    internal error).
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code) if isinstance(exc.code, int) else 2
-    try:
-        return args.handler(args)
-    except WheelarmError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+    return run(f"wheelarm {args.command}", lambda: args.handler(args))
 
 
 if __name__ == "__main__":

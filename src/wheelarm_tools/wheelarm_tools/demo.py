@@ -15,12 +15,29 @@ publishers, configures the controller (which creates its publishers), waits for
 those to be matched too, and activates it: the first command releases the plant.
 When the simulator exits (``duration_s`` reached), the recorder gets SIGINT, drains
 what DDS still holds and closes the bag; then the controller is stopped.
+
+What a run directory holds: ``bag/`` (with the parameter files in ``bag/params/``),
+``params/`` (the three parameter files of the run), ``transformation.png``,
+``summary.json``, ``summary.md`` (the report, :func:`report_cli.make_report`),
+``run.json`` (the summary with paths, message counts and speed), ``simulator.json``
+(the simulator's own summary line), ``recorder_status.json`` and ``logs/`` (each
+process's stdout and stderr).
+
+Errors are one line on stderr (``demo: error: ...``), exit 1, usage errors exit 2
+(``wheelarm_bag.tool``). The arguments, the parameter files and the runs directory
+(not a file, writable, enough disk and memory for the run's length) are checked before
+any process starts. A run that fails later (a process that dies, a timeout, Ctrl-C)
+stops every process and removes its run directory, and the runs directory if the demo
+made it; the line names the process and its log's last line. ``--keep-failed`` keeps
+the run directory for a look at the logs.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -32,11 +49,20 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from wheelarm_bag.errors import BagError
-from wheelarm_control import share
-from wheelarm_control.errors import WheelarmError
+import yaml
 
+from wheelarm_bag.errors import BagError
+from wheelarm_bag.layout import foxglove_layout_path
+from wheelarm_bag.tool import OneLineParser, run
+from wheelarm_control import share
+from wheelarm_control.errors import ParamError, WheelarmError
+from wheelarm_control.files import write_text_atomic
+from wheelarm_control.params import load_controller_params, load_robot_params
+
+from . import preflight
 from .report_cli import make_report
+
+PROG = "demo"
 
 SIM_TOPICS = ("/imu/data", "/gyro/data", "/joint_states", "/sim/true_state", "/clock")
 CONTROLLER_TOPICS = ("/motor_command", "/controller/state", "/diagnostics")
@@ -45,6 +71,18 @@ PARAM_FILES = {
     "robot.yaml": "wheelarm_control",
     "simulator.yaml": "wheelarm_sim",
 }
+
+#: Valid ROS domain ids (rcl's limit; Fast DDS maps each to its own ports).
+DOMAIN_ID_MAX = 232
+
+#: Disk per second of sim time: the bag (measured: 176 kB/s, 600 messages per sim
+#: second), rounded up; plus the figure, the logs and the summaries.
+BAG_BYTES_PER_SIM_S = 256e3
+RUN_FIXED_BYTES = 4e6
+
+#: Memory per second of sim time for the report, which reads the whole bag (measured
+#: 1.34 MB/s), rounded up.
+REPORT_BYTES_PER_SIM_S = 2e6
 
 
 def executable(package: str, name: str) -> Path:
@@ -93,13 +131,39 @@ def matched(status: dict[str, Any], topics: tuple[str, ...]) -> bool:
     return all(t.get(name, {}).get("publishers", 0) > 0 for name in topics)
 
 
-def wait_for(what: str, predicate: Callable[[], bool], timeout_s: float, procs: dict) -> None:
+def last_line(path: Path, limit: int = 300) -> str:
+    """The last non-empty line of a log file ('' if none), at most ``limit`` characters."""
+    try:
+        with path.open("rb") as fh:
+            fh.seek(max(0, fh.seek(0, os.SEEK_END) - 8192))
+            lines = fh.read().decode("utf-8", errors="replace").splitlines()
+    except OSError:
+        return ""
+    for line in reversed(lines):
+        if line.strip():
+            return " ".join(line.split())[:limit]
+    return ""
+
+
+def exited(name: str, proc: subprocess.Popen, logs: Path | None, what: str) -> BagError:
+    """The error for a child that ended: its name, exit code and its log's last line."""
+    tail = last_line(logs / f"{name}.log") if logs is not None else ""
+    return BagError(f"{name} exited ({proc.returncode}) {what}" + (f": {tail}" if tail else ""))
+
+
+def wait_for(
+    what: str,
+    predicate: Callable[[], bool],
+    timeout_s: float,
+    procs: dict,
+    logs: Path | None = None,
+) -> None:
     """Poll ``predicate`` (wall clock) until true; a dead child or the timeout is a BagError."""
     deadline = time.monotonic() + timeout_s
     while not predicate():
         for name, proc in procs.items():
             if proc.poll() is not None:
-                raise BagError(f"{name} exited ({proc.returncode}) while waiting for {what}")
+                raise exited(name, proc, logs, f"while waiting for {what}")
         if time.monotonic() > deadline:
             raise BagError(f"timed out after {timeout_s} s waiting for {what}")
         time.sleep(0.05)
@@ -110,9 +174,13 @@ def change_state(domain_id: int, transition: int, timeout_s: float = 20.0) -> No
     import rclpy
     from lifecycle_msgs.srv import ChangeState
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
+    # the demo handles SIGINT/SIGTERM itself (stop the children, remove the run)
+    rclpy.init(
+        context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO
+    )
     try:
         node = rclpy.create_node("wheelarm_demo", context=context)
         client = node.create_client(ChangeState, "/controller/change_state")
@@ -156,31 +224,94 @@ def new_run_dir(runs_dir: Path) -> Path:
     raise BagError(f"{runs_dir}: cannot create a new run directory")
 
 
+def check_arguments(duration_s: float, domain_id: int, timeout_s: float) -> None:
+    """Refuse out-of-range arguments (ParamError naming the option and the rule)."""
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ParamError(f"--duration-s {duration_s:g}: must be > 0 s")
+    if not (0 <= domain_id <= DOMAIN_ID_MAX):
+        raise ParamError(f"--domain-id {domain_id}: must be in [0, {DOMAIN_ID_MAX}]")
+    if not (math.isfinite(timeout_s) and timeout_s > 0):
+        raise ParamError(f"--timeout-s {timeout_s:g}: must be > 0 s")
+
+
+def check_param_files(sources: dict[str, Path]) -> None:
+    """Refuse parameter files that cannot be read or are refused by their loaders.
+
+    robot.yaml and controller.yaml go through the stack's loaders; simulator.yaml must
+    be a YAML mapping here (the simulator validates its values, and a refusal ends the
+    run with its log's line).
+    """
+    loaders = {"robot.yaml": load_robot_params, "controller.yaml": load_controller_params}
+    for name, path in sources.items():
+        try:
+            if name in loaders:
+                loaders[name](path)
+                continue
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except UnicodeDecodeError:
+            raise ParamError(f"{path}: not a text (UTF-8 YAML) file") from None
+        except OSError as err:
+            raise ParamError(f"{path}: cannot read: {err.strerror}") from None
+        except yaml.YAMLError as err:
+            raise ParamError(f"{path}: invalid YAML: {' '.join(str(err).split())}") from None
+        if not isinstance(data, dict):
+            raise ParamError(f"{path}: expected a ROS parameter file (a YAML mapping)")
+
+
 def run_demo(
     duration_s: float,
     runs_dir: Path,
     domain_id: int,
     config_dir: Path | None = None,
     timeout_s: float = 60.0,
+    keep_failed: bool = False,
 ) -> dict[str, Any]:
-    """Run one transformation; return the summary with the paths (see module doc)."""
+    """Run one transformation; return the summary with the paths (see module doc).
+
+    Everything is checked before a process starts; a run that fails leaves nothing
+    behind (``keep_failed``: its run directory stays, and the error names it).
+    """
+    check_arguments(duration_s, domain_id, timeout_s)
+    sources = {name: config_file(name, config_dir) for name in PARAM_FILES}
+    check_param_files(sources)
+    outputs = preflight.plan_outputs(runs_dir, option="--runs-dir")
+    preflight.check_disk(
+        f"--duration-s {duration_s:g}", runs_dir, RUN_FIXED_BYTES + BAG_BYTES_PER_SIM_S * duration_s
+    )
+    preflight.check_memory(
+        f"the report of --duration-s {duration_s:g}", REPORT_BYTES_PER_SIM_S * duration_s
+    )
+    with outputs.writing():
+        run_dir = new_run_dir(runs_dir)
+        try:
+            return _run(run_dir, sources, duration_s, domain_id, timeout_s)
+        except BaseException as err:
+            if not keep_failed:
+                shutil.rmtree(run_dir, ignore_errors=True)
+            elif isinstance(err, WheelarmError | OSError):
+                raise WheelarmError(f"{err} (run directory kept: {run_dir})") from None
+            raise
+
+
+def _run(
+    run: Path, sources: dict[str, Path], duration_s: float, domain_id: int, timeout_s: float
+) -> dict[str, Any]:
     from lifecycle_msgs.msg import Transition
 
-    run = new_run_dir(runs_dir)
     params = run / "params"
     params.mkdir()
-    files = {
-        name: shutil.copyfile(config_file(name, config_dir), params / name) for name in PARAM_FILES
-    }
+    files = {name: shutil.copyfile(src, params / name) for name, src in sources.items()}
     logs = run / "logs"
     logs.mkdir()
     env = child_env(domain_id)
     bag = run / "bag"
     status = run / "recorder_status.json"
     procs: dict[str, subprocess.Popen] = {}
+    handles: list[Any] = []
 
     def start(name: str, cmd: list[str], stdout: Any = None) -> None:
         log = (logs / f"{name}.log").open("wb")
+        handles.append(log)
         procs[name] = subprocess.Popen(
             cmd, env=env, stdout=stdout or log, stderr=log, stdin=subprocess.DEVNULL
         )
@@ -192,6 +323,7 @@ def run_demo(
             rec_cmd += ["--params-file", str(path)]
         start("recorder", rec_cmd)
         sim_out = (run / "simulator.json").open("wb")
+        handles.append(sim_out)
         start(
             "simulator",
             [str(executable("wheelarm_sim", "simulator")), "--ros-args",
@@ -210,6 +342,7 @@ def run_demo(
             lambda: matched(read_status(status), SIM_TOPICS),
             timeout_s,
             procs,
+            logs,
         )
         change_state(domain_id, Transition.TRANSITION_CONFIGURE)
         wait_for(
@@ -217,6 +350,7 @@ def run_demo(
             lambda: matched(read_status(status), CONTROLLER_TOPICS),
             timeout_s,
             procs,
+            logs,
         )
         t0 = time.monotonic()
         change_state(domain_id, Transition.TRANSITION_ACTIVATE)
@@ -227,17 +361,23 @@ def run_demo(
             raise BagError(f"simulator did not finish {duration_s} s of sim time") from None
         wall_s = time.monotonic() - t0
         if sim.returncode != 0:
-            raise BagError(f"simulator exited with {sim.returncode} (see {logs / 'simulator.log'})")
-        rc = stop(procs["recorder"], 30.0)  # SIGINT: drains, then closes the bag
-        if rc != 0:
-            raise BagError(f"recorder exited with {rc} (see {logs / 'recorder.log'})")
+            raise exited("simulator", sim, logs, "before the end of the run")
+        rec = procs["recorder"]
+        if stop(rec, 30.0) != 0:  # SIGINT: drains, then closes the bag
+            raise exited("recorder", rec, logs, "when stopped")
     finally:
         for proc in procs.values():
             stop(proc)
+        for fh in handles:
+            fh.close()
     summary, paths = make_report(bag, run)
     rec = read_status(status)
     summary["run_dir"] = str(run)
     summary["files"] = {k: str(v) for k, v in paths.items()} | {"bag": str(bag)}
+    mcap = sorted(bag.glob("*.mcap"))
+    if mcap:  # the one file Foxglove and PlotJuggler open, and a layout for it
+        summary["files"]["bag_file"] = str(mcap[0])
+    summary["files"]["foxglove_layout"] = str(foxglove_layout_path())
     summary["recorded_messages"] = rec.get("messages")
     summary["recorded_topics"] = {k: v["messages"] for k, v in rec.get("topics", {}).items()}
     summary["wall_time_s"] = wall_s
@@ -248,7 +388,7 @@ def run_demo(
         )
     except (OSError, ValueError, IndexError):
         summary["simulator"] = None
-    (run / "run.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    write_text_atomic(run / "run.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -258,8 +398,8 @@ def _seconds(value: float | None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="demo",
+    p = OneLineParser(
+        prog=PROG,
         description="Run controller, simulator and recorder for one transformation; report it.",
     )
     p.add_argument("--duration-s", type=float, default=10.0, help="sim time of the run [s]")
@@ -267,14 +407,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--domain-id", type=int, default=None, help="default: 100 + pid %% 100")
     p.add_argument("--config-dir", type=Path, default=None, help="controller/robot/simulator.yaml")
     p.add_argument("--timeout-s", type=float, default=60.0, help="wall time per start-up step")
+    p.add_argument(
+        "--keep-failed", action="store_true", help="keep the run directory of a failed run"
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     args = p.parse_args(argv)
+    with contextlib.suppress(ValueError):  # ValueError: not the main thread (a test)
+        signal.signal(signal.SIGTERM, _terminated)  # as Ctrl-C: stop the children, clean up
+    return run(PROG, lambda: _main(args))
+
+
+def _terminated(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _main(args: argparse.Namespace) -> int:
     domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
-    try:
-        summary = run_demo(args.duration_s, args.runs_dir, domain, args.config_dir, args.timeout_s)
-    except WheelarmError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+    summary = run_demo(
+        args.duration_s, args.runs_dir, domain, args.config_dir, args.timeout_s, args.keep_failed
+    )
     if args.json:
         print(json.dumps(summary))
         return 0

@@ -29,6 +29,9 @@ from wheelarm_control.supervisor import Mode
 
 _HALF_DEG = math.radians(0.5)
 
+#: The files :func:`write_report` writes into its directory.
+REPORT_FILES = ("transformation.png", "summary.json", "summary.md")
+
 
 class ReportSeries(NamedTuple):
     """The transformation window of a run, ready for the metrics and the figure."""

@@ -1,4 +1,10 @@
-"""``report BAG [-o DIR] [--json]``: figures and summary of a recorded run."""
+"""``report BAG [-o DIR] [--force] [--json]``: figures and summary of a recorded run.
+
+Errors are one line on stderr (``report: error: ...``) and exit 1, usage errors exit 2
+(``wheelarm_bag.tool``). ``DIR`` (default ``<bag>_report``) may exist; a file of the
+report that is there already is refused unless ``--force``; everything is checked before
+the bag is read, and a report that fails half-way leaves nothing (``preflight``).
+"""
 
 from __future__ import annotations
 
@@ -9,13 +15,23 @@ from pathlib import Path
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.series import load_run, run_robot
-from wheelarm_control.errors import WheelarmError
+from wheelarm_bag.tool import OneLineParser, run
 
-from .report import report_series, summarize, write_report
+from .preflight import plan_outputs
+from .report import REPORT_FILES, report_series, summarize, write_report
+
+PROG = "report"
 
 
-def make_report(bag: Path, out_dir: Path) -> tuple[dict, dict[str, Path]]:
-    """Read ``bag``, write its report into ``out_dir``; return the summary and the paths."""
+def make_report(
+    bag: Path, out_dir: Path, *, force: bool = False, option: str = "--out"
+) -> tuple[dict, dict[str, Path]]:
+    """Read ``bag``, write its report into ``out_dir``; return the summary and the paths.
+
+    The outputs are checked first (:func:`~wheelarm_tools.preflight.plan_outputs`); on a
+    failure what was written of them is removed again.
+    """
+    outputs = plan_outputs(out_dir, REPORT_FILES, force=force, option=option)
     run = load_run(bag)
     if run.state is None:
         raise BagError(f"{bag}: no controller/state messages")
@@ -23,22 +39,27 @@ def make_report(bag: Path, out_dir: Path) -> tuple[dict, dict[str, Path]]:
     summary = summarize(series, run.state, run_robot(run).r)
     summary["bag"] = str(bag)
     name = bag.parent.name if bag.name == "bag" else bag.name
-    paths = write_report(series, summary, out_dir, title=f"wheelarm run {name}")
+    with outputs.writing():
+        paths = write_report(series, summary, out_dir, title=f"wheelarm run {name}")
     return summary, paths
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="report", description="Report a recorded wheelarm run.")
+    p = OneLineParser(prog=PROG, description="Report a recorded wheelarm run.")
     p.add_argument("bag", type=Path)
     p.add_argument("-o", "--out", type=Path, default=None, help="output dir (default <bag>_report)")
+    p.add_argument("--force", action="store_true", help="replace report files in DIR")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     args = p.parse_args(argv)
-    out = args.out or args.bag.with_name(args.bag.name + "_report")
-    try:
-        summary, paths = make_report(args.bag, out)
-    except WheelarmError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+    return run(PROG, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    bag = args.bag if args.bag.name else args.bag.resolve()  # "." -> its name
+    if args.out is None and not bag.name:
+        raise BagError(f"{args.bag}: no default output directory here; give one with --out")
+    out = args.out or bag.with_name(bag.name + "_report")
+    summary, paths = make_report(args.bag, out, force=args.force)
     if args.json:
         print(json.dumps({**summary, "files": {k: str(v) for k, v in paths.items()}}))
     else:
