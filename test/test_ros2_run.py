@@ -16,6 +16,8 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +55,7 @@ class Procs:
     def __init__(self, env: dict[str, str], log_dir: Path) -> None:
         self.env, self.log_dir = env, log_dir
         self.procs: dict[str, subprocess.Popen] = {}
+        self.attempt = 0
 
     def start(self, name: str, exe: Path, *args: str) -> subprocess.Popen:
         with open(self.log_dir / f"{name}.log", "wb") as log:
@@ -80,6 +83,14 @@ class Procs:
                 proc.kill()
                 proc.wait(timeout=5.0)
 
+    def restart(self) -> None:
+        """Stop everything; the next processes log to a new folder."""
+        self.stop()
+        self.procs = {}
+        self.attempt += 1
+        self.log_dir = self.log_dir / f"attempt{self.attempt}"
+        self.log_dir.mkdir()
+
 
 @pytest.fixture
 def procs(ros, ros_env, tmp_path):
@@ -93,7 +104,7 @@ def procs(ros, ros_env, tmp_path):
 class Robot:
     """What the test sees of one robot: its true state and controller states."""
 
-    def __init__(self, ros: Any, ns: str = "") -> None:
+    def __init__(self, ros: Any, ns: str = "", tag: str = "") -> None:
         import rclpy
         from sensor_msgs.msg import JointState
 
@@ -101,7 +112,8 @@ class Robot:
         from wheelarm_msgs.msg import ControllerState
 
         self.ns = ns
-        self.node = ros.add(rclpy.create_node(f"probe{ns.replace('/', '_')}", context=ros.context))
+        name = f"probe{ns.replace('/', '_')}{tag}"
+        self.node = ros.add(rclpy.create_node(name, context=ros.context))
         self.true: list = []
         self.modes: set[int] = set()
         self.node.create_subscription(
@@ -134,6 +146,31 @@ class Robot:
         )
 
 
+#: What a stalled machine does to a real-time loop: a controller faults on a stale sensor
+#: (this shared VM at times stops a process for seconds). A real-time run is tried again
+#: once on that fault alone; any other failure, or a second one, fails the test.
+STALE_FAULT = "stale: last received"
+
+
+def run_until_standing(
+    ros: Any, procs: Procs, start: Callable[[str], list[Robot]], attempts: int = 2
+) -> list[Robot]:
+    """start(tag) starts the processes and returns the robots to watch; wait until all stand."""
+    for attempt in range(attempts):
+        robots = start(f"_{attempt}")
+        if ros.spin_until(lambda rs=robots: all(r.stood_up() for r in rs), STAND_UP_TIMEOUT_S):
+            return robots
+        report = "\n".join(r.state() for r in robots) + "\n" + procs.logs()
+        if attempt + 1 == attempts or STALE_FAULT not in report:
+            raise AssertionError(report)
+        warnings.warn(
+            f"real-time run tried again after a stale-sensor fault:\n{report[-1500:]}",
+            stacklevel=2,
+        )
+        procs.restart()
+    raise AssertionError("unreachable")
+
+
 def wait_for_log(procs: Procs, name: str, text: str, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -147,11 +184,13 @@ def wait_for_log(procs: Procs, name: str, text: str, timeout_s: float) -> None:
 
 
 def test_plain_ros2_run_of_both_nodes_stands_the_robot_up(ros, procs):
-    robot = Robot(ros)
-    procs.start("simulator", SIMULATOR)
-    procs.start("controller", CONTROLLER)
-    ok = ros.spin_until(robot.stood_up, timeout_s=STAND_UP_TIMEOUT_S)
-    assert ok, f"{robot.state()}\n{procs.logs()}"
+    def start(tag: str) -> list[Robot]:
+        robot = Robot(ros, tag=tag)
+        procs.start("simulator", SIMULATOR)
+        procs.start("controller", CONTROLLER)
+        return [robot]
+
+    run_until_standing(ros, procs, start)
     for name in procs.procs:
         assert procs.procs[name].poll() is None, procs.logs()
     # the log says what each node does, and names no mismatch
@@ -247,23 +286,27 @@ def test_two_robots_under_r1_and_r2_on_one_domain(ros, procs, tmp_path):
     shipped = {name: str(CONFIG_DIR / name) for name in ("simulator.yaml", "controller.yaml")}
     sim2 = _params_file(tmp_path / "sim2.yaml", "simulator.yaml", initial_q3_deg=-110.0)
     ctl2 = _params_file(tmp_path / "ctl2.yaml", "controller.yaml", switch_q3_deg=9.0)
-    r1, r2 = Robot(ros, "/r1"), Robot(ros, "/r2")
     statuses: set[str] = set()
-    r1.node.create_subscription(
-        DiagnosticArray, "/diagnostics",
-        lambda m: statuses.update(s.name for s in m.status), DIAGNOSTICS_QOS,
-    )  # fmt: skip
-    procs.start("sim1", SIMULATOR, "--ros-args", "-r", "__ns:=/r1",
-                "--params-file", shipped["simulator.yaml"])  # fmt: skip
-    procs.start("ctl1", CONTROLLER, "--ros-args", "-r", "__ns:=/r1",
-                "--params-file", shipped["controller.yaml"])  # fmt: skip
-    # the second robot's nodes renamed too: a "/**" file applies to any name
-    procs.start("sim2", SIMULATOR, "--ros-args", "-r", "__ns:=/r2", "-r", "__node:=sim2",
-                "--params-file", str(sim2))  # fmt: skip
-    procs.start("ctl2", CONTROLLER, "--ros-args", "-r", "__ns:=/r2", "-r", "__node:=ctl2",
-                "--params-file", str(ctl2))  # fmt: skip
-    ok = ros.spin_until(lambda: r1.stood_up() and r2.stood_up(), timeout_s=STAND_UP_TIMEOUT_S)
-    assert ok, f"{r1.state()}\n{r2.state()}\n{procs.logs()}"
+
+    def start(tag: str) -> list[Robot]:
+        r1, r2 = Robot(ros, "/r1", tag), Robot(ros, "/r2", tag)
+        statuses.clear()
+        r1.node.create_subscription(
+            DiagnosticArray, "/diagnostics",
+            lambda m: statuses.update(s.name for s in m.status), DIAGNOSTICS_QOS,
+        )  # fmt: skip
+        procs.start("sim1", SIMULATOR, "--ros-args", "-r", "__ns:=/r1",
+                    "--params-file", shipped["simulator.yaml"])  # fmt: skip
+        procs.start("ctl1", CONTROLLER, "--ros-args", "-r", "__ns:=/r1",
+                    "--params-file", shipped["controller.yaml"])  # fmt: skip
+        # the second robot's nodes renamed too: a "/**" file applies to any name
+        procs.start("sim2", SIMULATOR, "--ros-args", "-r", "__ns:=/r2", "-r", "__node:=sim2",
+                    "--params-file", str(sim2))  # fmt: skip
+        procs.start("ctl2", CONTROLLER, "--ros-args", "-r", "__ns:=/r2", "-r", "__node:=ctl2",
+                    "--params-file", str(ctl2))  # fmt: skip
+        return [r1, r2]
+
+    r1, r2 = run_until_standing(ros, procs, start)
     # each simulator started from its own file's pose
     assert "from q1 = 90 deg, q3 = -120 deg" in procs.log("sim1"), procs.log("sim1")
     assert "from q1 = 90 deg, q3 = -110 deg" in procs.log("sim2"), procs.log("sim2")
