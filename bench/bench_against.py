@@ -260,7 +260,7 @@ def row(what: str, old: list[float], new: list[float], unit: str, better: str) -
     ratios = [n / o for o, n in zip(old, new, strict=True) if o]
     rng = f"{min(ratios):.2f}-{max(ratios):.2f}" if ratios else "-"
     return (
-        f"{what:34s} {mo:9.2f} {mn:9.2f} {unit:5s} {mn / mo:7.3f}  {rng:11s}  ({better} is better)"
+        f"{what:40s} {mo:9.2f} {mn:9.2f} {unit:5s} {mn / mo:7.3f}  {rng:11s}  ({better} is better)"
     )
 
 
@@ -319,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
         load = "/".join(f"{v:.1f}" for v in os.getloadavg())
         print(f"\n== {old.label} vs {new.label}, {args.rounds} rounds each, alternating")
         print(f"(load average at the start {load0}, at the end {load}, on {os.cpu_count()} CPUs)")
-        print(f"{'':34s} {'old':>9s} {'new':>9s} {'':5s} {'new/old':>7s}  per-round")
+        print(f"{'':40s} {'old':>9s} {'new':>9s} {'':5s} {'new/old':>7s}  per-round")
         if core_res["old"]:
             for w in ("2", "1"):
                 print(

@@ -35,7 +35,7 @@
     i_max_wheel_a: 12.0          # nominal run peaks at 8.57 A (t=0): not hit; q3(0) = -100 deg needs 14 A
     # estimator and safety
     velocity_filter_tau_s: 0.0   # first-order filter on the encoder difference quotients [s]; 0 = off
-    sensor_timeout_periods: 3.0  # a sensor older than this many control periods faults the controller
+    sensor_timeout_periods: 8.0  # no sample for this many control periods (and as long in time) faults
     q1_limit_deg: 100.0          # |q1| beyond this faults the controller
     wheel_joints: ["wheel_left", "wheel_right"]
     arm_joints: ["arm_left", "arm_right"]

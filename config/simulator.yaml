@@ -25,6 +25,8 @@
     joint_states_rate_hz: 100.0
     true_state_rate_hz: 100.0    # sim/true_state (q1, q2, q3 positions and velocities)
     frame_id: base_link
+    imu_mount_rpy_deg: [0.0, 0.0, 0.0]  # the IMU frame in base_link [deg]; imu/data reported in it
+    joint_states_style: minimal  # or broadcaster: every joint (casters too) with velocities, as ros2_control's joint_state_broadcaster
     wheel_joints: ["wheel_left", "wheel_right"]   # wheel angle relative to the body, q2 - q1
     arm_joints: ["arm_left", "arm_right"]         # q3
     # command input: motor_command (wheelarm_msgs/MotorCommand, currents [A]) or effort

@@ -66,11 +66,15 @@ class ScriptedRobot:
 
     # ----------------------------------------------------------- messages
 
-    def imu(self, t_ns: int, q1: float, quat: tuple | None = None) -> None:
+    def imu(
+        self, t_ns: int, q1: float, quat: tuple | None = None, rate: tuple | None = None
+    ) -> None:
         m = self.Imu()
         set_stamp(m.header.stamp, t_ns)
         x, y, z, w = quat if quat is not None else pitch_quaternion(q1)
         m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w = x, y, z, w
+        if rate is not None:  # a combined IMU: its own angular velocity
+            m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = rate
         self.imu_pub.publish(m)
 
     def gyro(self, t_ns: int, dq1: float) -> None:
@@ -80,11 +84,15 @@ class ScriptedRobot:
         m.angular_velocity.y = dq1
         self.gyro_pub.publish(m)
 
-    def joints(self, t_ns: int, wheel: float, arm: float, names=None, position=None) -> None:
+    def joints(
+        self, t_ns: int, wheel: float, arm: float, names=None, position=None, velocity=None
+    ) -> None:
         m = self.JointState()
         set_stamp(m.header.stamp, t_ns)
         m.name = list(names) if names is not None else self.names
         m.position = position if position is not None else [wheel, wheel, arm, arm]
+        if velocity is not None:
+            m.velocity = list(velocity)
         self.joint_pub.publish(m)
 
     def clock(self, t_ns: int) -> None:
@@ -132,7 +140,7 @@ class ScriptedRobot:
         return next(s for s in reversed(self.states) if stamp_ns(s.header.stamp) == t_ns)
 
     def last_command(self, t_ns: int) -> Any:
-        self.ros.spin_until(
+        assert self.ros.spin_until(
             lambda: any(stamp_ns(c.header.stamp) == t_ns for c in self.commands[-3:]), 5.0
-        )
+        ), f"no motor_command at t = {t_ns} ns in 5 s"
         return next(c for c in reversed(self.commands) if stamp_ns(c.header.stamp) == t_ns)

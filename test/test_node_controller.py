@@ -383,9 +383,14 @@ def _from_params_file(ros, path):
 def test_stale_sensor_faults(rig, ros):
     ctrl, robot = rig
     t = 3 * PERIOD_NS
-    for _ in range(4):  # no imu/data for 4 periods (timeout 3)
+    from wheelarm_control.params import ControllerParams
+
+    timeout = round(ControllerParams.defaults().sensor_timeout_periods)
+    for k in range(timeout + 1):  # no imu/data for one period more than the timeout
         t += PERIOD_NS
         st = robot.tick(t, sensors=("gyro", "joints"))
+        if k < timeout - 1:
+            assert st.mode == SMC, (k, st.fault_reason)  # not before the timeout
     assert st.mode == FAULT and "imu/data" in st.fault_reason
     assert_fault_zero_alive(ctrl, robot, t + PERIOD_NS)
     reset_recovers(ros, ctrl, robot, t + 3 * PERIOD_NS)
@@ -462,9 +467,14 @@ def test_singular_B_faults(ros, tmp_path):
     robot.wait_connected()
     robot.tick(PERIOD_NS)
     assert robot.tick(2 * PERIOD_NS).mode == SMC
-    st = robot.tick(3 * PERIOD_NS, q1=0.0, q3=math.radians(94.51))
+    # walk the arm there at a plausible rate (< 20 turns/s, the input bound)
+    start, end = math.radians(-120.0), math.radians(94.51)
+    steps = 4
+    for k in range(1, steps):
+        robot.tick((2 + k) * PERIOD_NS, q1=0.0, q3=start + (end - start) * k / steps)
+    st = robot.tick((2 + steps) * PERIOD_NS, q1=0.0, q3=end)
     assert st.mode == FAULT and "B" in st.fault_reason
-    assert_fault_zero_alive(ctrl, robot, 4 * PERIOD_NS)
+    assert_fault_zero_alive(ctrl, robot, (3 + steps) * PERIOD_NS)
 
 
 def test_exception_in_callback_does_not_escape(rig, ros):

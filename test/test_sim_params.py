@@ -144,14 +144,16 @@ def test_sim_run_holds_the_plant_until_released_and_ends_at_the_duration():
     )
     run.start()
     assert not run.advance_to(30) and run.x == cfg.x0 and not run.live  # held
-    assert [t for t, _ in got["imu"]] == [0, 10_000_000, 20_000_000, 30_000_000]
+    assert [t for t, _, _ in got["imu"]] == [0, 10_000_000, 20_000_000, 30_000_000]
     assert run.currents(100.0, math.nan) is None
     run.u = run.currents(1.0, -2.0)
     run.release()
     assert not run.advance_to(70) and run.plant_time_s == pytest.approx(0.04)
     assert run.advance_to(1000) and run.j == 80  # the duration ends the run early
     q1, q2, q3 = run.x[:3]
-    assert got["joints"][-1] == (80_000_000, q2 - q1, q3)
+    # positions as encoders read them, and the joints' rates (the wheel's relative)
+    assert got["joints"][-1] == (80_000_000, q2 - q1, q3, run.x[4] - run.x[3], run.x[5])
+    assert got["imu"][-1][2] == run.x[3]  # a combined IMU's rate (no bias, no noise here)
     assert got["true"][-1] == (80_000_000, run.x)
     s = run.summary(0.5, periods=8)
     assert s["plant_time_s"] == 0.05 and s["periods"] == 8 and s["sim_s_per_wall_s"] == 0.1

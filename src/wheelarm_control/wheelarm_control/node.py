@@ -25,6 +25,7 @@ restarts the transformation when active; ``~/stop`` deactivates (zero current);
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import sys
@@ -334,9 +335,6 @@ class ControllerNode(LifecycleNode):
                 Imu, "imu/data", self._on_imu, SENSOR_SUB_QOS, event_callbacks=no_events_sub()
             ),
             self.create_subscription(
-                Imu, "gyro/data", self._on_gyro, SENSOR_SUB_QOS, event_callbacks=no_events_sub()
-            ),
-            self.create_subscription(
                 JointState,
                 "joint_states",
                 self._on_joints,
@@ -344,6 +342,12 @@ class ControllerNode(LifecycleNode):
                 event_callbacks=no_events_sub(),
             ),
         ]
+        if not rt.rate_from_imu:  # a separate rate gyro
+            self._subs.append(
+                self.create_subscription(
+                    Imu, "gyro/data", self._on_gyro, SENSOR_SUB_QOS, event_callbacks=no_events_sub()
+                )
+            )
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -468,20 +472,34 @@ class ControllerNode(LifecycleNode):
     # ---------------------------------------------------------------- subscriptions
 
     def _on_imu(self, msg: Imu) -> None:
-        """Store q1 from the orientation (pitch about +y) and the receive time."""
+        """Store q1 from the orientation (pitch about +y), with a combined IMU dq1 too."""
         sm = self._samples
+        rt = self._rt
         try:
             bad = imu_nonfinite(msg)
             if bad:
                 sm.refuse(f"imu/data: non-finite {bad}")
+                return
+            if rt.imu_frame_id and msg.header.frame_id != rt.imu_frame_id:
+                sm.refuse(
+                    f"imu/data: frame_id {msg.header.frame_id!r}, expected {rt.imu_frame_id!r}"
+                )
                 return
             o = msg.orientation
             bad = unit_quaternion_error(o.x, o.y, o.z, o.w)
             if bad:
                 sm.refuse(f"imu/data: {bad}")
                 return
-            sm.q1_rad = pitch_from_quaternion(o.x, o.y, o.z, o.w)
-            sm.imu_rx_ns = self._clock.now().nanoseconds
+            rx = self._clock.now().nanoseconds
+            if not self._accept_stamp("imu/data", msg, rx):
+                return
+            mount = rt.imu_mount
+            sm.q1_rad = pitch_from_quaternion(*mount.body_quaternion(o.x, o.y, o.z, o.w))
+            sm.imu_rx_ns = rx
+            if rt.rate_from_imu:
+                w = msg.angular_velocity
+                sm.dq1_rad_s = mount.body_rate_y(w.x, w.y, w.z)
+                sm.gyro_rx_ns = rx
         except Exception as err:
             sm.refuse(f"imu/data: bad message: {err!r}")
 
@@ -493,8 +511,11 @@ class ControllerNode(LifecycleNode):
             if bad:
                 sm.refuse(f"gyro/data: non-finite {bad}")
                 return
-            sm.dq1_rad_s = msg.angular_velocity.y
-            sm.gyro_rx_ns = self._clock.now().nanoseconds
+            rx = self._clock.now().nanoseconds
+            if not self._accept_stamp("gyro/data", msg, rx):
+                return
+            sm.dq1_rad_s = msg.angular_velocity.y  # a rate gyro along base_link's axes
+            sm.gyro_rx_ns = rx
         except Exception as err:
             sm.refuse(f"gyro/data: bad message: {err!r}")
 
@@ -502,16 +523,27 @@ class ControllerNode(LifecycleNode):
         """Store the four encoder angles (by name), the stamp and the receive time."""
         sm = self._samples
         try:
-            bad = self._joints.decode(msg, sm.joint_pos_rad)
+            rx = self._clock.now().nanoseconds
+            if not self._accept_stamp("joint_states", msg, rx):
+                return
+            bad = self._joints.decode(msg, sm.joint_pos_rad, sm.joint_vel_rad_s)
             if bad:
                 sm.refuse(f"joint_states: {bad}")
                 return
+            sm.joint_has_vel = len(msg.velocity) > 0
             stamp = stamp_ns(msg.header.stamp)
-            rx = self._clock.now().nanoseconds
             sm.joint_stamp_ns = stamp if stamp > 0 else rx
             sm.joint_rx_ns = rx
         except Exception as err:
             sm.refuse(f"joint_states: bad message: {err!r}")
+
+    def _accept_stamp(self, topic: str, msg: Any, rx_ns: int) -> bool:
+        """The stamp rules (tick.stamp_rule); an unset stamp (0) passes (received now)."""
+        stamp = stamp_ns(msg.header.stamp)
+        if stamp == 0:
+            return True
+        tol_ns = round(self._rt.tick.limits.stamp_future_s * 1e9) if self._rt else 0
+        return self._samples.accept_stamp(topic, stamp, rx_ns, tol_ns)
 
     # ---------------------------------------------------------------- the tick
 
@@ -522,7 +554,7 @@ class ControllerNode(LifecycleNode):
         except Exception as err:
             st = self._state
             sup = fault(st.sup, f"internal error in the control step: {err!r}")
-            self._state = type(st)(sup, st.est, st.running, st.epoch_ns)
+            self._state = dataclasses.replace(st, sup=sup)
             self.send_zero(Mode.FAULT)
 
     def _tick(self) -> None:
@@ -592,7 +624,7 @@ class ControllerNode(LifecycleNode):
         sup = self._state.sup
         level, message, values = controller_status(
             rt, mode, sup, self._x, self._samples.joint_pos_rad,
-            self._ticks, self._saturated_ticks, self._compute_max_s,
+            self._ticks, self._saturated_ticks, self._compute_max_s, self._samples,
         )  # fmt: skip
         status = DiagnosticStatus()
         # the full name: /diagnostics is global, shared by the robots of a domain

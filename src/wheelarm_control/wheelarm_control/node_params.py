@@ -9,6 +9,7 @@ node swaps whole. No ROS import: the node declares what this module lists.
 from __future__ import annotations
 
 import difflib
+import math
 import os
 import re
 from collections.abc import Iterator, Mapping, Sequence
@@ -19,6 +20,7 @@ import numpy as np
 import yaml
 
 from . import stability
+from .conventions import ImuMount
 from .effort import COMMAND_INTERFACES, DEFAULT_COMMAND_JOINTS, EffortMap, check_command_interface
 from .errors import ParamError
 from .params import (
@@ -77,6 +79,22 @@ NODE_SCHEMA: dict[str, ParamSpec] = {
         "tau = n Kt i per joint)",
         read_only=True,
     ),
+    "rate_from_imu": ParamSpec(
+        False,
+        "take dq1 from imu/data's angular_velocity (one combined IMU); no gyro/data",
+        read_only=True,
+    ),
+    "imu_mount_rpy_deg": ParamSpec(
+        [0.0, 0.0, 0.0],
+        "roll, pitch, yaw of the IMU frame in base_link [deg] (as a URDF joint's rpy)",
+        lo=-360.0,
+        hi=360.0,
+    ),
+    "imu_frame_id": ParamSpec("", "the frame_id imu/data must carry; empty = any (not checked)"),
+    "use_encoder_velocities": ParamSpec(
+        False,
+        "dq2, dq3 from joint_states velocities when present (else difference quotients)",
+    ),
     "command_joints": ParamSpec(
         list(DEFAULT_COMMAND_JOINTS),
         "order of the 4 joint efforts of an effort command (each wheel and arm "
@@ -118,6 +136,12 @@ class Runtime:
         Theorem 1's gamma (NaN if Assumption 1 cannot be evaluated).
     assumption1 : dict[str, float]
         Margins of Assumption 1 (each must be > 0).
+    imu_mount : ImuMount
+        The IMU's mounting rotation in base_link.
+    rate_from_imu : bool
+        dq1 from imu/data (one combined IMU), no gyro/data.
+    imu_frame_id : str
+        The frame imu/data must carry ('' = any).
     command_interface : str
         ``motor_command`` or ``effort`` (:data:`wheelarm_control.effort.COMMAND_INTERFACES`).
     effort : EffortMap
@@ -133,6 +157,9 @@ class Runtime:
     assumption1: dict[str, float]
     command_interface: str
     effort: EffortMap
+    imu_mount: ImuMount
+    rate_from_imu: bool
+    imu_frame_id: str
 
 
 def _joint_pair(key: str, value: Any) -> tuple[str, str]:
@@ -214,14 +241,34 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
     sec = stability.section4(robot, ctrl)
     return Runtime(
         cfg=cfg,
-        tick=tick_config(cfg),
+        tick=tick_config(cfg, use_encoder_velocities=_flag("use_encoder_velocities", values)),
         robot_file=robot_file,
         joint_names=names,  # type: ignore[arg-type]
         gamma=sec.gamma,
         assumption1=stability.assumption1_margins(sec),
         command_interface=interface,
         effort=effort,
+        imu_mount=ImuMount(*(math.radians(v) for v in _rpy(values["imu_mount_rpy_deg"]))),
+        rate_from_imu=_flag("rate_from_imu", values),
+        imu_frame_id=_text("imu_frame_id", values),
     )
+
+
+def _flag(key: str, values: dict[str, Any]) -> bool:
+    if not isinstance(values[key], bool):
+        raise ParamError(f"controller.{key} = {values[key]!r}: must be a bool")
+    return values[key]
+
+
+def _text(key: str, values: dict[str, Any]) -> str:
+    if not isinstance(values[key], str):
+        raise ParamError(f"controller.{key} = {values[key]!r}: must be a string")
+    return values[key]
+
+
+def _rpy(value: Any) -> tuple[float, float, float]:
+    spec = NODE_SCHEMA["imu_mount_rpy_deg"]
+    return tuple(check_value("controller", "imu_mount_rpy_deg", spec, plain(value)))
 
 
 def plain(value: Any) -> Any:

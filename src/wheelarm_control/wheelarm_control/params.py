@@ -59,6 +59,10 @@ NODE_ONLY_KEYS: frozenset[str] = frozenset(
         "arm_joints",
         "command_interface",
         "command_joints",
+        "rate_from_imu",
+        "imu_mount_rpy_deg",
+        "imu_frame_id",
+        "use_encoder_velocities",
     }
 )
 
@@ -262,8 +266,9 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
         0.0, "first-order filter of the encoder difference quotients [s]; 0 = off", 0.0, 1.0
     ),
     "sensor_timeout_periods": ParamSpec(
-        3.0,
-        "a sensor not received for this many control periods faults [-]; "
+        8.0,
+        "a sensor with no new sample for this many control periods (ticks, and as long "
+        "in time) faults [-]; 8 at 100 Hz catches a stop within 90 ms; "
         f"the timeout must also be <= {MAX_SENSOR_TIMEOUT_S:g} s",
         1.0,
         50.0,

@@ -66,7 +66,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
-from wheelarm_control.conventions import pitch_quaternion, set_stamp, stamp_ns
+from wheelarm_control.conventions import ImuMount, pitch_quaternion, set_stamp, stamp_ns
 from wheelarm_control.effort import EFFORT_TOPIC
 from wheelarm_control.errors import ParamError
 from wheelarm_control.qos import (
@@ -138,15 +138,17 @@ class SimulatorNode(Node):
         self.bad_commands = 0
         self.realtime_overruns = 0
         self._wall_live: float | None = None
-        self._last_imu: tuple[int, float] | None = None
+        self._last_imu: tuple[int, float, float] | None = None
         self._last_gyro: tuple[int, float] | None = None
-        self._last_joints: tuple[int, float, float] | None = None
+        self._last_joints: tuple[int, float, float, float, float] | None = None
 
         # messages, reused
         sp = cfg.sensors
         self._imu_msg = Imu()
         self._imu_msg.header.frame_id = cfg.frame_id
-        self._imu_msg.angular_velocity_covariance[0] = -1.0
+        self._imu_msg.angular_velocity_covariance[4] = sp.gyro_noise_std_rad_s**2
+        p = self.params
+        self._mount = ImuMount(*(math.radians(a) for a in p.imu_mount_rpy_deg))
         self._imu_msg.linear_acceleration_covariance[0] = -1.0
         self._imu_msg.orientation_covariance[0] = sp.imu_noise_std_rad**2
         self._gyro_msg = Imu()
@@ -155,8 +157,14 @@ class SimulatorNode(Node):
         self._gyro_msg.linear_acceleration_covariance[0] = -1.0
         self._gyro_msg.angular_velocity_covariance[4] = sp.gyro_noise_std_rad_s**2
         self._joint_msg = JointState()
-        self._joint_msg.name = list(cfg.joint_names)
-        self._joint_msg.position = [0.0, 0.0, 0.0, 0.0]  # filled in place from here on
+        # broadcaster style: every joint of the robot, in its own order, with velocities
+        names = list(cfg.joint_names)
+        if p.joint_states_style == "broadcaster":
+            names = ["caster_left", names[0], names[3], names[1], "caster_right", names[2]]
+            self._joint_msg.velocity = [0.0] * len(names)
+        self._joint_slots = [names.index(n) for n in cfg.joint_names]
+        self._joint_msg.name = names
+        self._joint_msg.position = [0.0] * len(names)  # filled in place from here on
         self._true_msg = JointState()
         self._true_msg.name = ["q1", "q2", "q3"]
         self._true_msg.position = [0.0, 0.0, 0.0]
@@ -373,12 +381,14 @@ class SimulatorNode(Node):
 
     # ---------------------------------------------------------------- messages
 
-    def _publish_imu(self, t_ns: int, q1: float) -> None:
+    def _publish_imu(self, t_ns: int, q1: float, dq1: float) -> None:
         m = self._imu_msg
         set_stamp(m.header.stamp, t_ns)
         o = m.orientation
-        o.x, o.y, o.z, o.w = pitch_quaternion(q1)
-        self._last_imu = (t_ns, q1)
+        o.x, o.y, o.z, o.w = self._mount.imu_quaternion(*pitch_quaternion(q1))
+        w = m.angular_velocity
+        w.x, w.y, w.z = self._mount.imu_rate(dq1)
+        self._last_imu = (t_ns, q1, dq1)
         self._imu_pub.publish(m)
 
     def _publish_gyro(self, t_ns: int, dq1: float) -> None:
@@ -388,13 +398,20 @@ class SimulatorNode(Node):
         self._last_gyro = (t_ns, dq1)
         self._gyro_pub.publish(m)
 
-    def _publish_joints(self, t_ns: int, wheel: float, arm: float) -> None:
+    def _publish_joints(
+        self, t_ns: int, wheel: float, arm: float, wheel_rate: float, arm_rate: float
+    ) -> None:
         m = self._joint_msg
         set_stamp(m.header.stamp, t_ns)
+        wl, wr, al, ar = self._joint_slots
         p = m.position
-        p[0] = p[1] = wheel
-        p[2] = p[3] = arm
-        self._last_joints = (t_ns, wheel, arm)
+        p[wl] = p[wr] = wheel
+        p[al] = p[ar] = arm
+        if m.velocity:
+            v = m.velocity
+            v[wl] = v[wr] = wheel_rate
+            v[al] = v[ar] = arm_rate
+        self._last_joints = (t_ns, wheel, arm, wheel_rate, arm_rate)
         self._joint_pub.publish(m)
 
     def _publish_true(self, t_ns: int, x: tuple[float, ...]) -> None:

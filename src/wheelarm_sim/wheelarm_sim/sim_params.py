@@ -59,6 +59,8 @@ _DEFAULTS: dict[str, Any] = {
     "command_timeout_s": 1.0,
     "command_timeout_action": "zero",
     "frame_id": "base_link",
+    "imu_mount_rpy_deg": [0.0, 0.0, 0.0],
+    "joint_states_style": "minimal",
     "wheel_joints": ["wheel_left", "wheel_right"],
     "arm_joints": ["arm_left", "arm_right"],
     "command_interface": COMMAND_INTERFACES[0],
@@ -93,6 +95,10 @@ DESCRIPTIONS: dict[str, str] = {
     "command_timeout_s": "lockstep: wall time to wait for a command before reporting [s]",
     "command_timeout_action": "lockstep, after a timeout: zero (advance, zero current) | wait",
     "frame_id": "frame_id of the IMU messages",
+    "imu_mount_rpy_deg": "roll, pitch, yaw of the IMU frame in base_link [deg]: imu/data is "
+    "reported in the turned frame (orientation and angular velocity)",
+    "joint_states_style": "minimal (the 4 joints, positions) or broadcaster (as a "
+    "ros2_control joint_state_broadcaster: every joint, casters too, with velocities)",
     "wheel_joints": "[left, right] wheel joint names (angle rel. to the body, q2 - q1)",
     "arm_joints": "[left, right] arm joint names (q3)",
     "command_interface": "command input: motor_command (wheelarm_msgs/MotorCommand, currents "
@@ -117,6 +123,7 @@ DESCRIPTIONS: dict[str, str] = {
 }
 
 _CLOCK_MODES = ("lockstep", "realtime")
+_JOINT_STYLES = ("minimal", "broadcaster")
 _TIMEOUT_ACTIONS = ("zero", "wait")
 _NUMBER_KEYS: tuple[str, ...] = (
     "physics_rate_hz",
@@ -167,6 +174,10 @@ class SimulatorParams:
     """Lockstep, after a timeout: 'zero' (advance with zero current) or 'wait'."""
     frame_id: str
     """frame_id of the IMU messages."""
+    imu_mount_rpy_deg: tuple[float, float, float]
+    """Roll, pitch, yaw of the IMU frame in base_link [deg]."""
+    joint_states_style: str
+    """``minimal`` or ``broadcaster`` (every joint, with velocities)."""
     wheel_joints: tuple[str, str]
     arm_joints: tuple[str, str]
     """[left, right] joint names in joint_states."""
@@ -208,6 +219,17 @@ class SimulatorParams:
         for key in ("robot_params_file", "frame_id"):
             rule(key, isinstance(v[key], str), "must be a string")
         rule("clock_mode", v["clock_mode"] in _CLOCK_MODES, "must be lockstep or realtime")
+        style = v["joint_states_style"]
+        rule("joint_states_style", style in _JOINT_STYLES, "must be minimal or broadcaster")
+        rpy = v["imu_mount_rpy_deg"]
+        rule(
+            "imu_mount_rpy_deg",
+            isinstance(rpy, list | tuple)
+            and len(rpy) == 3
+            and all(not isinstance(a, bool) and isinstance(a, int | float) for a in rpy)
+            and all(abs(a) <= 360.0 for a in rpy),
+            "must be 3 numbers in [-360, 360] deg",
+        )
         interface = check_command_interface(_SEC, v["command_interface"])
         wheels = name_pair(_SEC, "wheel_joints", v["wheel_joints"])
         arms = name_pair(_SEC, "arm_joints", v["arm_joints"])
@@ -249,6 +271,8 @@ class SimulatorParams:
             command_timeout_s=f["command_timeout_s"],
             command_timeout_action=action,
             frame_id=v["frame_id"],
+            imu_mount_rpy_deg=tuple(float(a) for a in rpy),
+            joint_states_style=style,
             wheel_joints=wheels,
             arm_joints=arms,
             command_interface=interface,
@@ -276,7 +300,7 @@ class SimulatorParams:
                 out[key] = getattr(self.sensors, key)
             elif key.startswith("plant_scale."):
                 out[key] = self.plant_scale[ROBOT_KEYS.index(key[len("plant_scale.") :])]
-            elif key in ("wheel_joints", "arm_joints", "command_joints"):
+            elif key in ("wheel_joints", "arm_joints", "command_joints", "imu_mount_rpy_deg"):
                 out[key] = list(getattr(self, key))
             else:
                 out[key] = getattr(self, key)

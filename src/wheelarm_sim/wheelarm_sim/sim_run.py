@@ -162,9 +162,9 @@ class SimRun:
         cfg: SimConfig,
         t0_ns: int,
         *,
-        on_imu: Callable[[int, float], None],
+        on_imu: Callable[[int, float, float], None],
         on_gyro: Callable[[int, float], None],
-        on_joints: Callable[[int, float, float], None],
+        on_joints: Callable[[int, float, float, float, float], None],
         on_true: Callable[[int, State], None],
     ) -> None:
         self.cfg = cfg
@@ -174,9 +174,11 @@ class SimRun:
         self._k = model_constants(cfg.robot)
         sp = cfg.sensors
         self._sensors = SensorModel(sp, np.random.default_rng(cfg.seed))
-        self._imu_q = DelayLine[tuple[int, float]](round(sp.imu_latency_s * 1e9))
+        self._imu_q = DelayLine[tuple[int, float, float]](round(sp.imu_latency_s * 1e9))
         self._gyro_q = DelayLine[tuple[int, float]](round(sp.gyro_latency_s * 1e9))
-        self._joint_q = DelayLine[tuple[int, float, float]](round(sp.joint_latency_s * 1e9))
+        self._joint_q = DelayLine[tuple[int, float, float, float, float]](
+            round(sp.joint_latency_s * 1e9)
+        )
         self.x: State = cfg.x0  # the true state: q1, q2, q3 [rad], dq1, dq2, dq3 [rad/s]
         self.u = (0.0, 0.0)  # the held drive currents (arm, wheel) [A]
         self.j = 0  # physics steps since t0
@@ -270,26 +272,28 @@ class SimRun:
         t_ns = self.t0_ns + j * cfg.dt_ns
         s = self._sensors
         if j % cfg.every_imu == 0:
-            self._imu_q.push(t_ns, (t_ns, s.imu_pitch(x[0])))
+            # a combined IMU's own rate: the true rate plus the gyro bias (no extra draw)
+            self._imu_q.push(t_ns, (t_ns, s.imu_pitch(x[0]), x[3] + s.params.gyro_bias_rad_s))
         if j % cfg.every_gyro == 0:
             self._gyro_q.push(t_ns, (t_ns, s.gyro_rate(x[3])))
         if j % cfg.every_joints == 0:
             wheel = s.encoder(wheel_encoder_from_q2(x[1], x[0]))
-            self._joint_q.push(t_ns, (t_ns, wheel, s.encoder(x[2])))
+            # encoder velocities: the joints' true rates (the wheel's relative to the body)
+            self._joint_q.push(t_ns, (t_ns, wheel, s.encoder(x[2]), x[4] - x[3], x[5]))
 
     def _deliver(self, j: int) -> None:
         """Hand out the queued samples whose latency has passed (unless dropped)."""
         now = self.t0_ns + j * self.cfg.dt_ns
         s = self._sensors
-        for t_ns, q1 in self._imu_q.pop_due(now):
+        for t_ns, q1, rate in self._imu_q.pop_due(now):
             if not s.dropped():
-                self._on_imu(t_ns, q1)
+                self._on_imu(t_ns, q1, rate)
         for t_ns, dq1 in self._gyro_q.pop_due(now):
             if not s.dropped():
                 self._on_gyro(t_ns, dq1)
-        for t_ns, wheel, arm in self._joint_q.pop_due(now):
+        for t_ns, wheel, arm, wheel_rate, arm_rate in self._joint_q.pop_due(now):
             if not s.dropped():
-                self._on_joints(t_ns, wheel, arm)
+                self._on_joints(t_ns, wheel, arm, wheel_rate, arm_rate)
 
     def summary(self, wall_s: float, **counters: int) -> dict[str, Any]:
         """The run's summary: final state [deg], max |q2|, upright, counters, speed."""

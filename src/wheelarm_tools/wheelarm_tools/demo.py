@@ -178,9 +178,7 @@ def change_state(domain_id: int, transition: int, timeout_s: float = 20.0) -> No
 
     context = rclpy.Context()
     # the demo handles SIGINT/SIGTERM itself (stop the children, remove the run)
-    rclpy.init(
-        context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO
-    )
+    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node("wheelarm_demo", context=context)
         client = node.create_client(ChangeState, "/controller/change_state")
