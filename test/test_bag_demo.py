@@ -145,30 +145,25 @@ def test_replay_drives_the_controller_to_the_recorded_commands(demo_run, ros, ro
             30.0,
             "the player and the controller process to be matched",
         )
-        # spin the sink while playing: play one record at a time
-        # from just before the first command: what was recorded before the recorder's first
-        # /clock is stamped 0 (no sim time yet), which a controller would see as a jump
-        start_ns = int(run.state.stamp_ns[run.state.mode != 0][0]) - 50_000_000
-        records = (r for r in iter_raw(bag, topics) if r.timestamp_ns >= start_ns)
-        import time as _time
+        # Played in lockstep, as the simulator runs: a period's records, then its /clock,
+        # then wait for the controller's command of that period before the next one. (At
+        # wall-clock timing a loaded machine skips ticks: the controller's /clock
+        # subscription is best effort, depth 1.) From just before the first command:
+        # what was recorded before the recorder's first /clock is stamped 0 (no sim time).
+        from wheelarm_bag.reader import decode
+        from wheelarm_bag.typestore import make_typestore
 
-        done = False
-        t0 = _time.monotonic()
-        first = None
-        rate = 1.0
-        while not done:
-            try:
-                rec = next(records)
-            except StopIteration:
-                break
-            if first is None:
-                first = rec.timestamp_ns
-            due = t0 + (rec.timestamp_ns - first) * 1e-9 / rate
-            while _time.monotonic() < due:
-                ros.executor.spin_once(timeout_sec=max(0.0, min(0.005, due - _time.monotonic())))
-            play(player, [rec], rate=rate)
-        # the replay is not lockstep and may skip ticks, so there is no known last command:
-        # wait until the controller's commands stop arriving (0.5 s without one)
+        ts = make_typestore()
+        start_ns = int(run.state.stamp_ns[run.state.mode != 0][0]) - 50_000_000
+        for rec in iter_raw(bag, topics):
+            if rec.timestamp_ns < start_ns:
+                continue
+            play(player, [rec], rate=1.0)
+            if rec.topic == "/clock":
+                c = decode(ts, rec).clock
+                t_ns = c.sec * 10**9 + c.nanosec
+                # a tick the recorded controller did not make has no command: go on after 1 s
+                ros.spin_until(lambda t=t_ns: t in got, 1.0)
         ros.settle(lambda: len(got), quiet_s=0.5, timeout_s=10.0, what="motor_command")
     finally:
         ctl.terminate()
@@ -176,10 +171,9 @@ def test_replay_drives_the_controller_to_the_recorded_commands(demo_run, ros, ro
     live = [s for s in recorded if run.state.mode[np.searchsorted(run.state.stamp_ns, s)] != 0]
     both = [s for s in live if s in got]
     du = np.array([np.abs(np.subtract(got[s], recorded[s])) for s in both]).max(axis=1)
-    # Not lockstep: the player does not wait for the controller, and the controller's
-    # /clock subscription (rclpy TimeSource) is best effort, depth 1, so a tick can be
-    # skipped or run before its period's samples arrive. Those ticks differ (by one
-    # period's change of the command); the typical tick reproduces the recorded command.
+    # In lockstep every recorded tick is replayed; a tick whose samples arrived after
+    # its /clock may still differ (by one period's change of the command); the typical
+    # tick reproduces the recorded command.
     assert len(both) >= 0.7 * len(live)
     p50, p90 = np.percentile(du, [50, 90])
     assert p50 <= 1e-3, (p50, p90)
