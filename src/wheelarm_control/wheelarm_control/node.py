@@ -184,7 +184,13 @@ class ControllerNode(LifecycleNode):
         self.create_service(Trigger, "~/stop", self._srv_stop)
         self.create_service(Trigger, "~/reset", self._srv_reset)
         # names a clock mismatch or a missing sensor in one WARN line (steady timer, 1 Hz)
-        self._watch = StartupWatch(self, SENSORS, self._startup_phase)
+        self._watch = StartupWatch(
+            self,
+            SENSORS,
+            self._startup_phase,
+            command_topic=lambda: self._cmd_out.publisher.topic_name if self._cmd_out else None,
+            refuse=lambda reason: self._samples.refuse(reason),
+        )
 
         if (
             self.get_parameter("autostart").value is True
@@ -632,6 +638,7 @@ class ControllerNode(LifecycleNode):
         status.hardware_id = "wheelarm"
         status.level = _LEVELS[level]
         status.message = message
+        values.update({f"graph: {k}": v for k, v in self._watch.holding.items()})
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         diag = self._diag_msg
         set_stamp(diag.header.stamp, now_ns)

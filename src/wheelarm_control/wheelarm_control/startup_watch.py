@@ -1,4 +1,9 @@
-"""Why a controller idles: a clock that does not match, or a sensor that never came.
+"""Why a controller idles or must not drive: the clock, the sensors, the graph.
+
+Also the graph: a second publisher on the controller's command topic (another
+controller, or anything else that commands the drives) makes this controller refuse
+to drive — the tick latches FAULT, zero current, naming the other node — and a second
+``/clock`` source is named (two simulators, or a player with ``--clock`` beside one).
 
 A controller on wall time beside a lockstep simulator, or one on ``use_sim_time`` with
 nothing publishing ``/clock``, leaves the robot lying still without any error: the
@@ -20,7 +25,20 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 
-__all__ = ["CHECK_PERIOD_S", "SILENCE_S", "StartupWatch", "clock_mismatch", "missing_sensors"]
+__all__ = [
+    "ALLOWED_CO_PUBLISHERS",
+    "CHECK_PERIOD_S",
+    "SILENCE_S",
+    "StartupWatch",
+    "clock_mismatch",
+    "clock_sources",
+    "missing_sensors",
+    "other_commanders",
+]
+
+#: Nodes that may publish on the command topic beside the controller: the effort
+#: watchdog publishes zeros there when the controller has stopped.
+ALLOWED_CO_PUBLISHERS: frozenset[str] = frozenset({"effort_watchdog"})
 
 #: How often the watch looks [s, wall].
 CHECK_PERIOD_S = 1.0
@@ -69,6 +87,35 @@ def clock_mismatch(
     return ""
 
 
+def other_commanders(topic: str, publishers: Sequence[str], me: str) -> str:
+    """Another node commanding on ``topic``: the line to log and fault with, or ''.
+
+    ``publishers`` are the fully qualified names of the topic's publishers; ``me`` this
+    node's. The effort watchdog (:data:`ALLOWED_CO_PUBLISHERS`) is allowed.
+    """
+    others = sorted(
+        {p for p in publishers if p != me and p.rsplit("/", 1)[-1] not in ALLOWED_CO_PUBLISHERS}
+    )
+    if not others:
+        return ""
+    return (
+        f"another commander on {topic}: {', '.join(others)}; this controller does not drive "
+        "(zero current) while it is not the only one: stop the other, or put each robot in "
+        "its own namespace, then ~/reset"
+    )
+
+
+def clock_sources(topic: str, publishers: Sequence[str]) -> str:
+    """More than one ``/clock`` source: the line naming them, or ''."""
+    names = sorted(set(publishers))
+    if len(publishers) <= 1:
+        return ""
+    return (
+        f"{len(publishers)} sources on {topic} ({', '.join(names)}): sim time jumps between "
+        "them; run one simulator (or player --clock) per domain, or remap /clock per robot"
+    )
+
+
 def missing_sensors(received: Sequence[tuple[str, bool, int]]) -> str:
     """The sensors still waited for, or '' if every one has arrived.
 
@@ -107,11 +154,15 @@ class StartupWatch:
         sensors: Sequence[str],
         sample_state: Callable[[], tuple[bool, Sequence[bool]]],
         silence_s: float = SILENCE_S,
+        command_topic: Callable[[], str | None] = lambda: None,
+        refuse: Callable[[str], None] = lambda reason: None,
     ) -> None:
         self._node = node
         self._sensors = tuple(sensors)
         self._sample_state = sample_state
         self._silence_s = silence_s
+        self._command_topic = command_topic
+        self._refuse = refuse
         self._ros_ns: int | None = None
         self._ros_moved = time.monotonic()
         self._waiting_since: float | None = None
@@ -149,6 +200,16 @@ class StartupWatch:
         )
         if line:
             holds[f"clock, use_sim_time={use_sim_time}"] = line
+        line = clock_sources(clock, _publisher_names(node, clock))
+        if line:
+            holds["clock sources"] = line
+        topic = self._command_topic()
+        if topic is not None:
+            me = node.get_fully_qualified_name()
+            line = other_commanders(topic, _publisher_names(node, topic), me)
+            if line:
+                holds["commanders"] = line
+                self._refuse(line)  # latched by the next tick: FAULT, zero current
         phase, got = self._sample_state()
         if phase == "running" and self._phase != "running":
             node.get_logger().info(
@@ -172,3 +233,17 @@ class StartupWatch:
                 node.get_logger().warn(text)
         self._named = holds
         return holds
+
+    @property
+    def holding(self) -> dict[str, str]:
+        """What the last check found (condition -> line), for the diagnostics."""
+        return dict(self._named)
+
+
+def _publisher_names(node: Any, topic: str) -> list[str]:
+    """Fully qualified node names of a topic's publishers (one per publisher)."""
+    out = []
+    for info in node.get_publishers_info_by_topic(topic):
+        ns = info.node_namespace.rstrip("/")
+        out.append(f"{ns}/{info.node_name}")
+    return out

@@ -1,0 +1,79 @@
+"""The graph: a second commander or a second /clock source is named; a controller that is
+not the only commander does not drive."""
+
+from __future__ import annotations
+
+import pytest
+from ros_helpers import PERIOD_NS, ScriptedRobot
+from test_node_controller import make_controller
+
+from wheelarm_control.startup_watch import clock_sources, other_commanders
+
+SMC, FAULT = 1, 3
+
+
+def test_other_commanders_rule():
+    assert other_commanders("/motor_command", ["/controller"], "/controller") == ""
+    line = other_commanders("/motor_command", ["/controller", "/r2/controller"], "/controller")
+    assert "/r2/controller" in line and "does not drive" in line
+    # the effort watchdog may publish zeros on the effort topic
+    topic = "/effort_controller/commands"
+    assert other_commanders(topic, ["/controller", "/effort_watchdog"], "/controller") == ""
+
+
+def test_clock_sources_rule():
+    assert clock_sources("/clock", ["/simulator"]) == ""
+    assert "/player" in clock_sources("/clock", ["/simulator", "/player"])
+
+
+def test_a_second_commander_faults_the_controller_and_is_named(ros):
+    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_msgs.msg import MotorCommand
+
+    ctrl = make_controller(ros)
+    robot = ScriptedRobot(ros)
+    robot.wait_connected()
+    t = PERIOD_NS
+    assert robot.tick(t).mode in (0, SMC)
+    t += PERIOD_NS
+    assert robot.tick(t).mode == SMC
+    import rclpy
+
+    rogue = ros.add(rclpy.create_node("rogue_commander", context=ros.context))
+    rogue.create_publisher(MotorCommand, "motor_command", COMMAND_QOS)
+    import time
+
+    st = None
+    deadline = time.monotonic() + 5.0  # the watch looks once a second (steady clock)
+    while time.monotonic() < deadline:
+        t += PERIOD_NS
+        st = robot.tick(t)
+        if st.mode == FAULT:
+            break
+    assert st.mode == FAULT, "a second publisher on motor_command was not noticed"
+    assert "/rogue_commander" in st.fault_reason and "another commander" in st.fault_reason
+    assert robot.last_command(t).arm_current_a == 0.0
+    assert ctrl._watch.holding.get("commanders", "").startswith("another commander")
+
+
+@pytest.mark.parametrize("n_clocks", [2])
+def test_a_second_clock_source_is_named(ros, n_clocks):
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+
+    from wheelarm_control.qos import CLOCK_PUB_QOS
+
+    ctrl = make_controller(ros)
+    robot = ScriptedRobot(ros)  # one /clock publisher
+    robot.wait_connected()
+    other = ros.add(rclpy.create_node("second_sim", context=ros.context))
+    other.create_publisher(Clock, "/clock", CLOCK_PUB_QOS)
+    seen: list[dict] = [{}]
+
+    def named() -> bool:
+        seen[0] = ctrl._watch.check()
+        return "clock sources" in seen[0]
+
+    ros.wait_for(named, 10.0, "the second /clock source to be named")
+    line = seen[0]["clock sources"]
+    assert "/second_sim" in line and "/scripted_robot" in line
