@@ -157,3 +157,30 @@ def test_sim_run_holds_the_plant_until_released_and_ends_at_the_duration():
     assert got["true"][-1] == (80_000_000, run.x)
     s = run.summary(0.5, periods=8)
     assert s["plant_time_s"] == 0.05 and s["periods"] == 8 and s["sim_s_per_wall_s"] == 0.1
+
+
+def test_an_absurd_finite_command_never_gives_a_nan_state():
+    """1e300 A is finite: the plant stops at its last finite state and says why."""
+    robot = load_robot_params(CONFIG / "robot.yaml")
+    cfg = SimConfig.from_params(SimulatorParams.defaults(), robot)
+    got: list = []
+    run = SimRun(
+        cfg,
+        0,
+        on_imu=lambda *a: got.append(a),
+        on_gyro=lambda *a: got.append(a),
+        on_joints=lambda *a: got.append(a),
+        on_true=lambda *a: got.append(a),
+    )
+    run.start()
+    run.u = run.currents(1e300, -1e300)
+    run.release()
+    run.advance_to(500)
+    assert run.diverged and "non-finite" in run.diverged
+    assert all(math.isfinite(v) for v in run.x)
+    values = [
+        v for a in got for item in a[1:] for v in (item if isinstance(item, tuple) else [item])
+    ]
+    assert values and all(math.isfinite(v) for v in values)  # every message stays finite
+    s = run.summary(1.0, periods=50)
+    assert s["upright"] is False and s["diverged"] == run.diverged

@@ -139,6 +139,7 @@ class SimulatorNode(Node):
         self.realtime_overruns = 0
         self._wall_live: float | None = None
         self._last_imu: tuple[int, float, float] | None = None
+        self._diverged_logged = False
         self._last_gyro: tuple[int, float] | None = None
         self._last_joints: tuple[int, float, float, float, float] | None = None
 
@@ -365,15 +366,23 @@ class SimulatorNode(Node):
                 target = run.j + 100
             if target > run.j and run.advance_to(target):
                 self._finish()
+            self._log_divergence()
         except Exception as err:
             self.get_logger().error(f"realtime step failed: {err!r}", throttle_duration_sec=1.0)
 
     # ---------------------------------------------------------------- stepping
 
+    def _log_divergence(self) -> None:
+        """One ERROR line when an absurd command has stopped the plant."""
+        if self._run.diverged and not self._diverged_logged:
+            self._diverged_logged = True
+            self.get_logger().error(self._run.diverged)
+
     def _advance_period(self) -> None:
         """Lockstep: one controller period, then /clock; start waiting for its command."""
         if self._run.advance_to(self._run.j + self.cfg.steps_per_period):
             self._finish()
+        self._log_divergence()
         if self.cfg.lockstep and not self.done:
             self.periods += 1
             self._publish_clock()

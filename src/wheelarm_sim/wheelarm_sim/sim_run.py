@@ -154,7 +154,8 @@ class SimRun:
 
     __slots__ = (
         "_gyro_q", "_imu_q", "_joint_q", "_k", "_on_gyro", "_on_imu", "_on_joints",
-        "_on_true", "_sensors", "cfg", "j", "live_j", "max_abs_q2", "t0_ns", "u", "x",
+        "_on_true", "_sensors", "cfg", "diverged", "j", "live_j", "max_abs_q2", "t0_ns", "u",
+        "x",
     )  # fmt: skip
 
     def __init__(
@@ -184,6 +185,7 @@ class SimRun:
         self.j = 0  # physics steps since t0
         self.live_j: int | None = None  # step of the first live command (None: held)
         self.max_abs_q2 = 0.0
+        self.diverged = ""  # why the plant stopped: its state would have become non-finite
 
     def start(self) -> None:
         """Take and deliver the samples of step 0 and the true state (the first messages)."""
@@ -251,7 +253,16 @@ class SimRun:
                         tau = cfg.push_torque_nm
                 if cfg.duration_steps:
                     nxt = min(nxt, live + cfg.duration_steps)
-                self.x = rk4_steps(self._k, self.x, self.u, cfg.dt_ns * 1e-9, nxt - j, tau)
+                if not self.diverged:
+                    x = rk4_steps(self._k, self.x, self.u, cfg.dt_ns * 1e-9, nxt - j, tau)
+                    if all(math.isfinite(v) for v in x):
+                        self.x = x
+                    else:  # an absurd command: hold the last finite state, never NaN out
+                        self.diverged = (
+                            f"the plant state became non-finite at t = "
+                            f"{(nxt - live) * cfg.dt_ns * 1e-9:.3f} s under the currents "
+                            f"{self.u} A; it is held at its last finite state"
+                        )
                 q2 = abs(self.x[1])
                 if q2 > self.max_abs_q2:
                     self.max_abs_q2 = q2
@@ -307,7 +318,8 @@ class SimRun:
             "q3_deg": q3,
             "dq2_deg_s": dq2,
             "max_abs_q2_deg": math.degrees(self.max_abs_q2),
-            "upright": abs(q1) < 1.0 and abs(q3) < 1.0 and abs(dq2) < 1.0,
+            "upright": abs(q1) < 1.0 and abs(q3) < 1.0 and abs(dq2) < 1.0 and not self.diverged,
+            "diverged": self.diverged,
             **counters,
             "wall_time_s": wall_s,
             "sim_s_per_wall_s": plant_t / wall_s if wall_s > 0 else math.inf,
