@@ -29,18 +29,15 @@ import sys
 import time
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .effort import EFFORT_TOPIC
 from .errors import ParamError
 from .qos import COMMAND_QOS, no_events_pub, no_events_sub
-from .spin import make_executor, parse_node_args, spin_until_signal
+from .spin import run_node
 
 __all__ = ["DEFAULTS", "DESCRIPTIONS", "EffortWatchdog", "main"]
 
@@ -177,25 +174,7 @@ def main(argv: list[str] | None = None) -> int:
 
     SIGINT and SIGTERM end it normally; a bad parameter exits with 1.
     """
-    args = parse_node_args("effort_watchdog", argv)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    code = 0
-    try:
-        node = EffortWatchdog()
-        executor = make_executor(args.executor)
-        executor.add_node(node)
-        spin_until_signal(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParamError as err:
-        print(f"error: {err}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("effort_watchdog", argv, EffortWatchdog)
 
 
 if __name__ == "__main__":

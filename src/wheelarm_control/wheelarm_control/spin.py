@@ -17,7 +17,14 @@ from typing import Any
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.utilities import remove_ros_args
 
-__all__ = ["EXECUTORS", "default_executor", "make_executor", "parse_node_args", "spin_until_signal"]
+__all__ = [
+    "EXECUTORS",
+    "default_executor",
+    "make_executor",
+    "parse_node_args",
+    "run_node",
+    "spin_until_signal",
+]
 
 #: The executors a node executable can run on, both single-threaded (no locks needed).
 EXECUTORS = ("events", "single")
@@ -81,3 +88,45 @@ def spin_until_signal(executor: Any, done: Any = None) -> str | None:
         for sig, prev in old.items():
             signal.signal(sig, prev)
     return signal.Signals(requested[0]).name if requested else None
+
+
+def run_node(
+    prog: str,
+    argv: list[str] | None,
+    make_node: Any,
+    done: Any = None,
+    on_done: Any = None,
+) -> int:
+    """The whole life of a node executable: init, spin until a signal, clean shutdown.
+
+    ``make_node()`` builds the node (a ``ParamError`` there is one line on stderr and
+    exit 1); with ``done(node)`` the spin also ends when it is true, and ``on_done(node)``
+    runs then (not after a signal). Returns the exit code.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    from .errors import ParamError
+
+    args = parse_node_args(prog, argv)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        executor = make_executor(args.executor)
+        executor.add_node(node)
+        until = None if done is None else (lambda: done(node))
+        if spin_until_signal(executor, done=until) is None and on_done is not None:
+            on_done(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParamError as err:
+        print(f"error: {err}", file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

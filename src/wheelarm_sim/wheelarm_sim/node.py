@@ -56,19 +56,15 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from wheelarm_control.conventions import ImuMount, pitch_quaternion, set_stamp, stamp_ns
 from wheelarm_control.effort import EFFORT_TOPIC
-from wheelarm_control.errors import ParamError
 from wheelarm_control.qos import (
     CLOCK_PUB_QOS,
     COMMAND_QOS,
@@ -77,7 +73,7 @@ from wheelarm_control.qos import (
     no_events_pub,
     no_events_sub,
 )
-from wheelarm_control.spin import make_executor, parse_node_args, spin_until_signal
+from wheelarm_control.spin import run_node
 from wheelarm_msgs.msg import MotorCommand
 
 from .sim_params import DESCRIPTIONS, SimulatorParams
@@ -473,27 +469,13 @@ def main(argv: list[str] | None = None) -> int:
     summary line on stdout (``upright``, final angles, ``sim_s_per_wall_s``...).
     SIGINT and SIGTERM end it normally.
     """
-    args = parse_node_args("simulator", argv)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    code = 0
-    try:
-        node = SimulatorNode()
-        executor = make_executor(args.executor)
-        executor.add_node(node)
-        sim = node
-        if spin_until_signal(executor, done=lambda: sim.done) is None:
-            print(json.dumps(node.summary), flush=True)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParamError as err:
-        print(f"error: {err}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(
+        "simulator",
+        argv,
+        SimulatorNode,
+        done=lambda sim: sim.done,
+        on_done=lambda sim: print(json.dumps(sim.summary), flush=True),
+    )
 
 
 if __name__ == "__main__":
