@@ -18,7 +18,6 @@ bag is unreadable.
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -34,7 +33,7 @@ from rosgraph_msgs.msg import Clock
 
 from .errors import BagError
 from .reader import RawRecord, iter_raw, topic_types
-from .tool import EXIT_USAGE, OneLineParser, fail, held_stderr, run
+from .tool import OneLineParser, held_stderr, ros_tool_main, stop_on_signals
 from .topics import SENSOR_TOPICS, message_class
 
 #: Reliable so subscribers of either reliability match; a deep queue so a burst is kept.
@@ -213,24 +212,11 @@ def build_parser() -> OneLineParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Play a bag; exit 0 when done or stopped by SIGINT/SIGTERM, 1 on an error (one line)."""
-    args_all = sys.argv if argv is None else [PROG, *argv]
-    try:
-        with held_stderr():
-            own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
-    except Exception as err:  # rclpy's RCLInvalidROSArgsError
-        return fail(PROG, f"--ros-args: {err}", EXIT_USAGE)
-    args = build_parser().parse_args(own_args)
-    return run(PROG, lambda: _play(args, args_all))
+    return ros_tool_main(PROG, argv, build_parser, _play)
 
 
 def _play(args: Any, args_all: list[str]) -> int:
-    stop = {"signal": 0}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop["signal"] = signum
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signals()
     if not args.rate > 0 or args.rate == float("inf"):
         raise BagError(f"--rate {args.rate}: must be a positive number")
     wanted = list(SENSOR_TOPICS) if args.sensors else args.topics

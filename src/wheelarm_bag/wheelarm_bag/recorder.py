@@ -31,7 +31,6 @@ import functools
 import json
 import os
 import shutil
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -59,7 +58,7 @@ from wheelarm_control.files import write_text_atomic
 
 from .errors import BagError, DiskFullError
 from .metadata import METADATA_NAME, TopicSpec
-from .tool import EXIT_USAGE, OneLineParser, fail, held_stderr, run
+from .tool import OneLineParser, held_stderr, ros_tool_main, stop_on_signals
 from .topics import DEFAULT_TOPICS, TopicType, message_class, parse_topic
 from .typestore import make_typestore, msgdef_and_hash
 from .writer import DEFAULT_FLUSH_PERIOD_S, STORAGES, BagWriter
@@ -357,24 +356,11 @@ def _remove(path: Path | None) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Record until SIGINT or SIGTERM; exit 0 on a clean close, 1 on an error (one line)."""
-    args_all = sys.argv if argv is None else [PROG, *argv]
-    try:
-        with held_stderr():
-            own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
-    except Exception as err:  # rclpy's RCLInvalidROSArgsError
-        return fail(PROG, f"--ros-args: {err}", EXIT_USAGE)
-    args = build_parser().parse_args(own_args)
-    return run(PROG, lambda: _record(args, args_all))
+    return ros_tool_main(PROG, argv, build_parser, _record)
 
 
 def _record(args: Any, args_all: list[str]) -> int:
-    stop = {"signal": 0}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop["signal"] = signum
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signals()
 
     # everything that can be checked is checked before anything is created
     topics = [parse_topic(t) for t in args.topics] if args.topics else list(DEFAULT_TOPICS)

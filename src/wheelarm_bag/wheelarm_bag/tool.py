@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import tempfile
 from collections.abc import Callable, Iterator
@@ -83,3 +84,35 @@ def run(prog: str, body: Callable[[], int]) -> int:
         return fail(
             prog, f"internal error: {type(err).__name__}: {err} (WHEELARM_DEBUG=1 shows more)"
         )
+
+
+def ros_tool_main(
+    prog: str,
+    argv: list[str] | None,
+    build_parser: Callable[[], argparse.ArgumentParser],
+    body: Callable[[argparse.Namespace, list[str]], int],
+) -> int:
+    """A ROS tool's entry: its own arguments parsed apart from ``--ros-args``, then
+    ``body(args, whole command line)`` under :func:`run` (one line per error)."""
+    import rclpy
+
+    args_all = sys.argv if argv is None else [prog, *argv]
+    try:
+        with held_stderr():
+            own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
+    except Exception as err:  # rclpy's RCLInvalidROSArgsError
+        return fail(prog, f"--ros-args: {err}", EXIT_USAGE)
+    args = build_parser().parse_args(own_args)
+    return run(prog, lambda: body(args, args_all))
+
+
+def stop_on_signals() -> dict[str, int]:
+    """SIGINT and SIGTERM set ``stop["signal"]`` (the tool then closes cleanly)."""
+    stop = {"signal": 0}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop["signal"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return stop
