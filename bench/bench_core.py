@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from wheelarm_control import model, supervisor
+from wheelarm_control import model, model_lean, supervisor
 from wheelarm_control.params import ControllerParams, load_robot_params
 from wheelarm_sim import plant, sweep
 
@@ -60,7 +60,7 @@ def ivp_run(
         u1, u2 = out.u_a
 
         def rhs(_t: float, y: np.ndarray, u1: float = u1, u2: float = u2) -> list[float]:
-            a = model.forward_dynamics_lean(k, y[0], y[2], y[3], y[5], u1, u2)
+            a = model_lean.forward_dynamics_lean(k, y[0], y[2], y[3], y[5], u1, u2)
             return [y[3], y[4], y[5], a[0], a[1], a[2]]
 
         if not lean:

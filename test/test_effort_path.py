@@ -3,7 +3,7 @@ and the watchdog that zeros them when the commands stop (issue 11, point 3).
 
 The convention (wheelarm_control.effort): each joint's effort is its own motor's torque,
 n Kt i, so a left/right pair gives the model's E column (E1 = 2 n1 Kt1, E2 = 2 n2 Kt2);
-checked here against model.generalised_forces and model.E. Then the controller node
+checked here against model_lean.generalised_forces and model.E. Then the controller node
 with ``command_interface: effort`` (efforts = its currents, zeros on FAULT, deactivate,
 shutdown, no motor_command publisher), the closed loop controller + simulator both on
 the effort interface in lockstep (the robot stands up, motor_command carries nothing),
@@ -35,7 +35,8 @@ LIB = Path(sys.prefix) / "lib"
 @pytest.mark.parametrize("u", [(1.0, 0.0), (0.0, 1.0), (2.58, -8.57), (-3.1, 11.9)])
 def test_joint_efforts_make_the_models_generalised_forces(robot, u):
     from wheelarm_control.effort import EffortMap, joint_efforts
-    from wheelarm_control.model import E, generalised_forces, model_constants
+    from wheelarm_control.model import E, model_constants
+    from wheelarm_control.model_lean import generalised_forces
 
     u1, u2 = u
     em = EffortMap.make(robot, JOINTS, WHEELS, ARMS)

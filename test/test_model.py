@@ -1,9 +1,9 @@
-"""Tests of wheelarm_control.model against the structure of the equations (oracles)."""
+"""Tests of wheelarm_control.model and model_lean against the equations' structure (oracles)."""
 
 import numpy as np
 import pytest
 
-from wheelarm_control import model
+from wheelarm_control import model, model_lean
 from wheelarm_control.errors import ShapeError
 
 
@@ -119,11 +119,11 @@ def test_lean_path_equals_batched_path(robot):
     gb = model.g_bar(robot, q)
     ddq = model.forward_dynamics(robot, q, dq, u)
     for n in range(300):
-        lean = model.fg_lean(k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2])
+        lean = model_lean.fg_lean(k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2])
         np.testing.assert_allclose(lean[:3], fb[n], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(lean[3:], gb[n].ravel(), rtol=1e-12, atol=1e-12)
         x = (*q[n], *dq[n])
-        dx = model.dynamics_lean(k, x, u[n, 0], u[n, 1])
+        dx = model_lean.dynamics_lean(k, x, u[n, 0], u[n, 1])
         np.testing.assert_allclose(dx[:3], dq[n], rtol=0, atol=0)
         np.testing.assert_allclose(dx[3:], ddq[n], rtol=1e-12, atol=1e-12)
 
@@ -141,12 +141,12 @@ def test_kernel_matches_forward_dynamics(robot):
     u = np.random.default_rng(12).uniform(-10, 10, size=(300, 2))
     k = model.model_constants(robot)
     ref = model.forward_dynamics(robot, q, dq, u)
-    f = model.generalised_forces(k, u[:, 0], u[:, 1])
-    rows = np.stack(model.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
+    f = model_lean.generalised_forces(k, u[:, 0], u[:, 1])
+    rows = np.stack(model_lean.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
     np.testing.assert_allclose(rows, ref, rtol=1e-12, atol=1e-12)
     for n in range(300):
-        fn = model.generalised_forces(k, float(u[n, 0]), float(u[n, 1]))
-        lean = model.accel_lean(k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2], *fn)
+        fn = model_lean.generalised_forces(k, float(u[n, 0]), float(u[n, 1]))
+        lean = model_lean.accel_lean(k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2], *fn)
         assert all(isinstance(v, float) for v in lean)
         np.testing.assert_allclose(lean, ref[n], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(lean, rows[n], rtol=1e-13, atol=1e-13)
@@ -158,12 +158,12 @@ def test_kernel_body_torque_is_a_generalised_force_on_q1(robot):
     tau = np.random.default_rng(15).uniform(-20, 20, size=100)
     k = model.model_constants(robot)
     ref = _reference_accel(robot, q, dq, u, tau)
-    f = model.generalised_forces(k, u[:, 0], u[:, 1], tau)
-    rows = np.stack(model.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
+    f = model_lean.generalised_forces(k, u[:, 0], u[:, 1], tau)
+    rows = np.stack(model_lean.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
     np.testing.assert_allclose(rows, ref, rtol=1e-12, atol=1e-12)
     for n in range(0, 100, 7):
-        fn = model.generalised_forces(k, u[n, 0], u[n, 1], tau[n])
-        lean = model.accel_lean(k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2], *fn)
+        fn = model_lean.generalised_forces(k, u[n, 0], u[n, 1], tau[n])
+        lean = model_lean.accel_lean(k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2], *fn)
         np.testing.assert_allclose(lean, ref[n], rtol=1e-12, atol=1e-12)
 
 
@@ -174,8 +174,8 @@ def test_kernel_with_per_run_constants(robot):
     robots = [robot.scaled({"m1": f, "Kt2": 2.0 - f}) for f in (0.8, 0.95, 1.1, 1.25)]
     ks = [model.model_constants(r) for r in robots]
     kk = model.ModelConstants(*(np.array(v) for v in zip(*ks, strict=True)))
-    f = model.generalised_forces(kk, u[:, 0], u[:, 1], 0.5)
-    rows = np.stack(model.accel_rows(kk, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
+    f = model_lean.generalised_forces(kk, u[:, 0], u[:, 1], 0.5)
+    rows = np.stack(model_lean.accel_rows(kk, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f), axis=-1)
     for n, r in enumerate(robots):
         ref = _reference_accel(r, q[n], dq[n], u[n], 0.5)
         np.testing.assert_allclose(rows[n], ref, rtol=1e-12, atol=1e-12)
@@ -187,10 +187,10 @@ def test_fg_lean_is_the_kernel_split_into_drift_and_gain(robot):
     k = model.model_constants(robot)
     for n in range(100):
         args = (k, q[n, 0], q[n, 2], dq[n, 0], dq[n, 2])
-        fg = model.fg_lean(*args)
-        np.testing.assert_allclose(fg[:3], model.accel_lean(*args, 0.0, 0.0, 0.0), atol=1e-12)
+        fg = model_lean.fg_lean(*args)
+        np.testing.assert_allclose(fg[:3], model_lean.accel_lean(*args, 0.0, 0.0, 0.0), atol=1e-12)
         for j, u in enumerate(((1.0, 0.0), (0.0, 1.0))):
-            acc = model.forward_dynamics_lean(*args, *u)
+            acc = model_lean.forward_dynamics_lean(*args, *u)
             gain = np.subtract(acc, fg[:3])
             np.testing.assert_allclose(gain, fg[3 + j :: 2], rtol=1e-10, atol=1e-11)
 

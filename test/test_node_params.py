@@ -1,7 +1,7 @@
 """The controller's parameter schema as the node sees it, and its start-up checks.
 
 First without ROS: the node's own rows (node_params.NODE_SCHEMA) and the math rows
-(params.CONTROLLER_SCHEMA) are the one home of every default, description and range;
+(param_schema.CONTROLLER_SCHEMA) are the one home of every default, description and range;
 build_runtime turns every start-up failure into a ParamError with a one-line reason; the
 helpers that warn about params files and unknown names follow rcl's matching rules.
 
@@ -38,11 +38,8 @@ from wheelarm_control.node_params import (
     params_files,
     unknown_parameter_warning,
 )
-from wheelarm_control.params import (
-    CONTROLLER_SCHEMA,
-    I_RATED_WHEEL_A,
-    NODE_ONLY_KEYS,
-)
+from wheelarm_control.param_schema import CONTROLLER_SCHEMA, I_RATED_WHEEL_A
+from wheelarm_control.params import NODE_ONLY_KEYS
 
 NUMERIC = [k for k, s in SCHEMA.items() if s.kind in ("float", "int", "floats")]
 

@@ -1,4 +1,4 @@
-"""Tests of wheelarm_control.params: YAML in, validated frozen dataclasses out."""
+"""Tests of wheelarm_control.params and param_schema: YAML in, validated frozen dataclasses out."""
 
 import dataclasses
 import math
@@ -10,16 +10,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wheelarm_control.errors import ParamError, WheelarmError
-from wheelarm_control.params import (
+from wheelarm_control.param_schema import (
     CONTROLLER_KEYS,
     CONTROLLER_SCHEMA,
     I_RATED_ARM_A,
     MAX_SENSOR_TIMEOUT_S,
+    check_drive_limits,
+)
+from wheelarm_control.params import (
     NODE_ONLY_KEYS,
     ROBOT_KEYS,
     ControllerParams,
     RobotParams,
-    check_drive_limits,
     load_controller_params,
     load_robot_params,
 )

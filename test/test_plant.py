@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from wheelarm_control import model, supervisor
+from wheelarm_control import model, model_lean, supervisor
 from wheelarm_control.errors import ParamError, ShapeError
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import Mode
@@ -44,12 +44,12 @@ def test_accelerations_match_model_batched_and_lean(robot: RobotParams) -> None:
     u = np.random.default_rng(2).uniform(-10.0, 10.0, (200, 2))
     ref = model.forward_dynamics(robot, x[:, :3], x[:, 3:], u)
     k = plant.plant_constants(robot)
-    f = model.generalised_forces(k, u[:, 0], u[:, 1], 0.0)
-    got = np.stack(model.accel_rows(k, x[:, 0], x[:, 2], x[:, 3], x[:, 5], *f), axis=-1)
+    f = model_lean.generalised_forces(k, u[:, 0], u[:, 1], 0.0)
+    got = np.stack(model_lean.accel_rows(k, x[:, 0], x[:, 2], x[:, 3], x[:, 5], *f), axis=-1)
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     for i in range(0, 200, 17):
-        fi = model.generalised_forces(k, u[i, 0], u[i, 1], 0.0)
-        lean = model.accel_lean(k, x[i, 0], x[i, 2], x[i, 3], x[i, 5], *fi)
+        fi = model_lean.generalised_forces(k, u[i, 0], u[i, 1], 0.0)
+        lean = model_lean.accel_lean(k, x[i, 0], x[i, 2], x[i, 3], x[i, 5], *fi)
         np.testing.assert_allclose(lean, ref[i], rtol=1e-12, atol=1e-11)
 
 
@@ -62,8 +62,8 @@ def test_push_torque_is_a_generalised_force_on_q1(robot: RobotParams) -> None:
     rhs[:, 0] += tau
     ref = np.linalg.solve(model.M(robot, q), rhs[..., None])[..., 0]
     k = plant.plant_constants(robot)
-    f = model.generalised_forces(k, 1.5, 1.5, tau)
-    got = model.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f)
+    f = model_lean.generalised_forces(k, 1.5, 1.5, tau)
+    got = model_lean.accel_rows(k, q[:, 0], q[:, 2], dq[:, 0], dq[:, 2], *f)
     np.testing.assert_allclose(np.stack(got, axis=-1), ref, rtol=1e-12, atol=1e-11)
 
 

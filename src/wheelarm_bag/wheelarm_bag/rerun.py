@@ -40,7 +40,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
-from wheelarm_control.params import CONTROLLER_KEYS, ControllerParams
+from wheelarm_control.param_schema import CONTROLLER_KEYS
+from wheelarm_control.params import ControllerParams
 from wheelarm_control.supervisor import ControllerConfig, Mode, initial_state, make_config
 from wheelarm_control.supervisor import step as supervisor_step
 from wheelarm_control.tick import Samples, initial_tick_state, tick, tick_config

@@ -74,7 +74,7 @@ from .node_params import (
     plain,
     unknown_parameter_warning,
 )
-from .params import ParamSpec
+from .param_schema import ParamSpec
 from .qos import (
     DIAGNOSTICS_QOS,
     SENSOR_SUB_QOS,

@@ -23,16 +23,14 @@ from . import stability
 from .conventions import ImuMount
 from .effort import COMMAND_INTERFACES, DEFAULT_COMMAND_JOINTS, EffortMap, check_command_interface
 from .errors import ParamError
-from .params import (
+from .param_schema import (
     CONTROLLER_KEYS,
     CONTROLLER_SCHEMA,
-    ControllerParams,
     ParamSpec,
-    RobotParams,
     check_drive_limits,
     check_value,
-    load_robot_params,
 )
+from .params import ControllerParams, RobotParams, load_robot_params
 from .share import config_file
 from .supervisor import ControllerConfig, make_config
 from .tick import TickConfig, tick_config
@@ -58,7 +56,7 @@ __all__ = [
     "unknown_parameter_warning",
 ]
 
-#: The node's own parameters (the math keys are params.CONTROLLER_SCHEMA): one row each.
+#: The node's own parameters (the math keys are param_schema.CONTROLLER_SCHEMA): one row each.
 NODE_SCHEMA: dict[str, ParamSpec] = {
     "robot_params_file": ParamSpec(
         "", "robot YAML (17 keys, SI); empty = config/robot.yaml of the package"

@@ -4,11 +4,9 @@ Every rule failure raises a :class:`~wheelarm_control.errors.ParamError` whose m
 names the key, the value and the rule, e.g.
 ``"controller.lambda2 = 1.5: must be >= 2 (Proposition 1); range [2, 1000]"``.
 
-Every controller parameter has one row in a schema (:class:`ParamSpec`:
-:data:`CONTROLLER_SCHEMA` here, the node's own keys in
-``wheelarm_control.node_params.NODE_SCHEMA``): its default, meaning, unit and range.
-The checks, the ``ros2 param describe`` texts and the node's parameter descriptors
-all read it.
+The controller's values are checked against their rows of the schema
+(:data:`wheelarm_control.param_schema.CONTROLLER_SCHEMA`, the one home of every
+default, meaning, unit and range).
 
 Only the rules that need nothing but the values themselves are checked here; rules that
 need the robot and the controller together (Proposition 1's inertia condition) are
@@ -26,24 +24,25 @@ from typing import Any, Self
 import yaml
 
 from .errors import ParamError
+from .param_schema import (
+    CONTROLLER_KEYS,
+    CONTROLLER_SCHEMA,
+    MAX_SENSOR_TIMEOUT_S,
+    check_keys,
+    check_rule,
+    check_value,
+    finite_float,
+)
 
 __all__ = [
-    "CONTROLLER_KEYS",
-    "CONTROLLER_SCHEMA",
-    "GAIN_MAX",
-    "I_RATED_ARM_A",
-    "I_RATED_WHEEL_A",
-    "MAX_SENSOR_TIMEOUT_S",
     "NODE_ONLY_KEYS",
     "ROBOT_KEYS",
     "ControllerParams",
-    "ParamSpec",
     "RobotParams",
-    "check_drive_limits",
-    "check_value",
     "load_controller_params",
     "load_robot_params",
 ]
+
 
 ROBOT_KEYS: tuple[str, ...] = (
     "m1", "m2", "m3", "m4", "J1", "J2", "J3", "J4",
@@ -66,352 +65,8 @@ NODE_ONLY_KEYS: frozenset[str] = frozenset(
     }
 )
 
-# ------------------------------------------------------------------ the parameter schema
-
-#: Rated peak output current of each arm and each wheel motor drive [A]. An assumption:
-#: the reference robot (shared/spec/robot_reference.yaml, copied unchanged to
-#: config/robot.yaml) gives no drive rating, so it is a controller-side bound here and not
-#: a robot key (RobotParams keeps exactly the reference's 17 keys). 20 A covers the paper's
-#: design (peaks 2.58 A arm, 8.57 A wheel from -120 deg; 14 A wheel from -100 deg) with
-#: margin, and is a common peak rating of servo drives for DC motors of Kt = 0.03 N m/A.
-I_RATED_ARM_A = 20.0
-I_RATED_WHEEL_A = 20.0
-
-#: Longest sensor timeout the watchdog may have [s] (sensor_timeout_periods / rate_hz).
-MAX_SENSOR_TIMEOUT_S = 0.5
-
-#: Bound of the surface weights and reaching gains (lambda1..3, k1, k2).
-GAIN_MAX = 1e3
-
-
-@dataclass(frozen=True, slots=True)
-class ParamSpec:
-    """One row of a parameter schema: default, meaning and unit, range.
-
-    The one home of a parameter's rules: :func:`check_value` (and so
-    :meth:`ControllerParams.from_mapping` and the node's ``build_runtime``) checks
-    them, ``node_params.DESCRIPTIONS`` words them, and the node puts the range in the
-    parameter's ``ParameterDescriptor`` (``FloatingPointRange``/``IntegerRange``), so
-    ``ros2 param describe`` shows what a refusal says. The kind follows the default:
-    a float, an int, a bool, a str, a list of floats (each element in the range) or a
-    list of names.
-
-    Attributes
-    ----------
-    default : Any
-    description : str
-        Meaning and unit, e.g. ``"control rate [Hz]"``.
-    lo, hi : float or None
-        Bounds of a number or of each element of a list of numbers.
-    lo_open, hi_open : bool
-        The bound itself is excluded: ``(lo, hi]`` and so on.
-    lo_note, hi_note : str
-        Why the bound, added to the refusal (``"Proposition 1"``).
-    read_only : bool
-        Cannot change while the node runs.
-    drive_bound : bool
-        ``hi`` is the drive rating: checked where the controller commands drives
-        (:func:`check_drive_limits`, by the node), not by
-        :meth:`ControllerParams.from_mapping`, which also describes the ideal
-        actuators of the Section V studies.
-    """
-
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    lo_note: str = ""
-    hi_note: str = ""
-    read_only: bool = False
-    drive_bound: bool = False
-
-    @property
-    def kind(self) -> str:
-        """``float``, ``int``, ``bool``, ``str``, ``floats`` or ``names``."""
-        d = self.default
-        if isinstance(d, bool):
-            return "bool"
-        if isinstance(d, int):
-            return "int"
-        if isinstance(d, float):
-            return "float"
-        if isinstance(d, str):
-            return "str"
-        return "floats" if all(isinstance(v, float) for v in d) else "names"
-
-    @property
-    def size(self) -> int:
-        """Number of elements of a list parameter (0 for a scalar)."""
-        return len(self.default) if self.kind in ("floats", "names") else 0
-
-    def range_text(self) -> str:
-        """The range as an interval, e.g. ``(0, 1000]`` ('' for a non-number)."""
-        if self.lo is None or self.hi is None:
-            return ""
-        return (
-            f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
-        )
-
-    def describe(self) -> str:
-        """The ``ros2 param describe`` text: meaning, unit, range and its reasons."""
-        text = self.description
-        rng = self.range_text()
-        if rng:
-            each = "each element in " if self.kind == "floats" else "in "
-            notes = "; ".join(n for n in (self.lo_note, self.hi_note) if n)
-            text += f"; {each}{rng}" + (f" ({notes})" if notes else "")
-        if self.read_only:
-            text += " (read-only)"
-        return text
-
-    def refusal(self, value: float, *, upper: bool = True) -> str:
-        """Why a number is outside the range ('' if it is inside); ``upper=False``
-        leaves out the upper bound."""
-        if self.lo is not None and not (value > self.lo if self.lo_open else value >= self.lo):
-            rule = f"must be {'>' if self.lo_open else '>='} {self.lo:g}"
-            note = self.lo_note
-        elif (
-            upper
-            and self.hi is not None
-            and not (value < self.hi if self.hi_open else value <= self.hi)
-        ):
-            rule = f"must be {'<' if self.hi_open else '<='} {self.hi:g}"
-            note = self.hi_note
-        else:
-            return ""
-        return rule + (f" ({note})" if note else "") + f"; range {self.range_text()}"
-
-
-def _gain(default: float, description: str, lo_open: bool = True) -> ParamSpec:
-    return ParamSpec(default, description, 0.0, GAIN_MAX, lo_open=lo_open)
-
-
-#: The math parameters of the controller (the YAML form of ControllerParams, in the
-#: order of config/controller.yaml): default = the paper's design (Section V).
-CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
-    "rate_hz": ParamSpec(
-        100.0,
-        "control rate [Hz]",
-        10.0,
-        1000.0,
-        read_only=True,
-    ),
-    "lambda1": _gain(4.0, "sliding surface weight on theta_g, Eq. (7) [1/s]"),
-    "lambda2": ParamSpec(
-        2.0,
-        "sliding surface weight on dtheta_g, Eq. (7) [-]",
-        2.0,
-        GAIN_MAX,
-        lo_note="Proposition 1",
-    ),
-    "lambda3": _gain(1.0, "sliding surface weight on q3, Eq. (7) [1/s]"),
-    "k1": _gain(2.0, "reaching gain of s1, Eq. (11) [rad/s^2]"),
-    "k2": _gain(2.0, "reaching gain of s2, Eq. (11) [rad/s^2]"),
-    "c": ParamSpec(1.0, "tanh(c s) slope in place of sgn(s) [s/rad]; 0 = sgn", 0.0, 1e4),
-    "p_diag": ParamSpec(
-        [40.0, 1.0],
-        "eigenvalues of P = R diag(p_diag) R^T, Theorem 1 [2 values]",
-        0.0,
-        1e6,
-        lo_open=True,
-        lo_note="P positive definite",
-    ),
-    "p_rotation_rad": ParamSpec(
-        math.pi / 100.0, "rotation of R in P = R diag(p_diag) R^T [rad]", -math.pi, math.pi
-    ),
-    "switch_enabled": ParamSpec(True, "use the SMC -> LQR switch near the target"),
-    "switch_theta_g_deg": ParamSpec(
-        10.0, "switch when |theta_g| below [deg]", 0.0, 180.0, lo_open=True
-    ),
-    "switch_q3_deg": ParamSpec(10.0, "switch when |q3| below [deg]", 0.0, 180.0, lo_open=True),
-    "switch_dq2_deg_s": ParamSpec(
-        10.0, "switch when |dq2| below [deg/s]", 0.0, 3600.0, lo_open=True
-    ),
-    "q_lq": ParamSpec(
-        [5.0, 8.0, 3.0, 5.0, 1.0, 1.0],
-        "diagonal of Qlq, Eq. (28) [6 values]; a change recomputes the LQR gain",
-        0.0,
-        1e4,
-        lo_note="Qlq >= 0",
-        hi_note="a well-posed Riccati equation",
-    ),
-    "r_lq": ParamSpec(
-        [20.0, 10.0],
-        "diagonal of Rlq, Eq. (28) [2 values]; a change recomputes the LQR gain",
-        1e-3,
-        1e4,
-        lo_note="Rlq positive definite, a well-posed Riccati equation",
-    ),
-    "i_max_arm_a": ParamSpec(
-        4.0,
-        "arm motor current limit [A]; commands are clipped and flagged",
-        0.0,
-        I_RATED_ARM_A,
-        lo_open=True,
-        hi_note="the arm drive's rated current",
-        drive_bound=True,
-    ),
-    "i_max_wheel_a": ParamSpec(
-        12.0,
-        "wheel motor current limit [A]; commands are clipped and flagged",
-        0.0,
-        I_RATED_WHEEL_A,
-        lo_open=True,
-        hi_note="the wheel drive's rated current",
-        drive_bound=True,
-    ),
-    "velocity_filter_tau_s": ParamSpec(
-        0.0, "first-order filter of the encoder difference quotients [s]; 0 = off", 0.0, 1.0
-    ),
-    "sensor_timeout_periods": ParamSpec(
-        8.0,
-        "a sensor with no new sample for this many control periods (ticks, and as long "
-        "in time) faults [-]; 8 at 100 Hz catches a stop within 90 ms; "
-        f"the timeout must also be <= {MAX_SENSOR_TIMEOUT_S:g} s",
-        1.0,
-        50.0,
-        hi_note="the stale-sensor watchdog cannot be switched off",
-    ),
-    "q1_limit_deg": ParamSpec(100.0, "|q1| beyond this faults [deg]", 0.0, 180.0, lo_open=True),
-}
-
-#: The math keys of ``config/controller.yaml`` (the YAML form of ControllerParams).
-CONTROLLER_KEYS: tuple[str, ...] = tuple(CONTROLLER_SCHEMA)
-
 # The paper's design (Section V) = config/controller.yaml.
 _CONTROLLER_DEFAULTS: dict[str, Any] = {k: s.default for k, s in CONTROLLER_SCHEMA.items()}
-
-
-def check_keys(section: str, values: Mapping[str, Any], keys: tuple[str, ...]) -> None:
-    """Reject a non-mapping, unknown keys and missing keys, naming them (ParamError)."""
-    if not isinstance(values, Mapping):
-        kind = type(values).__name__
-        raise ParamError(f"{section}: expected a mapping of parameters, got {kind}")
-    unknown = sorted(set(values) - set(keys))
-    if unknown:
-        raise ParamError(f"{section}: unknown key(s) {', '.join(map(str, unknown))}")
-    missing = [k for k in keys if k not in values]
-    if missing:
-        raise ParamError(f"{section}: missing key(s) {', '.join(missing)}")
-
-
-def finite_float(section: str, key: str, value: Any) -> float:
-    """Return value as a finite float, or raise ParamError naming ``section.key``."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParamError(f"{section}.{key} = {value!r}: must be a number")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ParamError(f"{section}.{key} = {value!r}: must be finite")
-    return out
-
-
-def _floats(section: str, key: str, value: Any, size: int) -> tuple[float, ...]:
-    """Return value as a tuple of `size` finite floats, or raise ParamError."""
-    if isinstance(value, str | bytes) or not hasattr(value, "__len__"):
-        raise ParamError(f"{section}.{key} = {value!r}: must be a list of {size} numbers")
-    if len(value) != size:
-        raise ParamError(
-            f"{section}.{key} = {list(value)!r}: must have {size} elements, got {len(value)}"
-        )
-    return tuple(finite_float(section, f"{key}[{i}]", v) for i, v in enumerate(value))
-
-
-def check_rule(ok: bool, section: str, key: str, value: Any, rule: str) -> None:
-    """Raise ParamError '<section>.<key> = <value>: <rule>' unless ok."""
-    if not ok:
-        raise ParamError(f"{section}.{key} = {value!r}: {rule}")
-
-
-_rule = check_rule  # the name used in this module
-
-
-def name_pair(section: str, key: str, value: Any) -> tuple[str, str]:
-    """Return value as a [left, right] pair of non-empty names, or raise ParamError."""
-    if (
-        isinstance(value, str | bytes)
-        or not hasattr(value, "__len__")
-        or len(value) != 2
-        or not all(isinstance(v, str) and v for v in value)
-    ):
-        raise ParamError(f"{section}.{key} = {value!r}: must be 2 non-empty names [left, right]")
-    return str(value[0]), str(value[1])
-
-
-def check_value(
-    section: str, key: str, spec: ParamSpec, value: Any, *, drive_bounds: bool = True
-) -> Any:
-    """Check one value against its schema row; return it in its plain form.
-
-    Parameters
-    ----------
-    section, key : str
-        For the message, ``"<section>.<key> = <value>: <rule>"``.
-    spec : ParamSpec
-    value : Any
-        An int is taken for a float (and a list of ints for a list of floats).
-    drive_bounds : bool
-        Whether to apply a ``drive_bound`` upper bound (the drive rating).
-
-    Returns
-    -------
-    float, int, bool, str, tuple of floats or tuple of 2 names
-
-    Raises
-    ------
-    ParamError
-        On a wrong type or size, a non-finite number or a value outside the range.
-    """
-    kind = spec.kind
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise ParamError(f"{section}.{key} = {value!r}: must be a bool")
-        return value
-    if kind == "str":
-        if not isinstance(value, str):
-            raise ParamError(f"{section}.{key} = {value!r}: must be a string")
-        return value
-    if kind == "names":
-        if spec.size == 2:
-            return name_pair(section, key, value)
-        if (
-            isinstance(value, str | bytes)
-            or not hasattr(value, "__len__")
-            or len(value) != spec.size
-            or not all(isinstance(v, str) and v for v in value)
-        ):
-            raise ParamError(f"{section}.{key} = {value!r}: must be {spec.size} non-empty names")
-        return tuple(value)
-    upper = drive_bounds or not spec.drive_bound
-    if kind == "floats":
-        out = _floats(section, key, value, spec.size)
-        for i, v in enumerate(out):
-            why = spec.refusal(v, upper=upper)
-            if why:
-                shown = list(value) if not isinstance(value, list) else value
-                raise ParamError(f"{section}.{key} = {shown!r}: element {i} = {v:g}: {why}")
-        return out
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ParamError(f"{section}.{key} = {value!r}: must be an integer")
-        number: float = value
-    else:
-        number = finite_float(section, key, value)
-    why = spec.refusal(number, upper=upper)
-    if why:
-        raise ParamError(f"{section}.{key} = {value!r}: {why}")
-    return number
-
-
-def check_drive_limits(ctrl: ControllerParams) -> None:
-    """Refuse current limits above the drives' rating (:data:`I_RATED_ARM_A`, ...).
-
-    For a controller that commands drives (the node); the Section V studies run
-    :class:`ControllerParams` with ideal actuators and do not call it.
-    """
-    for key in ("i_max_arm_a", "i_max_wheel_a"):
-        check_value("controller", key, CONTROLLER_SCHEMA[key], getattr(ctrl, key))
 
 
 @dataclass(frozen=True, slots=True)
@@ -479,7 +134,7 @@ class RobotParams:
         out: dict[str, float] = {}
         for key in ROBOT_KEYS:
             v = finite_float("robot", key, values[key])
-            _rule(v > 0.0, "robot", key, values[key], "must be > 0")
+            check_rule(v > 0.0, "robot", key, values[key], "must be > 0")
             out[key] = v
         return cls(**out)
 
@@ -595,7 +250,7 @@ class ControllerParams:
             for k, spec in CONTROLLER_SCHEMA.items()
         }
         timeout_s = f["sensor_timeout_periods"] / f["rate_hz"]
-        _rule(
+        check_rule(
             timeout_s <= MAX_SENSOR_TIMEOUT_S,
             sec,
             "sensor_timeout_periods",

@@ -35,10 +35,10 @@ from .model import (
     _g_bar,
     _zeta,
     check_array,
-    fg_lean,
     model_constants,
     whole_body,
 )
+from .model_lean import fg_lean
 from .params import ControllerParams, RobotParams
 
 __all__ = [

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from wheelarm_control import model
 from wheelarm_control.errors import ParamError
 from wheelarm_control.laws import paper_surface
-from wheelarm_control.model import accel_rows
+from wheelarm_control.model_lean import accel_rows
 from wheelarm_control.params import RobotParams
 from wheelarm_control.supervisor import (
     BatchState,

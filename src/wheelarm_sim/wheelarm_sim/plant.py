@@ -9,12 +9,13 @@ Three paths integrate the same equations:
   (:func:`plant_constants`); :func:`integrate` (open loop, checked) and the closed
   loop (:mod:`wheelarm_sim.closed_loop`) are built on it.
 
-The accelerations are the closed-form kernel of :mod:`wheelarm_control.model`
-(:func:`~wheelarm_control.model.accel_lean` on floats, :func:`~wheelarm_control.model.accel_rows`
-on arrays) with the generalised force Q = E u + [tau, 0, 0], where tau is an external
-pitch torque on the body (a push). :class:`PlantOptions` says how the plant differs
-from the controller's model (its parameters, one set per run or for all, its drive
-limits, the push) and turns a command into held forces (:meth:`PlantOptions.forces`).
+The accelerations are the closed-form kernel of :mod:`wheelarm_control.model_lean`
+(:func:`~wheelarm_control.model_lean.accel_lean` on floats,
+:func:`~wheelarm_control.model_lean.accel_rows` on arrays) with the generalised force
+Q = E u + [tau, 0, 0], where tau is an external pitch torque on the body (a push).
+:class:`PlantOptions` says how the plant differs from the controller's model (its
+parameters, one set per run or for all, its drive limits, the push) and turns a command
+into held forces (:meth:`PlantOptions.forces`).
 """
 
 from __future__ import annotations
@@ -28,13 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from wheelarm_control import model
 from wheelarm_control.errors import ParamError
-from wheelarm_control.model import (
-    ModelConstants,
-    accel_lean,
-    accel_rows,
-    generalised_forces,
-    model_constants,
-)
+from wheelarm_control.model import ModelConstants, model_constants
+from wheelarm_control.model_lean import accel_lean, accel_rows, generalised_forces
 from wheelarm_control.params import RobotParams
 
 __all__ = [
@@ -53,7 +49,7 @@ __all__ = [
 Array = NDArray[np.float64]
 
 #: Generalised forces held over a step, (Q1 - Q3, Q2, Q3) [N m]: floats or (N,) arrays,
-#: from :func:`wheelarm_control.model.generalised_forces` or :meth:`PlantOptions.forces`.
+#: from :func:`wheelarm_control.model_lean.generalised_forces` or :meth:`PlantOptions.forces`.
 Forces = tuple[Array | float, Array | float, Array | float]
 
 
@@ -211,8 +207,8 @@ def _rk4(acc: Callable[..., tuple], k: ModelConstants, x: Sequence, f: Forces, h
     """One RK4 step of x = (q1, q2, q3, dq1, dq2, dq3) with the forces f held, step h [s].
 
     The stages and the update of both paths: ``acc`` is
-    :func:`~wheelarm_control.model.accel_lean` with x six floats, or
-    :func:`~wheelarm_control.model.accel_rows` with x six (N,) arrays (new arrays out).
+    :func:`~wheelarm_control.model_lean.accel_lean` with x six floats, or
+    :func:`~wheelarm_control.model_lean.accel_rows` with x six (N,) arrays (new arrays out).
     """
     q1, q2, q3, w1, w2, w3 = x
     p13, p2, p3 = f
@@ -320,7 +316,7 @@ def rk4_steps(
     """n_steps RK4 steps of one state with the input held (e.g. 10 x 1 ms per 10 ms tick).
 
     Parameters are as :func:`rk4_step`; ``n_steps`` >= 0. The single-state twin of
-    :func:`rk4_batch_step` (floats and :func:`wheelarm_control.model.accel_lean`).
+    :func:`rk4_batch_step` (floats and :func:`wheelarm_control.model_lean.accel_lean`).
 
     Returns
     -------

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wheelarm_control.errors import ParamError
-from wheelarm_control.params import check_keys, finite_float
+from wheelarm_control.param_schema import check_keys, finite_float
 
 __all__ = [
     "SENSOR_KEYS",

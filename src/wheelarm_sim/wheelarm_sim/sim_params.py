@@ -20,13 +20,8 @@ from wheelarm_control.effort import (
     check_command_interface,
 )
 from wheelarm_control.errors import ParamError
-from wheelarm_control.params import (
-    ROBOT_KEYS,
-    check_keys,
-    check_rule,
-    finite_float,
-    name_pair,
-)
+from wheelarm_control.param_schema import check_keys, check_rule, finite_float, name_pair
+from wheelarm_control.params import ROBOT_KEYS
 
 from .sensors import SENSOR_KEYS, SensorParams
 
