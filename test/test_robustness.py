@@ -1,4 +1,4 @@
-"""Tests of wheelarm_tools.robustness: success criterion, CI, mismatch, sensors, engines."""
+"""Tests of wheelarm_tools.outcome, .robustness: criterion, CI, mismatch, sensors, engines."""
 
 import math
 
@@ -11,15 +11,14 @@ from wheelarm_sim import plant
 from wheelarm_sim.closed_loop import closed_loop, simulate
 from wheelarm_sim.sensors import BatchSensorChain, SensorParams, quantize
 from wheelarm_tools import robustness
-from wheelarm_tools.robustness import (
+from wheelarm_tools.outcome import (
     Outcome,
-    StudySpec,
     SuccessCriterion,
     confidence_interval,
     evaluate,
     evaluate_trajectory,
-    run_study,
 )
+from wheelarm_tools.robustness import StudySpec, run_study
 
 CRIT = SuccessCriterion()
 DEG = math.radians(1.0)

@@ -13,7 +13,7 @@ checkpoint. ``recover``:
 3. compares the two and reports every file that is missing, empty, unreadable,
    truncated (fewer messages than listed) or unfinished (never closed: what the
    recorder held after its last checkpoint is gone, and cannot be counted), with the
-   messages and seconds lost, per file and per topic;
+   messages and seconds lost, per file and per topic (:mod:`wheelarm_bag.recover_report`);
 4. repairs: the complete records of an unfinished MCAP file are rewritten as a closed
    file in its place (the original is kept beside it as ``*.salvaged``, never
    deleted); ``metadata.yaml`` is written anew (temporary file + rename) from the
@@ -29,13 +29,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import shutil
 import sqlite3
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import yaml
 from mcap.exceptions import McapError
@@ -47,142 +46,26 @@ from rosbags.rosbag2.metadata import parse_qos
 
 from .errors import BagError
 from .metadata import METADATA_NAME, VERSION, FileInfo, TopicSpec, bag_metadata, write_metadata
+from .recover_report import (
+    BEFORE_RECOVER,
+    FileScan,
+    RecoverResult,
+    compare_files,
+    load_bag_info,
+    read_expected,
+    recover_result,
+    result_json,
+    split_index,
+    summary_lines,
+)
 from .storage import RosbagWriter
 from .tool import EXIT_DATA_LOST, OneLineParser, run
 from .typestore import make_typestore, msgdef_and_hash
 from .writer import PARTIAL_DIR
 
 PROG = "recover"
-BEFORE_RECOVER = METADATA_NAME + ".before-recover"
 SALVAGED_SUFFIX = ".salvaged"
 _WORK_DIR = ".recover"
-_INDEX = re.compile(r"_(\d+)\.(mcap|db3)$")
-_NS = 1e-9
-
-
-class FileScan(NamedTuple):
-    """What one storage file holds.
-
-    ``complete`` is False when the file was never closed (MCAP: no footer, sqlite3: no
-    rosbag2 metadata row); ``readable`` is False when not even its header could be read.
-    """
-
-    path: Path
-    info: FileInfo
-    topics: dict[str, TopicSpec]
-    counts: dict[str, int]
-    complete: bool
-    readable: bool = True
-
-
-class FileReport(NamedTuple):
-    """One storage file: what metadata.yaml listed, what was found, what was lost.
-
-    ``status``: ``ok``, ``missing``, ``empty``, ``unreadable``, ``truncated`` (fewer
-    messages than listed), ``unfinished`` (never closed; its tail after the recorder's
-    last checkpoint is lost and cannot be counted), ``salvaged`` (a previous recover
-    rewrote it from an unfinished file), ``unlisted`` (found, not in metadata.yaml).
-    ``lost_messages``/``lost_s`` count what is known to be lost (listed, not found).
-    """
-
-    name: str
-    status: str
-    listed_messages: int | None
-    found_messages: int
-    lost_messages: int
-    lost_s: float
-    detail: str
-
-
-class RecoverResult(NamedTuple):
-    """Outcome of ``recover``."""
-
-    files: list[str]  # storage files listed in metadata.yaml now
-    message_count: int  # messages in them
-    salvaged_messages: int  # messages rewritten from unfinished files by this run
-    lost_splits: list[str]  # listed files of which nothing at all is left
-    reports: list[FileReport]
-    lost_messages: int  # known lost (listed in metadata.yaml, not found)
-    lost_s: float
-    lost_topics: dict[str, int]  # per topic, known lost
-    data_lost: bool  # anything lost, known or not (an unfinished file)
-    metadata_checked: bool  # False: no readable metadata.yaml to compare with
-    changed: bool  # the bag was modified
-
-
-class _Expected(NamedTuple):
-    """What metadata.yaml said."""
-
-    files: dict[str, FileInfo | None]  # name -> listed info (None: listed, no numbers)
-    topic_counts: dict[str, int]
-    hashes: dict[str, str]
-    custom: dict[str, str]
-    storage: str | None
-    readable: bool
-
-
-def _split_index(name: str) -> int:
-    m = _INDEX.search(name)
-    return int(m.group(1)) if m else -1
-
-
-# -- reading what metadata.yaml says ---------------------------------------------------
-
-
-def _int(value: Any) -> int | None:
-    return value if isinstance(value, int) and not isinstance(value, bool) else None
-
-
-def _load_yaml(path: Path) -> dict[str, Any] | None:
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, ValueError):
-        return None
-    if not isinstance(data, dict):
-        return None
-    info = data.get("rosbag2_bagfile_information")
-    return info if isinstance(info, dict) else None
-
-
-def _expected(bag: Path) -> _Expected:
-    """What the bag's metadata says (the pre-repair original when there is one)."""
-    info = None
-    for name in (BEFORE_RECOVER, METADATA_NAME):
-        if (bag / name).is_file():
-            info = _load_yaml(bag / name)
-            if info is not None:
-                break
-    if info is None:
-        return _Expected({}, {}, {}, {}, None, False)
-    files: dict[str, FileInfo | None] = {}
-    for entry in info.get("files") or []:
-        if not isinstance(entry, dict) or not isinstance(entry.get("path"), str):
-            continue
-        name = Path(entry["path"]).name
-        count = _int(entry.get("message_count"))
-        start = _int((entry.get("starting_time") or {}).get("nanoseconds_since_epoch"))
-        duration = _int((entry.get("duration") or {}).get("nanoseconds"))
-        ok = None not in (count, start, duration)
-        files[name] = FileInfo(name, start, duration, count) if ok else None  # type: ignore[arg-type]
-    for path in info.get("relative_file_paths") or []:
-        if isinstance(path, str):
-            files.setdefault(Path(path).name, None)
-    topic_counts: dict[str, int] = {}
-    hashes: dict[str, str] = {}
-    for t in info.get("topics_with_message_count") or []:
-        meta = t.get("topic_metadata") if isinstance(t, dict) else None
-        if not isinstance(meta, dict) or not isinstance(meta.get("name"), str):
-            continue
-        if (count := _int(t.get("message_count"))) is not None:
-            topic_counts[meta["name"]] = count
-        if isinstance(meta.get("type_description_hash"), str):
-            hashes[meta["name"]] = meta["type_description_hash"]
-    custom = info.get("custom_data")
-    custom = {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
-    storage = info.get("storage_identifier")
-    return _Expected(
-        files, topic_counts, hashes, custom, storage if isinstance(storage, str) else None, True
-    )
 
 
 # -- scanning storage files -------------------------------------------------------------
@@ -325,74 +208,6 @@ def _fill_hashes(topics: dict[str, TopicSpec], old: dict[str, str]) -> dict[str,
     return out
 
 
-# -- comparing -------------------------------------------------------------------------
-
-
-def _span(info: FileInfo, origin: int) -> str:
-    a, b = (info.start_ns - origin) * _NS, (info.start_ns + info.duration_ns - origin) * _NS
-    return f"{a:.2f}-{b:.2f} s"
-
-
-def _compare(
-    expected: _Expected, scans: dict[str, FileScan], salvaged_before: set[str]
-) -> list[FileReport]:
-    listed = [i for i in expected.files.values() if i is not None and i.message_count]
-    origin = min((i.start_ns for i in listed), default=0)
-    reports = []
-    names = list(expected.files) + [n for n in scans if n not in expected.files]
-    for name in sorted(names, key=lambda n: (_split_index(n), n)):
-        want = expected.files.get(name)
-        want_n = want.message_count if want is not None else None
-        scan = scans.get(name)
-        found = scan.info if scan is not None else None
-        got = found.message_count if found is not None else 0
-        lost = max(0, (want_n or 0) - got)
-        lost_s = 0.0
-        if want is not None and lost:
-            if found is None or got == 0:
-                lost_s = want.duration_ns * _NS
-            else:
-                lost_s = max(
-                    0, want.start_ns + want.duration_ns - found.start_ns - found.duration_ns
-                )
-                lost_s = lost_s * _NS
-        unlisted = name not in expected.files and expected.readable
-        if scan is None:
-            status = "missing"
-            detail = f"listed with {want_n} messages" if want_n is not None else "listed"
-            if want is not None and want_n:
-                detail += f" ({_span(want, origin)})"
-        elif not scan.readable:
-            status, detail = ("empty" if scan.path.stat().st_size == 0 else "unreadable"), ""
-            detail = "no readable record" if status == "unreadable" else "0 bytes"
-        elif lost:
-            status = "truncated"
-            detail = f"{got} of {want_n} listed messages"
-            if want is not None:
-                detail += f" ({_span(want, origin)} listed, {_span(found, origin)} found)"
-            if not scan.complete:
-                detail += "; no MCAP footer (cut short, or never closed)"
-        elif not scan.complete:
-            status = "unfinished"
-            end = (found.start_ns + found.duration_ns - origin) * _NS if got else 0.0
-            detail = (
-                f"never closed (recorder killed or out of disk): {got} messages to {end:.2f} s "
-                "kept; what it received after its last checkpoint is lost, count unknown"
-            )
-        elif name in salvaged_before:
-            status = "salvaged"
-            detail = "rewritten by an earlier recover from a file that was never closed; "
-            detail += "its tail after the recorder's last checkpoint is lost"
-        elif unlisted:
-            status, detail = "unlisted", ""
-        else:
-            status, detail = "ok", ""
-        if unlisted:
-            detail = "; ".join(d for d in (detail, "not in metadata.yaml, added") if d)
-        reports.append(FileReport(name, status, want_n, got, lost, lost_s, detail))
-    return reports
-
-
 # -- repairing -------------------------------------------------------------------------
 
 
@@ -474,7 +289,7 @@ def recover(bag: Path | str) -> RecoverResult:
         raise BagError(f"{bag}: no such bag (nothing at that path)")
     if not bag.is_dir():
         raise BagError(f"{bag}: not a bag directory (a rosbag2 bag is a directory)")
-    expected = _expected(bag)
+    expected = read_expected(bag)
     hashes = dict(expected.hashes)
     paths = _storage_files(bag)
     if not paths:
@@ -491,14 +306,14 @@ def recover(bag: Path | str) -> RecoverResult:
         raise BagError(f"{bag}: both MCAP and sqlite3 files; not a bag of one storage")
     storage = "sqlite3" if kinds == {".db3"} else "mcap"
     salvaged_before = {p.name[: -len(SALVAGED_SUFFIX)] for p in bag.glob("*" + SALVAGED_SUFFIX)}
-    reports = _compare(expected, scans, salvaged_before)
+    reports = compare_files(expected, scans, salvaged_before)
 
     # repair: rewrite unfinished files, then metadata.yaml
     changed = False
     salvaged = 0
     work = bag / PARTIAL_DIR / _WORK_DIR
     final_scans: list[FileScan] = []
-    for name, scan in sorted(usable.items(), key=lambda kv: (_split_index(kv[0]), kv[0])):
+    for name, scan in sorted(usable.items(), key=lambda kv: (split_index(kv[0]), kv[0])):
         place = bag / name
         if scan.complete:
             if scan.path != place:  # old layout: closed but not yet moved
@@ -545,7 +360,7 @@ def recover(bag: Path | str) -> RecoverResult:
         [(spec, counts.get(name, 0)) for name, spec in topics.items()],
         expected.custom,
     )
-    current = _load_yaml(bag / METADATA_NAME)
+    current = load_bag_info(bag / METADATA_NAME)
     if current != meta["rosbag2_bagfile_information"]:
         changed = True
         if (bag / METADATA_NAME).exists() and not (bag / BEFORE_RECOVER).exists():
@@ -556,59 +371,7 @@ def recover(bag: Path | str) -> RecoverResult:
         shutil.rmtree(partial, ignore_errors=True)
         changed = True
 
-    lost_topics = {
-        t: n - counts.get(t, 0) for t, n in expected.topic_counts.items() if n > counts.get(t, 0)
-    }
-    lost_messages = sum(r.lost_messages for r in reports)
-    bad = {"missing", "empty", "unreadable", "truncated", "unfinished", "salvaged"}
-    return RecoverResult(
-        files=[s.info.name for s in final_scans],
-        message_count=sum(s.info.message_count for s in final_scans),
-        salvaged_messages=salvaged,
-        lost_splits=[r.name for r in reports if r.status in {"missing", "empty", "unreadable"}],
-        reports=reports,
-        lost_messages=lost_messages,
-        lost_s=sum(r.lost_s for r in reports),
-        lost_topics=lost_topics,
-        data_lost=bool(lost_messages or lost_topics or any(r.status in bad for r in reports)),
-        metadata_checked=expected.readable,
-        changed=changed,
-    )
-
-
-def summary_lines(bag: Path | str, result: RecoverResult) -> list[str]:
-    """The report: one line for the bag, then one per file that is not ok."""
-    head = f"{bag}: {len(result.files)} file(s), {result.message_count} messages"
-    if result.salvaged_messages:
-        head += f" ({result.salvaged_messages} salvaged from files without a footer)"
-    lost = []
-    if result.lost_messages or result.lost_topics:
-        text = f"{result.lost_messages} messages ({result.lost_s:.2f} s) listed in metadata.yaml"
-        if result.lost_topics:
-            per = ", ".join(f"{t} {n}" for t, n in sorted(result.lost_topics.items()))
-            text += f" (per topic: {per})"
-        lost.append(text)
-    if any(r.status in {"unfinished", "salvaged"} for r in result.reports):
-        lost.append("what the recorder held after its last checkpoint (count unknown)")
-    if any(
-        r.status in {"missing", "empty", "unreadable"} and r.listed_messages is None
-        for r in result.reports
-    ):
-        lost.append("files listed without counts")
-    if lost:
-        head += "; DATA LOST: " + "; ".join(lost)
-    elif not result.metadata_checked:
-        head += "; no readable metadata.yaml, so what was lost cannot be checked"
-    else:
-        head += "; nothing lost"
-    lines = [head]
-    for r in result.reports:
-        if r.status != "ok":
-            lost = (
-                f", lost {r.lost_messages} messages ({r.lost_s:.2f} s)" if r.lost_messages else ""
-            )
-            lines.append(f"  {r.name}: {r.status}{lost}" + (f": {r.detail}" if r.detail else ""))
-    return lines
+    return recover_result(expected, reports, final_scans, counts, salvaged, changed)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -627,21 +390,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args: argparse.Namespace) -> int:
     result = recover(args.bag)
     if args.json:
-        out = {
-            "bag": str(args.bag),
-            "files": result.files,
-            "message_count": result.message_count,
-            "salvaged_messages": result.salvaged_messages,
-            "lost_splits": result.lost_splits,
-            "lost_messages": result.lost_messages,
-            "lost_s": round(result.lost_s, 6),
-            "lost_topics": result.lost_topics,
-            "data_lost": result.data_lost,
-            "metadata_checked": result.metadata_checked,
-            "changed": result.changed,
-            "reports": [r._asdict() for r in result.reports],
-        }
-        print(json.dumps(out))
+        print(json.dumps(result_json(args.bag, result)))
     else:
         print("\n".join(summary_lines(args.bag, result)))
     return EXIT_DATA_LOST if result.data_lost else 0

@@ -19,7 +19,8 @@ footer, which ``recover`` rebuilds from the complete chunks.
 **A full disk** (``DiskFullError``): the writer stops, cuts the open file back to its
 last checkpoint and closes it there (summary and footer written into the space of a
 small reserve file it keeps in ``<bag>/.partial/`` for this), so every message up to
-that checkpoint stays in a bag any reader opens.
+that checkpoint stays in a bag any reader opens. The open file's checkpoint and the
+reserve are :mod:`wheelarm_bag.checkpoint`.
 
 Layout while recording: the storage files in ``<bag>/``, rosbags' per-file working
 directories (and the reserve) in ``<bag>/.partial/``, removed by ``close``.
@@ -27,8 +28,6 @@ directories (and the reserve) in ``<bag>/.partial/``, removed by ``close``.
 
 from __future__ import annotations
 
-import errno
-import os
 import shutil
 import sqlite3
 import time
@@ -38,16 +37,15 @@ from pathlib import Path
 from types import TracebackType
 from typing import Literal, Self
 
-import yaml
 from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, WriterError
 
+from .checkpoint import RESERVE_NAME, DiskReserve, OpenFile, file_info, is_disk_full
 from .errors import BagError, DiskFullError
 from .metadata import VERSION, FileInfo, TopicSpec, bag_metadata, write_metadata
-from .storage import McapStorage, RosbagWriter, Sqlite3Storage
+from .storage import RosbagWriter
 
 PARTIAL_DIR = ".partial"
-RESERVE_NAME = "disk-reserve"
 #: Wall time between checkpoints [s]: a hard kill loses at most this plus a flush.
 DEFAULT_FLUSH_PERIOD_S = 0.5
 #: Disk space held back for closing the bag when the disk fills up [bytes].
@@ -56,69 +54,6 @@ STORAGES: dict[str, tuple[StoragePlugin, str]] = {
     "mcap": (StoragePlugin.MCAP, ".mcap"),
     "sqlite3": (StoragePlugin.SQLITE3, ".db3"),
 }
-_NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
-
-
-def is_disk_full(err: BaseException) -> bool:
-    """True for the errors a full file system gives (ENOSPC, EDQUOT, SQLITE_FULL)."""
-    if isinstance(err, OSError):
-        return err.errno in _NO_SPACE
-    if isinstance(err, sqlite3.Error):
-        return getattr(err, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL
-    return False
-
-
-class _File:
-    """The open storage file: its rosbags writer, connections, counts and checkpoint."""
-
-    __slots__ = (
-        "connections",
-        "count",
-        "counts",
-        "cp_count",
-        "cp_counts",
-        "cp_end_ns",
-        "cp_start_ns",
-        "cp_wall_s",
-        "end_ns",
-        "name",
-        "opened_s",
-        "start_ns",
-        "writer",
-    )
-
-    def __init__(self, name: str, writer: RosbagWriter, opened_s: float, ntopics: int) -> None:
-        self.name = name
-        self.writer = writer
-        self.opened_s = opened_s
-        self.connections: list[Connection | None] = [None] * ntopics
-        self.counts = [0] * ntopics
-        self.count = 0
-        self.start_ns = 2**63 - 1
-        self.end_ns = 0
-        self.cp_wall_s = opened_s
-        self.cp_count = 0
-        self.cp_counts = [0] * ntopics
-        self.cp_start_ns = 2**63 - 1
-        self.cp_end_ns = 0
-
-    @property
-    def storage(self) -> McapStorage | Sqlite3Storage:
-        return self.writer.storage  # type: ignore[return-value]
-
-    def mark_checkpoint(self, now: float) -> None:
-        self.cp_wall_s = now
-        self.cp_count = self.count
-        self.cp_counts = list(self.counts)
-        self.cp_start_ns, self.cp_end_ns = self.start_ns, self.end_ns
-
-    def checkpoint_info(self) -> FileInfo:
-        """The file as the last checkpoint left it on disk."""
-        if not self.cp_count:
-            return FileInfo(self.name, 0, 0, 0)
-        return FileInfo(
-            self.name, self.cp_start_ns, self.cp_end_ns - self.cp_start_ns, self.cp_count
-        )
 
 
 class BagWriter:
@@ -171,13 +106,12 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self._clock = clock
         self._plugin, self._suffix = STORAGES[storage]
-        self._reserve_base = int(reserve_bytes)
-        self._reserve_size = 0
+        self._reserve = DiskReserve(self.path / PARTIAL_DIR / RESERVE_NAME, reserve_bytes)
         self.topics: list[TopicSpec] = []
         self.counts: list[int] = []  # per topic, in closed files
         self.files: list[FileInfo] = []  # closed files
-        self._file: _File | None = None
-        self._left_open: _File | None = None  # could not be closed even at its checkpoint
+        self._file: OpenFile | None = None
+        self._left_open: OpenFile | None = None  # could not be closed even at its checkpoint
         self._next_index = 0
         self._open = False
         self._created = False
@@ -208,7 +142,7 @@ class BagWriter:
         self._check_open()
         if self._broken:
             raise BagError(f"{self.path}: the writer failed earlier; abort() keeps what is safe")
-        self._release_reserve()  # its space is for this close
+        self._reserve.release()  # its space is for this close
         self._close_file()
         self._open = False
         self._write_metadata()
@@ -229,7 +163,7 @@ class BagWriter:
             with suppress(BagError):
                 self.close()
                 return
-        self._release_reserve()
+        self._reserve.release()
         f, self._file = self._file, None
         if f is not None:
             self._finish_at_checkpoint(f)
@@ -281,9 +215,7 @@ class BagWriter:
         self.topics.append(spec)
         self.counts.append(0)
         if self._file is not None:
-            self._file.connections.append(None)
-            self._file.counts.append(0)
-            self._file.cp_counts.append(0)
+            self._file.add_topic()
         self._meta_dirty = True
         return len(self.topics) - 1
 
@@ -376,7 +308,7 @@ class BagWriter:
 
     # -- internals ---------------------------------------------------------------
 
-    def _unclosed(self) -> list[_File]:
+    def _unclosed(self) -> list[OpenFile]:
         return [f for f in (self._file, self._left_open) if f is not None]
 
     def _check_open(self) -> None:
@@ -400,7 +332,7 @@ class BagWriter:
     def _file_name(self, index: int) -> str:
         return f"{self.path.name}_{index}"
 
-    def _connect(self, f: _File, index: int) -> Connection:
+    def _connect(self, f: OpenFile, index: int) -> Connection:
         spec = self.topics[index]
         with self._guard(f"adding topic {spec.topic}"):
             conn = f.writer.add_connection(
@@ -414,7 +346,7 @@ class BagWriter:
         f.connections[index] = conn
         return conn
 
-    def _start_file(self, now: float) -> _File:
+    def _start_file(self, now: float) -> OpenFile:
         self._check_open()
         name = self._file_name(self._next_index)
         self._next_index += 1
@@ -423,12 +355,12 @@ class BagWriter:
         )
         with self._guard(f"creating {name}{self._suffix}"):
             writer.open()
-        f = _File(f"{name}{self._suffix}", writer, now, len(self.topics))
+        f = OpenFile(f"{name}{self._suffix}", writer, now, len(self.topics))
         self._file = f
         self._meta_dirty = True
         return f
 
-    def _checkpoint(self, f: _File, now: float, *, force: bool = False) -> bool:
+    def _checkpoint(self, f: OpenFile, now: float, *, force: bool = False) -> bool:
         f.cp_wall_s = now
         if f.count == f.cp_count and not self._meta_dirty and not force:
             return False
@@ -453,32 +385,22 @@ class BagWriter:
         self._file_closed(f, f.count, f.counts, f.start_ns, f.end_ns)
 
     def _file_closed(
-        self, f: _File, count: int, counts: Sequence[int], start_ns: int, end_ns: int
+        self, f: OpenFile, count: int, counts: Sequence[int], start_ns: int, end_ns: int
     ) -> None:
-        info = (
-            FileInfo(f.name, start_ns, end_ns - start_ns, count)
-            if count
-            else FileInfo(f.name, 0, 0, 0)
-        )
-        self.files.append(info)
+        self.files.append(file_info(f.name, count, start_ns, end_ns))
         for i, n in enumerate(counts):
             self.counts[i] += n
         self._meta_dirty = True
         self._write_metadata()
 
-    def _finish_at_checkpoint(self, f: _File) -> None:
+    def _finish_at_checkpoint(self, f: OpenFile) -> None:
         """Close ``f`` as its last checkpoint left it (after a storage error)."""
         storage = f.storage
         if storage is None:
             return
-        meta = bag_metadata(
-            self.storage,
-            [f.checkpoint_info()],
-            list(zip(self.topics, f.cp_counts, strict=True)),
-            self.custom_data,
-        )["rosbag2_bagfile_information"]
+        record = f.checkpoint_metadata(self.storage, self.topics, self.custom_data)
         try:
-            storage.finish_at_checkpoint(VERSION, yaml.safe_dump(meta, sort_keys=False).strip())
+            storage.finish_at_checkpoint(VERSION, record)
         except (OSError, sqlite3.Error, WriterError):
             self._left_open = f  # listed at its checkpoint; recover salvages it
             return
@@ -505,36 +427,11 @@ class BagWriter:
             write_metadata(self.path, meta)
         self._meta_dirty = False
 
-    # -- the disk-space reserve ----------------------------------------------------
-
-    def _reserve_needed(self) -> int:
-        """Space a close needs: summary (schemas, channels, chunk index) and metadata."""
-        need = self._reserve_base
-        storage = self._file.storage if self._file is not None else None
-        if isinstance(storage, McapStorage):
-            need += 2 * sum(len(s.data) + 64 for s in storage.schemas)
-            need += 2 * sum(len(c.metadata) + 64 for c in storage.channels)
-            need += 200 * len(storage.chunks)
-        return need
-
     def _ensure_reserve(self) -> None:
-        need = self._reserve_needed()
-        if need <= self._reserve_size:
-            return
-        size = 2 * need if self._reserve_size else need
-        path = self.path / PARTIAL_DIR / RESERVE_NAME
+        """Grow the disk reserve to what closing the open file needs."""
+        storage = self._file.storage if self._file is not None else None
         with self._guard("reserving disk space"):
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
-            try:
-                os.posix_fallocate(fd, 0, size)
-            finally:
-                os.close(fd)
-        self._reserve_size = size
-
-    def _release_reserve(self) -> None:
-        with suppress(OSError):
-            (self.path / PARTIAL_DIR / RESERVE_NAME).unlink()
-        self._reserve_size = 0
+            self._reserve.ensure(storage)
 
 
 def _reason(err: BaseException) -> str:

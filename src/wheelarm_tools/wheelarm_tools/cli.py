@@ -26,105 +26,44 @@ an existing directory or a new one, never a file; a file the command would repla
 refused unless ``--force``; if the command fails, the files and directories it made are
 removed, and every file written is complete (written to a temporary file, renamed).
 
-To add a subcommand, write ``_add_<name>(parser)`` (or reuse ``_add_json``,
-``_add_out_json``) and ``cmd_<name>(args) -> int`` and append a :class:`Command` to
-:data:`COMMANDS`.
+The shared helpers (``--robot``/``--controller``, ``--out``, ``--json``, output) are
+:mod:`wheelarm_tools.cli_common`; the study subcommands (``robustness``, ``compare``,
+``roa``) are :mod:`wheelarm_tools.cli_studies`. To add a subcommand, write
+``_add_<name>(parser)`` (or reuse ``cli_common.add_json``, ``cli_studies.add_out_json``)
+and ``cmd_<name>(args) -> int`` and append a :class:`Command` to :data:`COMMANDS`.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from wheelarm_bag.tool import OneLineParser, run
 from wheelarm_control.errors import WheelarmError
-from wheelarm_control.files import write_atomic, write_text_atomic
-from wheelarm_control.params import (
-    ControllerParams,
-    RobotParams,
-    load_controller_params,
-    load_robot_params,
-)
-from wheelarm_control.share import config_file
+from wheelarm_control.files import write_atomic
+from wheelarm_control.params import ControllerParams, RobotParams
 
 from . import preflight
+from .cli_common import (
+    Progress,
+    add_json,
+    add_out,
+    load_robot_controller,
+    log,
+    plan_outputs,
+    print_json,
+)
+from .cli_studies import add_out_json, add_robustness, cmd_compare, cmd_roa, cmd_robustness
 from .preflight import check_range
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main"]
-
-
-# ------------------------------------------------------------------ shared helpers
-
-
-def load_params(load: Callable[[Path], Any], path: Path) -> Any:
-    """``load(path)``; a file that is not UTF-8 text is a WheelarmError too."""
-    try:
-        return load(path)
-    except UnicodeDecodeError:
-        raise WheelarmError(f"{path}: not a text (UTF-8 YAML) file") from None
-
-
-def _load(args: argparse.Namespace) -> tuple[RobotParams, ControllerParams]:
-    """Robot and controller parameters from --robot and --controller."""
-    robot = load_params(load_robot_params, args.robot or config_file("robot.yaml"))
-    ctrl = load_params(load_controller_params, args.controller or config_file("controller.yaml"))
-    return robot, ctrl
-
-
-def _outputs(args: argparse.Namespace, *names: str) -> preflight.OutputPlan:
-    """The files this command writes into --out, checked now (see preflight)."""
-    return preflight.plan_outputs(args.out, names, force=args.force)
-
-
-def _print_json(obj: dict[str, Any]) -> None:
-    """Exactly one JSON object on stdout."""
-    print(json.dumps(obj, allow_nan=False))
-
-
-def _log(msg: str) -> None:
-    """A line for the person at the terminal (stderr)."""
-    print(msg, file=sys.stderr)
-
-
-def _add_json(p: argparse.ArgumentParser) -> None:
-    """--json: print one JSON object in place of the text."""
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-
-
-def _add_out(p: argparse.ArgumentParser, help: str, default: Path | None = None) -> None:
-    """--out DIR: where the subcommand writes its files (None: nothing written); --force."""
-    p.add_argument("--out", type=Path, default=default, metavar="DIR", help=help)
-    p.add_argument(
-        "--force", action="store_true", help="replace output files that exist already in DIR"
-    )
-
-
-class _Progress:
-    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
-
-    def __init__(self, label: str, width: int = 40) -> None:
-        self.label = label
-        self.width = width
-        self.enabled = sys.stderr.isatty()
-
-    def __call__(self, fraction: float) -> None:
-        if not self.enabled:
-            return
-        n = round(self.width * fraction)
-        bar = "#" * n + "-" * (self.width - n)
-        sys.stderr.write(f"\r{self.label} [{bar}] {100.0 * fraction:5.1f}%")
-        if fraction >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 # ------------------------------------------------------------------ stability
@@ -134,13 +73,13 @@ def cmd_stability(args: argparse.Namespace) -> int:
     """Proposition 1, Assumption 1, gamma and the boundary of E on the q3(0) axis."""
     from wheelarm_control import smc, stability
 
-    robot, ctrl = _load(args)
+    robot, ctrl = load_robot_controller(args)
     sec = stability.section4(robot, ctrl)
     margins = stability.assumption1_margins(sec)
     boundary = [math.degrees(v) for v in stability.boundary_q3(robot, ctrl)]
     prop1 = smc.proposition1_margin(robot, ctrl.lambda2)
     if args.json:
-        _print_json(
+        print_json(
             {
                 "proposition1_margin": prop1,
                 "assumption1": margins,
@@ -185,8 +124,8 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=10.0, metavar="S", help="simulated time [s] (default 10)"
     )
     p.add_argument("--no-switch", action="store_true", help="SMC only, no switch to LQR")
-    _add_out(p, "directory for the time series npz (default ./runs)", Path("runs"))
-    _add_json(p)
+    add_out(p, "directory for the time series npz (default ./runs)", Path("runs"))
+    add_json(p)
 
 
 #: The plant's RK4 step in ``simulate`` [s].
@@ -237,12 +176,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from wheelarm_sim.closed_loop import simulate
 
     rate = _check_simulate_args(args)
-    robot, ctrl = _load(args)
+    robot, ctrl = load_robot_controller(args)
     ctrl = ctrl.replace(c=args.c, switch_enabled=not args.no_switch)
     cfg = supervisor.make_config(robot, ctrl)
     name = f"simulate_q3_{args.q3_0:g}_c{args.c:g}_{args.rate:g}hz"
     name += "_smc.npz" if args.no_switch else ".npz"
-    outputs = _outputs(args, name)
+    outputs = plan_outputs(args, name)
     preflight.check_memory(
         f"--duration {args.duration:g} s ({args.duration / SIMULATE_DT_S:.3g} samples)",
         simulate_bytes(args.duration),
@@ -252,9 +191,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=robot.r)
     with outputs.writing():
         out = write_atomic(outputs.path(name), lambda fh: np.savez(fh, **res._asdict()))
-    _log(f"wrote {out}")
+    log(f"wrote {out}")
     if args.json:
-        _print_json(m.to_json())
+        print_json(m.to_json())
         return 0
     j = m.to_json()
     switch = "none" if j["switch_time_s"] is None else f"{j['switch_time_s']:.2f} s"
@@ -284,13 +223,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """Section V: 1801 runs, q3(0) from -180 to 0 deg; does (theta_g, dtheta_g) leave E?"""
     from wheelarm_sim import sweep
 
-    robot, ctrl = _load(args)
+    robot, ctrl = load_robot_controller(args)
     cfg = sweep.section5_config(robot, ctrl)
     workers = max(1, min(2, os.cpu_count() or 1))
-    res = sweep.sweep(cfg, workers=workers, progress=_Progress("sweep"))
+    res = sweep.sweep(cfg, workers=workers, progress=Progress("sweep"))
     c = res.counts()
     if args.json:
-        _print_json(c)
+        print_json(c)
         return 0
     print(
         "Section V sweep: q3(0) = -180 ... 0 deg in 0.1 deg, 10 s each, SMC alone, "
@@ -308,17 +247,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _add_plot(p: argparse.ArgumentParser) -> None:
-    _add_out(p, "directory for the PNG figures (default ./runs/figures)", Path("runs/figures"))
+    add_out(p, "directory for the PNG figures (default ./runs/figures)", Path("runs/figures"))
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Fig. 4 (E and two trajectories), Fig. 5 (c = 1 and 50), and the LQR-switch run."""
-    robot, ctrl = _load(args)
-    outputs = _outputs(args, *PLOT_FILES)
+    robot, ctrl = load_robot_controller(args)
+    outputs = plan_outputs(args, *PLOT_FILES)
     with outputs.writing():
         figures = _plot(outputs, robot, ctrl)
     for f in figures:
-        _log(f"wrote {f}")
+        log(f"wrote {f}")
     return 0
 
 
@@ -362,153 +301,6 @@ def _plot(outputs: preflight.OutputPlan, robot: RobotParams, ctrl: ControllerPar
     return [fig4, fig5, fig6]
 
 
-# ------------------------------------------------------------------ robustness, compare, roa
-
-
-def comma_separated_numbers(text: str) -> list[float]:
-    """``"0,0.05,0.1"`` -> [0.0, 0.05, 0.1] (argparse names this function in its error)."""
-    return [float(x) for x in text.split(",")]
-
-
-#: Memory kept per Monte Carlo run until the end of a study [bytes] (its ChunkResult
-#: row is about 0.2 kB; with the index arrays and the chunks' bookkeeping, rounded up).
-ROBUSTNESS_BYTES_PER_RUN = 1024
-
-#: The outputs of ``wheelarm robustness --out``.
-ROBUSTNESS_FILES = ("robustness.png", "robustness.json")
-
-
-def _check_robustness_args(args: argparse.Namespace) -> None:
-    check_range("--n", args.n, 1)
-    check_range("--mismatch", args.mismatch, 0.0, 0.9)
-    for m in args.levels:
-        check_range("--levels: level", m, 0.0, 0.9)
-    check_range("--seed", args.seed, 0)
-    if args.workers is not None:
-        check_range("--workers", args.workers, 1)
-    if args.scheduler is not None and args.engine != "dask":
-        raise WheelarmError("--scheduler: only with --engine dask")
-    levels = {m for m in args.levels if m != args.mismatch}
-    runs = args.n * (1 + len(levels))
-    preflight.check_memory(f"--n {args.n} ({runs} runs)", runs * ROBUSTNESS_BYTES_PER_RUN)
-
-
-def _add_robustness(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--n", type=int, default=1000, help="number of runs N (default 1000)")
-    p.add_argument(
-        "--mismatch", type=float, default=0.1, help="plant parameter factors U(1-m, 1+m) (0.1)"
-    )
-    p.add_argument(
-        "--levels",
-        type=comma_separated_numbers,
-        default=[],
-        metavar="M1,M2,...",
-        help="also run these mismatch levels for the figure (e.g. 0,0.05,0.1,0.2)",
-    )
-    p.add_argument("--seed", type=int, default=0, help="run i uses default_rng([seed, i])")
-    p.add_argument("--no-noise", action="store_true", help="the controller sees the true state")
-    p.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
-    p.add_argument("--engine", choices=("process", "dask"), default="process")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default LocalCluster)")
-    _add_out(p, "write robustness.json and .png here")
-    _add_json(p)
-
-
-def cmd_robustness(args: argparse.Namespace) -> int:
-    """Monte Carlo: success rate under plant mismatch, sensor noise and random q3(0)."""
-    from . import robustness as rb
-
-    _check_robustness_args(args)
-    robot, ctrl = _load(args)
-    outputs = _outputs(args, *ROBUSTNESS_FILES) if args.out is not None else None
-    kw = {"n_runs": args.n, "mismatch": args.mismatch, "seed": args.seed}
-    spec = rb.StudySpec(robot, ctrl, **kw, sensors=None if args.no_noise else rb.DEFAULT_SENSORS)
-    eng = {"engine": args.engine, "workers": args.workers, "scheduler": args.scheduler}
-    res = rb.run_study(spec, **eng)
-    summary = res.summary()
-    levels = [m for m in args.levels if m != args.mismatch]
-    sweep = rb.mismatch_sweep(spec, levels, **eng) if levels else []
-    summary["levels"] = [
-        {"mismatch": r.spec.mismatch, "successes": r.n_success, "ci95_wilson": list(r.interval())}
-        for r in sweep
-    ]
-    if outputs is not None:
-        with outputs.writing():
-            png = rb.plot_robustness(res, sweep, outputs.path("robustness.png"))
-            text = json.dumps(summary, indent=1) + "\n"
-            js = write_text_atomic(outputs.path("robustness.json"), text)
-        _log(f"wrote {png}")
-        _log(f"wrote {js}")
-    if args.json:
-        _print_json(summary)
-        return 0
-    lo, hi = summary["ci95_wilson"]
-    print(
-        f"{summary['successes']}/{summary['runs']} upright and at rest by "
-        f"{summary['deadline_s']:g} s within the current limits: "
-        f"{100 * summary['success_rate']:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
-    )
-    print(f"  outcomes {summary['outcomes']}")
-    for lv in summary["levels"]:
-        print(f"  mismatch {lv['mismatch']:g}: {lv['successes']}/{summary['runs']}")
-    for w in summary["worst"]:
-        print(
-            f"  worst run {w['run']}: {w['outcome']}, q3(0) {w['q3_0_deg']:.1f} deg, "
-            f"factors {w['largest_factors']}"
-        )
-    return 0
-
-
-def _add_out_json(p: argparse.ArgumentParser) -> None:
-    _add_out(p, "write the table/figure here")
-    _add_json(p)
-
-
-def cmd_compare(args: argparse.Namespace) -> int:
-    """Fig. 7 in simulation: wheel travel of the SMC and of the two-level baseline."""
-    from . import compare
-
-    robot, ctrl = _load(args)
-    outputs = _outputs(args, "compare_q2.png", "compare.md") if args.out is not None else None
-    cmp = compare.compare(robot, ctrl)
-    table = compare.markdown_table(cmp)
-    if outputs is not None:
-        with outputs.writing():
-            png = compare.plot_compare(cmp, outputs.path("compare_q2.png"))
-            md = write_text_atomic(outputs.path("compare.md"), table)
-        _log(f"wrote {png}")
-        _log(f"wrote {md}")
-    if args.json:
-        _print_json(cmp.summary())
-        return 0
-    print(table, end="")
-    return 0
-
-
-def cmd_roa(args: argparse.Namespace) -> int:
-    """Region of attraction over (q3(0), dq1(0)): SMC, + switch, + current limits, vs E."""
-    from . import roa
-
-    robot, ctrl = _load(args)
-    outputs = _outputs(args, "roa.png") if args.out is not None else None
-    res = roa.region_of_attraction(robot, ctrl)
-    summary = res.summary()
-    if outputs is not None:
-        with outputs.writing():
-            png = roa.plot_roa(res, robot, ctrl, outputs.path("roa.png"))
-        _log(f"wrote {png}")
-    if args.json:
-        _print_json(summary)
-        return 0
-    print(f"{summary['points']} initial states, {summary['start_in_e']} start in E")
-    for v, c in summary["variants"].items():
-        print(
-            f"  {v:<18} upright: {c['success']}  (outside E: {c['success_outside_e']}, "
-            f"failed inside E: {c['fail_in_e']})"
-        )
-    return 0
-
-
 # ------------------------------------------------------------------ parser, main
 
 
@@ -523,15 +315,13 @@ class Command:
 
 
 COMMANDS: list[Command] = [
-    Command(
-        "stability", "Proposition 1, Assumption 1, gamma, E on q3(0)", _add_json, cmd_stability
-    ),
+    Command("stability", "Proposition 1, Assumption 1, gamma, E on q3(0)", add_json, cmd_stability),
     Command("simulate", "one transformation; time series and metrics", _add_simulate, cmd_simulate),
-    Command("sweep", "Section V: 1801 runs, does any leave E?", _add_json, cmd_sweep),
+    Command("sweep", "Section V: 1801 runs, does any leave E?", add_json, cmd_sweep),
     Command("plot", "Fig. 4 and Fig. 5 as PNG", _add_plot, cmd_plot),
-    Command("robustness", "Monte Carlo: mismatch, noise, q3(0)", _add_robustness, cmd_robustness),
-    Command("compare", "Fig. 7: wheel travel, SMC vs baseline", _add_out_json, cmd_compare),
-    Command("roa", "region of attraction vs E", _add_out_json, cmd_roa),
+    Command("robustness", "Monte Carlo: mismatch, noise, q3(0)", add_robustness, cmd_robustness),
+    Command("compare", "Fig. 7: wheel travel, SMC vs baseline", add_out_json, cmd_compare),
+    Command("roa", "region of attraction vs E", add_out_json, cmd_roa),
 ]
 
 

@@ -21,7 +21,7 @@ from wheelarm_control.supervisor import make_config
 from wheelarm_sim.closed_loop import closed_loop
 from wheelarm_sim.plant import initial_state
 
-from .robustness import Outcome, SuccessCriterion, evaluate
+from .outcome import Outcome, SuccessCriterion, evaluate
 
 __all__ = ["PAPER_TRAVEL_DEG", "Comparison", "compare", "markdown_table", "plot_compare"]
 

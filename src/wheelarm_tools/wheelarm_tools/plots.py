@@ -3,7 +3,9 @@
 * :func:`plot_transformation`: Fig. 5/6, theta_g, q1, q2, q3, u1, u2, s1, s2 against
   time for several runs overlaid (e.g. c = 1 and c = 50), mode switches marked;
 * :func:`plot_region_e`: Fig. 4, the region E of Theorem 1 in the
-  (theta_g, dtheta_g) plane with trajectories.
+  (theta_g, dtheta_g) plane with trajectories;
+* :func:`plot_robustness`: the Monte Carlo study (:mod:`wheelarm_tools.robustness`),
+  success rate against mismatch and failure rate per parameter.
 
 Inputs are arrays in SI units and radians; the axes show degrees. Each figure is
 written to a temporary file beside the target and then renamed, so a failed plot
@@ -13,9 +15,10 @@ never leaves a half-written PNG.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import matplotlib
 
@@ -29,9 +32,13 @@ from numpy.typing import ArrayLike, NDArray
 from wheelarm_control.files import write_atomic
 from wheelarm_control.stability import SectionIV
 
+if TYPE_CHECKING:
+    from .robustness import StudyResult
+
 __all__ = [
     "TransformationSeries",
     "plot_region_e",
+    "plot_robustness",
     "plot_transformation",
     "region_e_boundary",
     "save_png",
@@ -220,3 +227,74 @@ def plot_region_e(
     ax.legend(loc="lower left")
     ax.set_title(title or "Region E of Theorem 1 (s1 = 0, q3 = 0); × = initial state")
     return save_png(fig, out_path)
+
+
+def plot_robustness(
+    main: StudyResult, levels: Sequence[StudyResult], path: str | os.PathLike[str]
+) -> Path:
+    """Success rate against mismatch (95 % Wilson bars) and failure rate per parameter.
+
+    Parameters
+    ----------
+    main : StudyResult
+        The study whose per-parameter failure rates are drawn (right panel).
+    levels : sequence of StudyResult
+        Studies at several mismatch levels (left panel); may be empty.
+    path : path-like
+        PNG, written through a temporary file and renamed.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    fig, (ax1, ax2) = plt.subplots(
+        1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.0, 1.5]}
+    )
+    pts = sorted([*levels, main], key=lambda r: r.spec.mismatch)
+    seen: dict[float, StudyResult] = {r.spec.mismatch: r for r in pts}
+    m = np.array(sorted(seen))
+    rate = np.array([seen[v].n_success / seen[v].spec.n_runs for v in m])
+    ci = np.array([seen[v].interval() for v in m])
+    ax1.errorbar(
+        100 * m,
+        100 * rate,
+        yerr=100 * np.abs(ci.T - rate),
+        fmt="o-",
+        color="#377eb8",
+        capsize=4,
+        lw=1.6,
+    )
+    for v, r in zip(m, rate, strict=True):
+        ax1.annotate(
+            f"{100 * r:.0f} %",
+            (100 * v, 100 * r),
+            xytext=(6, 4),
+            textcoords="offset points",
+            fontsize=8,
+        )
+    ax1.set_xlabel("plant parameter mismatch, +/- [%] (uniform, each parameter)")
+    ax1.set_ylabel("success rate [%]  (95 % Wilson CI)")
+    ax1.set_ylim(-3, 105)
+    ax1.grid(alpha=0.3)
+    n = main.spec.n_runs
+    ax1.set_title(f"SMC + LQR, N = {n} per level, q3(0) ~ U(-130, -110) deg", fontsize=9.5)
+
+    sens = main.sensitivity()
+    keys = [d["param"] for d in sens]
+    lo = np.array([d["fail_rate_low"] or 0.0 for d in sens])
+    hi = np.array([d["fail_rate_high"] or 0.0 for d in sens])
+    y = np.arange(len(keys))
+    ax2.barh(y - 0.2, 100 * lo, 0.4, color="#984ea3", label="factor < 1 (plant smaller)")
+    ax2.barh(y + 0.2, 100 * hi, 0.4, color="#ff7f00", label="factor > 1 (plant larger)")
+    ax2.set_yticks(y, keys)
+    ax2.invert_yaxis()
+    ax2.set_xlabel("failure rate [%]")
+    ax2.legend(fontsize=8, loc="lower right")
+    ax2.grid(axis="x", alpha=0.3)
+    ax2.set_title(
+        f"Which parameter: failures at +/- {100 * main.spec.mismatch:.0f} % "
+        f"({main.spec.n_runs - main.n_success}/{main.spec.n_runs} runs failed)",
+        fontsize=9.5,
+    )
+    fig.tight_layout()
+    return save_png(fig, path, dpi=110)

@@ -17,15 +17,11 @@ the models of :mod:`wheelarm_sim.sensors`): q1 from the IMU, dq1 from the gyro
 quotients (the estimator of :mod:`wheelarm_control.estimator`), each message
 delayed by its latency and dropped with a probability (the last value is held).
 
-**Success** (:class:`SuccessCriterion`, evaluated by :func:`evaluate` on the true
-plant state): at the deadline ``|q1| < 1 deg``, ``|q3| < 1 deg`` and
-``|dq1|, |dq2|, |dq3| < 1 deg/s``; the state stayed finite; no fault; and the
-current limits were never exceeded, meaning the controller's command never had to
-be clipped at ``i_max_arm_a`` / ``i_max_wheel_a`` (the plant's drives have the
-same limits, so "clipped" and "plant saturation active" are the same event).
-
-The success rate comes with a 95 % Wilson (or Clopper-Pearson) interval
-(:func:`confidence_interval`, scipy.stats.binomtest). The runs are simulated in
+**Success** is :class:`~wheelarm_tools.outcome.SuccessCriterion` on the true plant
+state (:mod:`wheelarm_tools.outcome`: upright and at rest at the deadline, finite, no
+fault, never clipped at a current limit). The success rate comes with a 95 % Wilson
+(or Clopper-Pearson) interval (:func:`~wheelarm_tools.outcome.confidence_interval`);
+the figure is :func:`wheelarm_tools.plots.plot_robustness`. The runs are simulated in
 vectorised chunks (the one batched closed loop,
 :func:`wheelarm_sim.closed_loop.closed_loop`, with one set of plant constants and
 one sensor chain per run) in parallel
@@ -40,36 +36,30 @@ import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import Any, NamedTuple
 
 import numpy as np
-import scipy.stats
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from wheelarm_control.errors import ParamError, WheelarmError
 from wheelarm_control.laws import LAWS
 from wheelarm_control.params import ROBOT_KEYS, ControllerParams, RobotParams
-from wheelarm_control.supervisor import Mode, make_config
+from wheelarm_control.supervisor import make_config
 from wheelarm_sim import plant
 from wheelarm_sim.closed_loop import closed_loop
 from wheelarm_sim.sensors import SensorParams
 from wheelarm_sim.sweep import process_pool
 
+from .outcome import Outcome, SuccessCriterion, confidence_interval, evaluate
+
 __all__ = [
     "CONTROLLERS",
     "DEFAULT_SENSORS",
     "MISMATCH_KEYS",
-    "Outcome",
     "StudyResult",
     "StudySpec",
-    "SuccessCriterion",
-    "confidence_interval",
     "draw_run",
-    "evaluate",
-    "evaluate_trajectory",
     "mismatch_sweep",
-    "plot_robustness",
     "run_chunk",
     "run_study",
 ]
@@ -94,169 +84,6 @@ DEFAULT_SENSORS = SensorParams(
     joint_latency_s=0.0,
     drop_probability=0.01,
 )
-
-
-# ------------------------------------------------------------------ success criterion
-
-
-class Outcome(IntEnum):
-    """How a run ended; the first failing rule in this order is reported."""
-
-    SUCCESS = 0
-    NONFINITE = 1
-    FAULT = 2
-    OVERCURRENT = 3
-    NOT_UPRIGHT = 4
-    MOVING = 5
-
-
-@dataclass(frozen=True, slots=True)
-class SuccessCriterion:
-    """When a transformation counts as a success (true plant state at the deadline).
-
-    Attributes
-    ----------
-    q1_tol_rad, q3_tol_rad : float, rad
-        |q1| and |q3| must be below these (upright).
-    rate_tol_rad_s : float, rad/s
-        |dq1|, |dq2|, |dq3| must be below this (at rest).
-    allow_clipping : bool
-        If False (the study's rule), a run whose command was clipped at a current
-        limit at any tick fails (OVERCURRENT).
-    """
-
-    q1_tol_rad: float = math.radians(1.0)
-    q3_tol_rad: float = math.radians(1.0)
-    rate_tol_rad_s: float = math.radians(1.0)
-    allow_clipping: bool = False
-
-    def score(self, final_x: Array) -> Array:
-        """Largest final error relative to its tolerance (< 1 = within), (N,); inf if NaN."""
-        x = np.asarray(final_x, dtype=np.float64)
-        rel = np.stack(
-            [
-                np.abs(x[..., 0]) / self.q1_tol_rad,
-                np.abs(x[..., 2]) / self.q3_tol_rad,
-                np.abs(x[..., 3]) / self.rate_tol_rad_s,
-                np.abs(x[..., 4]) / self.rate_tol_rad_s,
-                np.abs(x[..., 5]) / self.rate_tol_rad_s,
-            ],
-            axis=-1,
-        )
-        return np.where(np.all(np.isfinite(x), axis=-1), np.max(rel, axis=-1), np.inf)
-
-
-def evaluate(
-    final_x: ArrayLike,
-    clipped_ticks: ArrayLike,
-    faulted: ArrayLike,
-    crit: SuccessCriterion,
-    nonfinite: ArrayLike | None = None,
-) -> NDArray[np.int8]:
-    """The outcome of each run from its final state and its history flags.
-
-    Parameters
-    ----------
-    final_x : array_like (N, 6)
-        True state at the deadline [rad, rad/s] (may hold NaN).
-    clipped_ticks : array_like (N,), int
-        Number of ticks at which the command was clipped at a current limit.
-    faulted : array_like (N,), bool
-        The controller ended in FAULT.
-    crit : SuccessCriterion
-    nonfinite : array_like (N,), bool, optional
-        The state was non-finite at some time (default: only final_x is tested).
-
-    Returns
-    -------
-    outcome : ndarray (N,), int8
-        :class:`Outcome` values.
-    """
-    x = np.asarray(final_x, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] != 6:
-        raise ParamError(f"final_x: expected (N, 6), got {x.shape}")
-    n = x.shape[0]
-    bad = ~np.all(np.isfinite(x), axis=-1)
-    if nonfinite is not None:
-        bad |= np.asarray(nonfinite, dtype=bool).reshape(n)
-    xs = np.where(bad[:, None], 0.0, x)
-    upright = (np.abs(xs[:, 0]) < crit.q1_tol_rad) & (np.abs(xs[:, 2]) < crit.q3_tol_rad)
-    at_rest = np.all(np.abs(xs[:, 3:]) < crit.rate_tol_rad_s, axis=-1)
-    over = np.asarray(clipped_ticks).reshape(n) > 0
-    if crit.allow_clipping:
-        over = np.zeros(n, dtype=bool)
-    out = np.full(n, Outcome.SUCCESS, dtype=np.int8)
-    # assign in reverse precedence so that the first failing rule wins
-    out[~at_rest] = Outcome.MOVING
-    out[~upright] = Outcome.NOT_UPRIGHT
-    out[over] = Outcome.OVERCURRENT
-    out[np.asarray(faulted, dtype=bool).reshape(n)] = Outcome.FAULT
-    out[bad] = Outcome.NONFINITE
-    return out
-
-
-def evaluate_trajectory(
-    q: ArrayLike,
-    dq: ArrayLike,
-    saturated: ArrayLike,
-    crit: SuccessCriterion,
-    mode: ArrayLike | None = None,
-) -> NDArray[np.int8]:
-    """The outcome of recorded trajectories (e.g. a :class:`wheelarm_sim.closed_loop.SimResult`).
-
-    Parameters
-    ----------
-    q, dq : array_like (N, T, 3)
-        True angles [rad] and rates [rad/s]; the last sample is the deadline.
-    saturated : array_like (N, T), bool
-        The command was clipped at a current limit at that sample.
-    crit : SuccessCriterion
-    mode : array_like (N, T), int, optional
-        Controller mode; FAULT (3) at the last sample is a fault.
-
-    Returns
-    -------
-    outcome : ndarray (N,), int8
-    """
-    qa = np.asarray(q, dtype=np.float64)
-    dqa = np.asarray(dq, dtype=np.float64)
-    if qa.ndim != 3 or qa.shape[-1] != 3 or dqa.shape != qa.shape:
-        raise ParamError(f"q, dq: expected (N, T, 3) each, got {qa.shape} and {dqa.shape}")
-    x = np.concatenate([qa, dqa], axis=-1)
-    nonfinite = ~np.all(np.isfinite(x), axis=(1, 2))
-    clipped = np.count_nonzero(np.asarray(saturated, dtype=bool), axis=1)
-    faulted = (
-        np.zeros(qa.shape[0], dtype=bool)
-        if mode is None
-        else np.asarray(mode)[:, -1] == int(Mode.FAULT)
-    )
-    return evaluate(x[:, -1], clipped, faulted, crit, nonfinite)
-
-
-def confidence_interval(
-    k: int, n: int, level: float = 0.95, method: str = "wilson"
-) -> tuple[float, float]:
-    """Confidence interval of a success probability from k successes in n runs.
-
-    Parameters
-    ----------
-    k, n : int
-        0 <= k <= n, n >= 1.
-    level : float
-        Confidence level in (0, 1).
-    method : {"wilson", "exact"}
-        Wilson score interval, or Clopper-Pearson ("exact").
-
-    Returns
-    -------
-    (low, high) : tuple of float
-    """
-    if not (isinstance(n, int | np.integer) and n >= 1 and 0 <= k <= n):
-        raise ParamError(f"k, n = {k!r}, {n!r}: need integers 0 <= k <= n, n >= 1")
-    if method not in ("wilson", "exact"):
-        raise ParamError(f"method = {method!r}: must be 'wilson' or 'exact'")
-    ci = scipy.stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method=method)
-    return float(ci.low), float(ci.high)
 
 
 # ------------------------------------------------------------------ the study
@@ -613,81 +440,3 @@ def mismatch_sweep(spec: StudySpec, levels: Sequence[float], **engine: Any) -> l
     """
     fields_ = {f: getattr(spec, f) for f in spec.__dataclass_fields__}
     return [run_study(StudySpec(**{**fields_, "mismatch": float(m)}), **engine) for m in levels]
-
-
-def plot_robustness(
-    main: StudyResult, levels: Sequence[StudyResult], path: str | os.PathLike[str]
-) -> Any:
-    """Success rate against mismatch (95 % Wilson bars) and failure rate per parameter.
-
-    Parameters
-    ----------
-    main : StudyResult
-        The study whose per-parameter failure rates are drawn (right panel).
-    levels : sequence of StudyResult
-        Studies at several mismatch levels (left panel); may be empty.
-    path : path-like
-        PNG, written through a temporary file and renamed.
-
-    Returns
-    -------
-    pathlib.Path
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .plots import save_png
-
-    fig, (ax1, ax2) = plt.subplots(
-        1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.0, 1.5]}
-    )
-    pts = sorted([*levels, main], key=lambda r: r.spec.mismatch)
-    seen: dict[float, StudyResult] = {r.spec.mismatch: r for r in pts}
-    m = np.array(sorted(seen))
-    rate = np.array([seen[v].n_success / seen[v].spec.n_runs for v in m])
-    ci = np.array([seen[v].interval() for v in m])
-    ax1.errorbar(
-        100 * m,
-        100 * rate,
-        yerr=100 * np.abs(ci.T - rate),
-        fmt="o-",
-        color="#377eb8",
-        capsize=4,
-        lw=1.6,
-    )
-    for v, r in zip(m, rate, strict=True):
-        ax1.annotate(
-            f"{100 * r:.0f} %",
-            (100 * v, 100 * r),
-            xytext=(6, 4),
-            textcoords="offset points",
-            fontsize=8,
-        )
-    ax1.set_xlabel("plant parameter mismatch, +/- [%] (uniform, each parameter)")
-    ax1.set_ylabel("success rate [%]  (95 % Wilson CI)")
-    ax1.set_ylim(-3, 105)
-    ax1.grid(alpha=0.3)
-    n = main.spec.n_runs
-    ax1.set_title(f"SMC + LQR, N = {n} per level, q3(0) ~ U(-130, -110) deg", fontsize=9.5)
-
-    sens = main.sensitivity()
-    keys = [d["param"] for d in sens]
-    lo = np.array([d["fail_rate_low"] or 0.0 for d in sens])
-    hi = np.array([d["fail_rate_high"] or 0.0 for d in sens])
-    y = np.arange(len(keys))
-    ax2.barh(y - 0.2, 100 * lo, 0.4, color="#984ea3", label="factor < 1 (plant smaller)")
-    ax2.barh(y + 0.2, 100 * hi, 0.4, color="#ff7f00", label="factor > 1 (plant larger)")
-    ax2.set_yticks(y, keys)
-    ax2.invert_yaxis()
-    ax2.set_xlabel("failure rate [%]")
-    ax2.legend(fontsize=8, loc="lower right")
-    ax2.grid(axis="x", alpha=0.3)
-    ax2.set_title(
-        f"Which parameter: failures at +/- {100 * main.spec.mismatch:.0f} % "
-        f"({main.spec.n_runs - main.n_success}/{main.spec.n_runs} runs failed)",
-        fontsize=9.5,
-    )
-    fig.tight_layout()
-    return save_png(fig, path, dpi=110)

@@ -1,0 +1,175 @@
+"""The study subcommands of ``wheelarm``: ``robustness``, ``compare``, ``roa``.
+
+Each is an argument adder and a handler, registered in :data:`wheelarm_tools.cli.COMMANDS`;
+the studies themselves are :mod:`wheelarm_tools.robustness`, :mod:`wheelarm_tools.compare`
+and :mod:`wheelarm_tools.roa`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from wheelarm_control.errors import WheelarmError
+from wheelarm_control.files import write_text_atomic
+
+from . import preflight
+from .cli_common import add_json, add_out, load_robot_controller, log, plan_outputs, print_json
+from .preflight import check_range
+
+__all__ = [
+    "ROBUSTNESS_BYTES_PER_RUN",
+    "ROBUSTNESS_FILES",
+    "add_out_json",
+    "add_robustness",
+    "cmd_compare",
+    "cmd_roa",
+    "cmd_robustness",
+    "comma_separated_numbers",
+]
+
+
+def comma_separated_numbers(text: str) -> list[float]:
+    """``"0,0.05,0.1"`` -> [0.0, 0.05, 0.1] (argparse names this function in its error)."""
+    return [float(x) for x in text.split(",")]
+
+
+#: Memory kept per Monte Carlo run until the end of a study [bytes] (its ChunkResult
+#: row is about 0.2 kB; with the index arrays and the chunks' bookkeeping, rounded up).
+ROBUSTNESS_BYTES_PER_RUN = 1024
+
+#: The outputs of ``wheelarm robustness --out``.
+ROBUSTNESS_FILES = ("robustness.png", "robustness.json")
+
+
+def _check_robustness_args(args: argparse.Namespace) -> None:
+    check_range("--n", args.n, 1)
+    check_range("--mismatch", args.mismatch, 0.0, 0.9)
+    for m in args.levels:
+        check_range("--levels: level", m, 0.0, 0.9)
+    check_range("--seed", args.seed, 0)
+    if args.workers is not None:
+        check_range("--workers", args.workers, 1)
+    if args.scheduler is not None and args.engine != "dask":
+        raise WheelarmError("--scheduler: only with --engine dask")
+    levels = {m for m in args.levels if m != args.mismatch}
+    runs = args.n * (1 + len(levels))
+    preflight.check_memory(f"--n {args.n} ({runs} runs)", runs * ROBUSTNESS_BYTES_PER_RUN)
+
+
+def add_robustness(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--n", type=int, default=1000, help="number of runs N (default 1000)")
+    p.add_argument(
+        "--mismatch", type=float, default=0.1, help="plant parameter factors U(1-m, 1+m) (0.1)"
+    )
+    p.add_argument(
+        "--levels",
+        type=comma_separated_numbers,
+        default=[],
+        metavar="M1,M2,...",
+        help="also run these mismatch levels for the figure (e.g. 0,0.05,0.1,0.2)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="run i uses default_rng([seed, i])")
+    p.add_argument("--no-noise", action="store_true", help="the controller sees the true state")
+    p.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
+    p.add_argument("--engine", choices=("process", "dask"), default="process")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default LocalCluster)")
+    add_out(p, "write robustness.json and .png here")
+    add_json(p)
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    """Monte Carlo: success rate under plant mismatch, sensor noise and random q3(0)."""
+    from . import robustness as rb
+
+    _check_robustness_args(args)
+    robot, ctrl = load_robot_controller(args)
+    outputs = plan_outputs(args, *ROBUSTNESS_FILES) if args.out is not None else None
+    kw = {"n_runs": args.n, "mismatch": args.mismatch, "seed": args.seed}
+    spec = rb.StudySpec(robot, ctrl, **kw, sensors=None if args.no_noise else rb.DEFAULT_SENSORS)
+    eng = {"engine": args.engine, "workers": args.workers, "scheduler": args.scheduler}
+    res = rb.run_study(spec, **eng)
+    summary = res.summary()
+    levels = [m for m in args.levels if m != args.mismatch]
+    sweep = rb.mismatch_sweep(spec, levels, **eng) if levels else []
+    summary["levels"] = [
+        {"mismatch": r.spec.mismatch, "successes": r.n_success, "ci95_wilson": list(r.interval())}
+        for r in sweep
+    ]
+    if outputs is not None:
+        with outputs.writing():
+            from .plots import plot_robustness  # matplotlib only when a figure is drawn
+
+            png = plot_robustness(res, sweep, outputs.path("robustness.png"))
+            text = json.dumps(summary, indent=1) + "\n"
+            js = write_text_atomic(outputs.path("robustness.json"), text)
+        log(f"wrote {png}")
+        log(f"wrote {js}")
+    if args.json:
+        print_json(summary)
+        return 0
+    lo, hi = summary["ci95_wilson"]
+    print(
+        f"{summary['successes']}/{summary['runs']} upright and at rest by "
+        f"{summary['deadline_s']:g} s within the current limits: "
+        f"{100 * summary['success_rate']:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
+    )
+    print(f"  outcomes {summary['outcomes']}")
+    for lv in summary["levels"]:
+        print(f"  mismatch {lv['mismatch']:g}: {lv['successes']}/{summary['runs']}")
+    for w in summary["worst"]:
+        print(
+            f"  worst run {w['run']}: {w['outcome']}, q3(0) {w['q3_0_deg']:.1f} deg, "
+            f"factors {w['largest_factors']}"
+        )
+    return 0
+
+
+def add_out_json(p: argparse.ArgumentParser) -> None:
+    add_out(p, "write the table/figure here")
+    add_json(p)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Fig. 7 in simulation: wheel travel of the SMC and of the two-level baseline."""
+    from . import compare
+
+    robot, ctrl = load_robot_controller(args)
+    outputs = plan_outputs(args, "compare_q2.png", "compare.md") if args.out is not None else None
+    cmp = compare.compare(robot, ctrl)
+    table = compare.markdown_table(cmp)
+    if outputs is not None:
+        with outputs.writing():
+            png = compare.plot_compare(cmp, outputs.path("compare_q2.png"))
+            md = write_text_atomic(outputs.path("compare.md"), table)
+        log(f"wrote {png}")
+        log(f"wrote {md}")
+    if args.json:
+        print_json(cmp.summary())
+        return 0
+    print(table, end="")
+    return 0
+
+
+def cmd_roa(args: argparse.Namespace) -> int:
+    """Region of attraction over (q3(0), dq1(0)): SMC, + switch, + current limits, vs E."""
+    from . import roa
+
+    robot, ctrl = load_robot_controller(args)
+    outputs = plan_outputs(args, "roa.png") if args.out is not None else None
+    res = roa.region_of_attraction(robot, ctrl)
+    summary = res.summary()
+    if outputs is not None:
+        with outputs.writing():
+            png = roa.plot_roa(res, robot, ctrl, outputs.path("roa.png"))
+        log(f"wrote {png}")
+    if args.json:
+        print_json(summary)
+        return 0
+    print(f"{summary['points']} initial states, {summary['start_in_e']} start in E")
+    for v, c in summary["variants"].items():
+        print(
+            f"  {v:<18} upright: {c['success']}  (outside E: {c['success_outside_e']}, "
+            f"failed inside E: {c['fail_in_e']})"
+        )
+    return 0
