@@ -9,7 +9,10 @@ per control period, fills reused messages and publishes them.
 
 The sensor conventions (frames, signs, what each field means) are those of
 :mod:`wheelarm_control.conventions`; the tick is :func:`wheelarm_control.tick.tick`;
-parameters and their validation are :mod:`wheelarm_control.node_params`.
+parameters and their validation are :mod:`wheelarm_control.node_params` (pure) and
+:mod:`wheelarm_control.node_param_callbacks` (declaration, the set-parameter callbacks);
+the services are :mod:`wheelarm_control.node_services`; the executable's run and exit
+are :mod:`wheelarm_control.controller_main`.
 
 Safety: a sensor not received within ``sensor_timeout_periods`` control periods,
 a NaN/Inf anywhere in an input, unknown/missing/duplicate joint names or
@@ -27,54 +30,26 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import sys
 import time
 from collections.abc import Sequence
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
-from std_srvs.srv import Trigger
 
 from wheelarm_msgs.msg import ControllerState
 
 from .command_out import CommandOut
-from .conventions import (
-    JointMap,
-    imu_nonfinite,
-    pitch_from_quaternion,
-    set_stamp,
-    stamp_ns,
-    unit_quaternion_error,
-)
+from .controller_main import run
+from .conventions import JointMap, set_stamp
 from .diagnostics import controller_status
 from .errors import ParamError
-from .node_params import (
-    SCHEMA,
-    Runtime,
-    build_runtime,
-    coerce_integers,
-    design_lines,
-    one_line,
-    override_problem,
-    params_file_warning,
-    params_files,
-    plain,
-    unknown_parameter_warning,
-)
-from .param_schema import ParamSpec
+from .node_inputs import SensorInputs
+from .node_param_callbacks import ParameterCallbacks
+from .node_params import Runtime, build_runtime, design_lines, one_line
+from .node_services import TriggerServices
 from .qos import (
     DIAGNOSTICS_QOS,
     SENSOR_SUB_QOS,
@@ -83,15 +58,11 @@ from .qos import (
     no_events_pub,
     no_events_sub,
 )
-from .spin import make_executor, parse_node_args, spin_until_signal
 from .startup_watch import StartupWatch
 from .supervisor import Mode, SupervisorState, fault
 from .tick import SENSORS, Samples, TickOutput, initial_tick_state, tick
 
 __all__ = ["ControllerNode", "main"]
-
-#: At exit, how long the last zero-current command may wait for its acknowledgements [s].
-EXIT_ACK_TIMEOUT_S = 1.0
 
 _LEVELS = {
     "OK": DiagnosticStatus.OK,
@@ -102,31 +73,7 @@ _LEVELS = {
 # ------------------------------------------------------------------ the node
 
 
-def _descriptor(name: str, spec: ParamSpec) -> ParameterDescriptor:
-    """The parameter's descriptor from its schema row (``ros2 param describe`` shows it)."""
-    desc = ParameterDescriptor(
-        name=name, description=spec.describe(), read_only=spec.read_only, dynamic_typing=False
-    )
-    if spec.lo is not None and spec.hi is not None:
-        rng = spec.range_text()
-        if spec.kind == "int":
-            desc.integer_range = [
-                IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=0)
-            ]
-        else:  # a double, or each element of a double array
-            desc.floating_point_range = [
-                FloatingPointRange(from_value=spec.lo, to_value=spec.hi, step=0.0)
-            ]
-        each = "each element " if spec.kind == "floats" else ""
-        desc.additional_constraints = (
-            f"{each}in {rng}; an integer is accepted and converted to a double"
-            if spec.kind in ("float", "floats")
-            else f"in {rng}"
-        )
-    return desc
-
-
-class ControllerNode(LifecycleNode):
+class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, LifecycleNode):
     """The lifecycle controller node.
 
     Parameters
@@ -141,7 +88,8 @@ class ControllerNode(LifecycleNode):
     and starts the timer (no non-zero current before fresh measurements of all three
     sensors); ``on_deactivate`` publishes one zero command and stops the timer;
     ``on_cleanup``/``on_shutdown`` undo configure (safe twice); ``on_error`` commands
-    zero current.
+    zero current. The parameters (:class:`ParameterCallbacks`), the sensor callbacks
+    (:class:`SensorInputs`) and the services (:class:`TriggerServices`) are mixins.
     """
 
     def __init__(
@@ -164,9 +112,7 @@ class ControllerNode(LifecycleNode):
         self._warn_start_values(args)
         self._rt: Runtime | None = None
         self._pending: tuple[Runtime, dict[str, Any]] | None = None
-        self.add_pre_set_parameters_callback(self._on_pre_set_parameters)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._on_post_set_parameters)
+        self._add_parameter_callbacks()
 
         self._cmd_out: CommandOut | None = None  # motor_command or effort commands
         self._state_pub: Any = None
@@ -180,9 +126,7 @@ class ControllerNode(LifecycleNode):
         self._diag_msg = DiagnosticArray()
         self._reset_run()
 
-        self.create_service(Trigger, "~/start", self._srv_start)
-        self.create_service(Trigger, "~/stop", self._srv_stop)
-        self.create_service(Trigger, "~/reset", self._srv_reset)
+        self._create_services()
         # names a clock mismatch or a missing sensor in one WARN line (steady timer, 1 Hz)
         self._watch = StartupWatch(
             self,
@@ -197,98 +141,6 @@ class ControllerNode(LifecycleNode):
             and self.trigger_configure() == TransitionCallbackReturn.SUCCESS
         ):
             self.trigger_activate()
-
-    # ---------------------------------------------------------------- parameters
-
-    def _declare_parameters(self) -> None:
-        """Declare every parameter of the schema with its range in the descriptor.
-
-        Numbers are statically typed doubles: an integer is converted (at start-up here,
-        later by :meth:`_on_pre_set_parameters`), anything else of another type is
-        refused. A start-up value that cannot be declared (wrong type, out of range) is
-        not applied: the default is declared, the reason is kept, and configure fails
-        with it until the parameter is set to a valid value.
-        """
-        overrides = self._parameter_overrides
-        for name, spec in SCHEMA.items():
-            if name in overrides:
-                value = coerce_integers(name, plain(overrides[name].value))
-                problem = override_problem(name, value)
-                if problem:
-                    self._bad_overrides[name] = problem
-                    del overrides[name]
-                else:
-                    overrides[name] = Parameter(name, value=value)
-            try:
-                self.declare_parameter(name, spec.default, _descriptor(name, spec))
-            except Exception as err:  # what the check above did not foresee
-                self._bad_overrides[name] = f"controller.{name}: {one_line(str(err))}"
-                overrides.pop(name, None)
-                self.declare_parameter(name, spec.default, _descriptor(name, spec))
-            self._names.append(name)
-
-    def _warn_start_values(self, args: list[str]) -> None:
-        """WARN about start-up values that go nowhere: unknown names, files for other nodes."""
-        log = self.get_logger()
-        declared = set(self._parameters)
-        for name in sorted(set(self._parameter_overrides) - declared):
-            log.warn(unknown_parameter_warning(name, declared))
-        fqn = self.get_fully_qualified_name()
-        for path in params_files(args):
-            text = params_file_warning(path, fqn, declared)
-            if text:
-                log.warn(text)
-
-    def _on_pre_set_parameters(self, params: list[Parameter]) -> list[Parameter]:
-        """An integer for a float parameter becomes the same double (``ros2 param set k1 3``)."""
-        out = []
-        for p in params:
-            if p.name in SCHEMA and p.type_ in (
-                Parameter.Type.INTEGER,
-                Parameter.Type.INTEGER_ARRAY,
-            ):
-                value = coerce_integers(p.name, plain(p.value))
-                p = Parameter(p.name, value=value) if value is not p.value else p
-            out.append(p)
-        return out
-
-    def _values(self) -> dict[str, Any]:
-        """Current values of the node's own parameters."""
-        return {p.name: p.value for p in self.get_parameters(self._names)}
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Validate a batch laid over the current values; change nothing here."""
-        try:
-            values = self._values()
-            for p in params:
-                if p.name not in values:
-                    continue  # use_sim_time and other Node parameters
-                if p.type_ == Parameter.Type.NOT_SET:
-                    raise ParamError(f"controller.{p.name}: cannot be unset")
-                values[p.name] = p.value
-            rt = build_runtime(values)
-        except ParamError as err:
-            self._pending = None
-            return SetParametersResult(successful=False, reason=str(err))
-        except Exception as err:
-            self._pending = None
-            return SetParametersResult(successful=False, reason=f"invalid parameters: {err!r}")
-        self._pending = (rt, values)
-        return SetParametersResult(successful=True)
-
-    def _on_post_set_parameters(self, params: list[Parameter]) -> None:
-        """Apply the validated candidate atomically (one assignment)."""
-        for p in params:
-            self._bad_overrides.pop(p.name, None)  # set to a valid value since
-        pending, self._pending = self._pending, None
-        if pending is None or self._rt is None:
-            return  # unconfigured: configure reads the values
-        rt = pending[0]
-        if rt.joint_names != self._rt.joint_names:
-            self._joints = JointMap(rt.joint_names)
-        self._rt = rt
-        changed = ", ".join(p.name for p in params)
-        self.get_logger().info(f"parameters applied: {changed}")
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -475,82 +327,6 @@ class ControllerNode(LifecycleNode):
         self._compute_max_s = 0.0
         self._last_fault_logged = ""
 
-    # ---------------------------------------------------------------- subscriptions
-
-    def _on_imu(self, msg: Imu) -> None:
-        """Store q1 from the orientation (pitch about +y), with a combined IMU dq1 too."""
-        sm = self._samples
-        rt = self._rt
-        try:
-            bad = imu_nonfinite(msg)
-            if bad:
-                sm.refuse(f"imu/data: non-finite {bad}")
-                return
-            if rt.imu_frame_id and msg.header.frame_id != rt.imu_frame_id:
-                sm.refuse(
-                    f"imu/data: frame_id {msg.header.frame_id!r}, expected {rt.imu_frame_id!r}"
-                )
-                return
-            o = msg.orientation
-            bad = unit_quaternion_error(o.x, o.y, o.z, o.w)
-            if bad:
-                sm.refuse(f"imu/data: {bad}")
-                return
-            rx = self._clock.now().nanoseconds
-            if not self._accept_stamp("imu/data", msg, rx):
-                return
-            mount = rt.imu_mount
-            sm.q1_rad = pitch_from_quaternion(*mount.body_quaternion(o.x, o.y, o.z, o.w))
-            sm.imu_rx_ns = rx
-            if rt.rate_from_imu:
-                w = msg.angular_velocity
-                sm.dq1_rad_s = mount.body_rate_y(w.x, w.y, w.z)
-                sm.gyro_rx_ns = rx
-        except Exception as err:
-            sm.refuse(f"imu/data: bad message: {err!r}")
-
-    def _on_gyro(self, msg: Imu) -> None:
-        """Store dq1 = angular_velocity.y and the receive time."""
-        sm = self._samples
-        try:
-            bad = imu_nonfinite(msg)
-            if bad:
-                sm.refuse(f"gyro/data: non-finite {bad}")
-                return
-            rx = self._clock.now().nanoseconds
-            if not self._accept_stamp("gyro/data", msg, rx):
-                return
-            sm.dq1_rad_s = msg.angular_velocity.y  # a rate gyro along base_link's axes
-            sm.gyro_rx_ns = rx
-        except Exception as err:
-            sm.refuse(f"gyro/data: bad message: {err!r}")
-
-    def _on_joints(self, msg: JointState) -> None:
-        """Store the four encoder angles (by name), the stamp and the receive time."""
-        sm = self._samples
-        try:
-            rx = self._clock.now().nanoseconds
-            if not self._accept_stamp("joint_states", msg, rx):
-                return
-            bad = self._joints.decode(msg, sm.joint_pos_rad, sm.joint_vel_rad_s)
-            if bad:
-                sm.refuse(f"joint_states: {bad}")
-                return
-            sm.joint_has_vel = len(msg.velocity) > 0
-            stamp = stamp_ns(msg.header.stamp)
-            sm.joint_stamp_ns = stamp if stamp > 0 else rx
-            sm.joint_rx_ns = rx
-        except Exception as err:
-            sm.refuse(f"joint_states: bad message: {err!r}")
-
-    def _accept_stamp(self, topic: str, msg: Any, rx_ns: int) -> bool:
-        """The stamp rules (tick.stamp_rule); an unset stamp (0) passes (received now)."""
-        stamp = stamp_ns(msg.header.stamp)
-        if stamp == 0:
-            return True
-        tol_ns = round(self._rt.tick.limits.stamp_future_s * 1e9) if self._rt else 0
-        return self._samples.accept_stamp(topic, stamp, rx_ns, tol_ns)
-
     # ---------------------------------------------------------------- the tick
 
     def _on_tick(self) -> None:
@@ -646,99 +422,10 @@ class ControllerNode(LifecycleNode):
         self._diag_pub.publish(diag)
         self._compute_max_s = 0.0
 
-    # ---------------------------------------------------------------- services
-
-    def _srv_start(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        """Configure and activate as needed; when active, restart the transformation."""
-        try:
-            label = self.lifecycle_state()
-            if label == "unconfigured":
-                if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                    response.success, response.message = False, "configure failed (see log)"
-                    return response
-                label = self.lifecycle_state()
-            if label == "inactive":
-                ok = self.trigger_activate() == TransitionCallbackReturn.SUCCESS
-                response.success = ok
-                response.message = "activated" if ok else "activate failed"
-            elif label == "active":
-                self._reset_run()
-                response.success, response.message = True, "restarted"
-            else:
-                response.success, response.message = False, f"cannot start from {label}"
-        except Exception as err:
-            response.success, response.message = False, f"start failed: {err!r}"
-        return response
-
-    def _srv_stop(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        """Deactivate (one zero command, timer stopped)."""
-        try:
-            if self.lifecycle_state() != "active":
-                response.success, response.message = False, "not active"
-                return response
-            ok = self.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
-            response.success, response.message = ok, "deactivated" if ok else "deactivate failed"
-        except Exception as err:
-            response.success, response.message = False, f"stop failed: {err!r}"
-        return response
-
-    def _srv_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        """Clear a fault and restart the estimator and supervisor (fresh data required)."""
-        try:
-            reason = self._state.sup.fault_reason
-            self._reset_run()
-            response.success = True
-            response.message = f"reset (cleared fault: {reason})" if reason else "reset"
-        except Exception as err:
-            response.success, response.message = False, f"reset failed: {err!r}"
-        return response
-
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ros2 run wheelarm_control controller``.
-
-    ``argv`` is the whole command line (as ``sys.argv``), ROS arguments included.
-    SIGINT and SIGTERM end it normally, after one zero-current command (exit status 0).
-
-    A start-up failure ends it with exit status 1 and one line on stderr, no
-    traceback: ROS arguments or a params file that rcl cannot parse
-    (``controller: error: ...``), or, with ``autostart``, a configure or activate that
-    fails (the node's ERROR line ``configure failed: <reason>``).
-    """
-    argv = list(sys.argv if argv is None else argv)
-    try:
-        args = parse_node_args("controller", argv)
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as err:  # (argparse exits by itself on its own arguments)
-        print(f"controller: error: {_rcl_message(err)}", file=sys.stderr)
-        return 1
-    node = None
-    code = 0
-    try:
-        node = ControllerNode(global_args=argv)
-        if node.start_failure and node.get_parameter("autostart").value is True:
-            code = 1  # the ERROR line is out; nothing to run
-        else:
-            executor = make_executor(args.executor)
-            executor.add_node(node)
-            spin_until_signal(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as err:
-        print(f"controller: error: {_rcl_message(err)}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.send_zero(Mode.IDLE, wait_acked_s=EXIT_ACK_TIMEOUT_S)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
-
-
-def _rcl_message(err: Exception) -> str:
-    """An rcl/rclpy error as one line, without rcl's C source locations."""
-    text = re.sub(r",? at /\S+\.(c|cpp|h|hpp):\d+", "", str(err))
-    return one_line(text) or type(err).__name__
+    """Entry point of ``ros2 run wheelarm_control controller`` (:func:`controller_main.run`)."""
+    return run(ControllerNode, argv)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,102 @@
+"""The controller node's sensor callbacks (sensor_msgs): check, store, never raise.
+
+:class:`SensorInputs` is the part of :class:`wheelarm_control.node.ControllerNode` that
+the ``imu/data``, ``gyro/data`` and ``joint_states`` subscriptions call. Each callback
+checks its message (non-finite values, the IMU frame, a unit quaternion, joint names and
+lengths, the stamp rules) and either copies the fields it needs and the receive time
+(node clock) into the latest-value slots (:class:`wheelarm_control.tick.Samples`) or
+refuses it (``Samples.refuse``: the next tick faults). The conventions are those of
+:mod:`wheelarm_control.conventions`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sensor_msgs.msg import Imu, JointState
+
+from .conventions import imu_nonfinite, pitch_from_quaternion, stamp_ns, unit_quaternion_error
+
+__all__ = ["SensorInputs"]
+
+
+class SensorInputs:
+    """Mixin of the controller node: its subscription callbacks.
+
+    Uses the node's ``_samples`` (latest-value slots), ``_rt`` (the configuration in
+    force), ``_joints`` (the JointMap of the configured names) and ``_clock``.
+    """
+
+    def _on_imu(self, msg: Imu) -> None:
+        """Store q1 from the orientation (pitch about +y), with a combined IMU dq1 too."""
+        sm = self._samples
+        rt = self._rt
+        try:
+            bad = imu_nonfinite(msg)
+            if bad:
+                sm.refuse(f"imu/data: non-finite {bad}")
+                return
+            if rt.imu_frame_id and msg.header.frame_id != rt.imu_frame_id:
+                sm.refuse(
+                    f"imu/data: frame_id {msg.header.frame_id!r}, expected {rt.imu_frame_id!r}"
+                )
+                return
+            o = msg.orientation
+            bad = unit_quaternion_error(o.x, o.y, o.z, o.w)
+            if bad:
+                sm.refuse(f"imu/data: {bad}")
+                return
+            rx = self._clock.now().nanoseconds
+            if not self._accept_stamp("imu/data", msg, rx):
+                return
+            mount = rt.imu_mount
+            sm.q1_rad = pitch_from_quaternion(*mount.body_quaternion(o.x, o.y, o.z, o.w))
+            sm.imu_rx_ns = rx
+            if rt.rate_from_imu:
+                w = msg.angular_velocity
+                sm.dq1_rad_s = mount.body_rate_y(w.x, w.y, w.z)
+                sm.gyro_rx_ns = rx
+        except Exception as err:
+            sm.refuse(f"imu/data: bad message: {err!r}")
+
+    def _on_gyro(self, msg: Imu) -> None:
+        """Store dq1 = angular_velocity.y and the receive time."""
+        sm = self._samples
+        try:
+            bad = imu_nonfinite(msg)
+            if bad:
+                sm.refuse(f"gyro/data: non-finite {bad}")
+                return
+            rx = self._clock.now().nanoseconds
+            if not self._accept_stamp("gyro/data", msg, rx):
+                return
+            sm.dq1_rad_s = msg.angular_velocity.y  # a rate gyro along base_link's axes
+            sm.gyro_rx_ns = rx
+        except Exception as err:
+            sm.refuse(f"gyro/data: bad message: {err!r}")
+
+    def _on_joints(self, msg: JointState) -> None:
+        """Store the four encoder angles (by name), the stamp and the receive time."""
+        sm = self._samples
+        try:
+            rx = self._clock.now().nanoseconds
+            if not self._accept_stamp("joint_states", msg, rx):
+                return
+            bad = self._joints.decode(msg, sm.joint_pos_rad, sm.joint_vel_rad_s)
+            if bad:
+                sm.refuse(f"joint_states: {bad}")
+                return
+            sm.joint_has_vel = len(msg.velocity) > 0
+            stamp = stamp_ns(msg.header.stamp)
+            sm.joint_stamp_ns = stamp if stamp > 0 else rx
+            sm.joint_rx_ns = rx
+        except Exception as err:
+            sm.refuse(f"joint_states: bad message: {err!r}")
+
+    def _accept_stamp(self, topic: str, msg: Any, rx_ns: int) -> bool:
+        """The stamp rules (tick.stamp_rule); an unset stamp (0) passes (received now)."""
+        stamp = stamp_ns(msg.header.stamp)
+        if stamp == 0:
+            return True
+        tol_ns = round(self._rt.tick.limits.stamp_future_s * 1e9) if self._rt else 0
+        return self._samples.accept_stamp(topic, stamp, rx_ns, tol_ns)
