@@ -180,7 +180,9 @@ def test_disk_full_stops_the_recorder_with_one_line_and_a_readable_bag(ros, ros_
                 for topic, pub in pubs.items():
                     pub.publish(message(topic.msgtype, i))
                 i += 1
-                time.sleep(0.002)
+                # the first second at 100 Hz, while the recorder process gets going (a
+                # burst before it reads would overflow the publishers' history), then faster
+                time.sleep(0.01 if i < 100 else 0.002)
             rc = proc.wait(timeout=30)
         finally:
             proc.kill()
