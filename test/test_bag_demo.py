@@ -178,3 +178,24 @@ def test_replay_drives_the_controller_to_the_recorded_commands(demo_run, ros, ro
     p50, p90 = np.percentile(du, [50, 90])
     assert p50 <= 1e-3, (p50, p90)
     assert p90 <= 0.5, (p50, p90)
+
+
+def test_demo_bag_is_one_file_that_mcap_alone_decodes(demo_run):
+    """What Foxglove opens: the run's one .mcap file, decoded from its own schemas."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag = Path(demo_run["files"]["bag"])
+    files = sorted(bag.glob("*.mcap"))
+    assert len(files) == 1 and demo_run["files"]["bag_file"] == str(files[0])
+    assert Path(demo_run["files"]["foxglove_layout"]).is_file()
+    counts: dict[str, int] = {}
+    with files[0].open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/controller/state":
+                assert hasattr(msg, "theta_g_rad")
+    recorded = demo_run["recorded_topics"]
+    assert counts == {t: n for t, n in recorded.items() if n}, (counts, recorded)
+    assert counts["/motor_command"] >= 1000
