@@ -458,6 +458,10 @@ def test_watchdog_zeros_after_the_controller_process_is_killed(ros, ros_env, tmp
                 f"{tail('ctrl')}{tail('sim')}"
             ),
         )
+        # the watchdog has seen the controller's commands too (discovery is per process)
+        ros.wait_for(
+            lambda: "armed" in tail("dog"), 30.0, lambda: f"the watchdog armed\n{tail('dog')}"
+        )
         # (on a starved machine the controller can miss timeout_s, and the watchdog rightly
         # steps in; it must have stepped back for the torque that followed)
         early = sum(own for _, own, _ in got)

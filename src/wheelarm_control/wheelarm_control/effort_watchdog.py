@@ -134,6 +134,11 @@ class EffortWatchdog(Node):
                 self.get_logger().info(
                     f"effort commands resumed after {silent:.3f} s: zeros stopped"
                 )
+            if self._last_rx is None:  # it guards nothing before the first command
+                self.get_logger().info(
+                    f"armed: first effort command on {self.topic}; zeros after "
+                    f"{self.timeout_s:g} s without one"
+                )
             self._last_rx = now
             self._last = list(msg.data)
         except Exception as err:
