@@ -29,6 +29,7 @@ from .param_schema import (
     ParamSpec,
     check_drive_limits,
     check_value,
+    name_pair,
 )
 from .params import ControllerParams, RobotParams, load_robot_params
 from .share import config_file
@@ -160,18 +161,6 @@ class Runtime:
     imu_frame_id: str
 
 
-def _joint_pair(key: str, value: Any) -> tuple[str, str]:
-    """Check a [left, right] pair of joint names."""
-    if (
-        isinstance(value, str | bytes)
-        or not hasattr(value, "__len__")
-        or len(value) != 2
-        or not all(isinstance(v, str) and v for v in value)
-    ):
-        raise ParamError(f"controller.{key} = {value!r}: must be 2 non-empty names [left, right]")
-    return str(value[0]), str(value[1])
-
-
 _robot_cache: dict[tuple[str, float], RobotParams] = {}
 
 
@@ -222,8 +211,8 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
     robot = _load_robot(robot_file)
     check_drive_limits(ctrl)
     cfg = _make_config(robot, ctrl)
-    wheels = _joint_pair("wheel_joints", values["wheel_joints"])
-    arms = _joint_pair("arm_joints", values["arm_joints"])
+    wheels = name_pair("controller", "wheel_joints", values["wheel_joints"])
+    arms = name_pair("controller", "arm_joints", values["arm_joints"])
     names = (*wheels, *arms)
     if len(set(names)) != 4:
         raise ParamError(
