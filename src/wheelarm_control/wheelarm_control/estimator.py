@@ -114,7 +114,8 @@ def estimate(
         For the next call.
     """
     if dq2_source != "angle" or q1_tau_s > 0.0:
-        return _estimate_ext(prev, q1, dq1, q2, q3, t_s, tau_s, dq2_source == "gyro", q1_tau_s)
+        sample = (q1, dq1, q2, q3, t_s)
+        return _estimate_ext(prev, sample, tau_s, dq2_source == "gyro", q1_tau_s)
     t_prev = prev.t_s
     if math.isnan(t_prev):
         new = EstimatorState(t_s, q2, q3, 0.0, 0.0)
@@ -134,16 +135,16 @@ def estimate(
 
 def _estimate_ext(
     prev: EstimatorState,
-    q1: float,
-    dq1: float,
-    q2: float,
-    q3: float,
-    t_s: float,
+    sample: tuple[float, float, float, float, float],
     tau_s: float,
     gyro_dq2: bool,
     q1_tau_s: float,
 ) -> tuple[tuple[float, float, float, float, float, float], EstimatorState]:
-    """:func:`estimate` with the options beyond the paper (the gyro dq2, the q1 filter)."""
+    """:func:`estimate` with the options beyond the paper (the gyro dq2, the q1 filter).
+
+    ``sample`` is (q1, dq1, q2, q3, t_s), as :func:`estimate` takes them.
+    """
+    q1, dq1, q2, q3, t_s = sample
     t_prev = prev.t_s
     wheel = q2 - q1  # what the wheel encoder read
     if math.isnan(t_prev):

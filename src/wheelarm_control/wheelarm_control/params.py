@@ -294,41 +294,19 @@ class ControllerParams:
             f"must be <= {ESO_WT_MAX * f['rate_hz']:g} at rate_hz = {f['rate_hz']:g} "
             f"(w T = {wt:g}; the observer's double pole 1 - w T needs w T <= {ESO_WT_MAX:g})",
         )
-        p_diag, q_lq, r_lq = f["p_diag"], f["q_lq"], f["r_lq"]
-
-        return cls(
-            rate_hz=f["rate_hz"],
-            lambda1=f["lambda1"],
-            lambda2=f["lambda2"],
-            lambda3=f["lambda3"],
-            k1=f["k1"],
-            k2=f["k2"],
-            c=f["c"],
-            p_diag=p_diag,  # type: ignore[arg-type]
-            p_rotation_rad=f["p_rotation_rad"],
-            switch_enabled=v["switch_enabled"],
-            switch_theta_g_rad=math.radians(f["switch_theta_g_deg"]),
-            switch_q3_rad=math.radians(f["switch_q3_deg"]),
-            switch_dq2_rad_s=math.radians(f["switch_dq2_deg_s"]),
-            q_lq=q_lq,  # type: ignore[arg-type]
-            r_lq=r_lq,  # type: ignore[arg-type]
-            i_max_arm_a=f["i_max_arm_a"],
-            i_max_wheel_a=f["i_max_wheel_a"],
-            velocity_filter_tau_s=f["velocity_filter_tau_s"],
-            sensor_timeout_periods=f["sensor_timeout_periods"],
-            q1_limit_rad=math.radians(f["q1_limit_deg"]),
-            gyro_rate_limit_deg_s=f["gyro_rate_limit_deg_s"],
-            arm_angle_limit_deg=f["arm_angle_limit_deg"],
-            wheel_angle_limit_turns=f["wheel_angle_limit_turns"],
-            joint_rate_limit_deg_s=f["joint_rate_limit_deg_s"],
-            stamp_future_tol_s=f["stamp_future_tol_s"],
-            dq2_source=f["dq2_source"],
-            q1_filter_tau_s=f["q1_filter_tau_s"],
-            level1_law=f["level1_law"],
-            eso_bandwidth_rad_s=f["eso_bandwidth_rad_s"],
-            eso_d_max_rad_s2=f["eso_d_max_rad_s2"],
-            reaching_i_frac=f["reaching_i_frac"],
-        )
+        # the inverse of to_mapping: *_deg / *_deg_s keys become *_rad / *_rad_s fields
+        out: dict[str, Any] = {}
+        for key in CONTROLLER_KEYS:
+            value = f[key] if key in f else v[key]
+            if key in _SAME_UNIT_FIELDS:
+                out[key] = value
+            elif key.endswith("_deg"):
+                out[key[: -len("_deg")] + "_rad"] = math.radians(value)
+            elif key.endswith("_deg_s"):
+                out[key[: -len("_deg_s")] + "_rad_s"] = math.radians(value)
+            else:
+                out[key] = value
+        return cls(**out)
 
     @classmethod
     def defaults(cls) -> Self:
@@ -381,21 +359,8 @@ def _read_yaml(path: str | Path) -> Any:
 
 
 def load_robot_params(path: str | Path) -> RobotParams:
-    """Load robot parameters from a YAML file with the 17 keys at the top level.
-
-    Parameters
-    ----------
-    path : str or Path
-        E.g. ``config/robot.yaml``.
-
-    Returns
-    -------
-    RobotParams
-
-    Raises
-    ------
-    ParamError
-        If the file cannot be read or parsed, or a value breaks a rule.
+    """Load robot parameters from a YAML file (e.g. ``config/robot.yaml``) with the 17 keys
+    at the top level; ParamError if it cannot be read or parsed, or a value breaks a rule.
     """
     return RobotParams.from_mapping(_read_yaml(path))
 
@@ -403,20 +368,10 @@ def load_robot_params(path: str | Path) -> RobotParams:
 def load_controller_params(path: str | Path) -> ControllerParams:
     """Load controller parameters from a ROS params file or a flat YAML mapping.
 
-    Parameters
-    ----------
-    path : str or Path
-        Either ``{<node>: {ros__parameters: {...}}}`` (as ``config/controller.yaml``)
-        or a flat mapping. The node-only keys (:data:`NODE_ONLY_KEYS`) are ignored.
-
-    Returns
-    -------
-    ControllerParams
-
-    Raises
-    ------
-    ParamError
-        If the file cannot be read or parsed, or a value breaks a rule.
+    ``path`` holds either ``{<node>: {ros__parameters: {...}}}`` (as
+    ``config/controller.yaml``) or a flat mapping; the node-only keys
+    (:data:`NODE_ONLY_KEYS`) are ignored. ParamError if the file cannot be read or
+    parsed, or a value breaks a rule.
     """
     data = _read_yaml(path)
     if isinstance(data, Mapping) and len(data) == 1:

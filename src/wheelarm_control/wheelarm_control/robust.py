@@ -56,22 +56,12 @@ def reaching_scale(
         return 1.0
     lo = 0.0
     hi = 1.0
-    if r1 > 0.0:
-        lo = max(lo, (-c1 - e1) / r1)
-        hi = min(hi, (c1 - e1) / r1)
-    elif r1 < 0.0:
-        lo = max(lo, (c1 - e1) / r1)
-        hi = min(hi, (-c1 - e1) / r1)
-    elif abs(e1) > c1:
-        return None
-    if r2 > 0.0:
-        lo = max(lo, (-c2 - e2) / r2)
-        hi = min(hi, (c2 - e2) / r2)
-    elif r2 < 0.0:
-        lo = max(lo, (c2 - e2) / r2)
-        hi = min(hi, (-c2 - e2) / r2)
-    elif abs(e2) > c2:
-        return None
+    for e, r, c in ((e1, r1, c1), (e2, r2, c2)):
+        if r != 0.0:  # alpha between the two crossings of +-c, whichever way r points
+            a, b = (-c - e) / r, (c - e) / r
+            lo, hi = max(lo, min(a, b)), min(hi, max(a, b))
+        elif abs(e) > c:
+            return None
     return hi if hi >= lo else None
 
 

@@ -254,16 +254,8 @@ class SimulatorParams:
         return cls(
             robot_params_file=v["robot_params_file"],
             clock_mode=v["clock_mode"],
-            controller_rate_hz=f["controller_rate_hz"],
-            physics_rate_hz=physics,
-            imu_rate_hz=f["imu_rate_hz"],
-            gyro_rate_hz=f["gyro_rate_hz"],
-            joint_states_rate_hz=f["joint_states_rate_hz"],
-            true_state_rate_hz=f["true_state_rate_hz"],
-            initial_q1_deg=f["initial_q1_deg"],
-            initial_q3_deg=f["initial_q3_deg"],
-            duration_s=f["duration_s"],
-            command_timeout_s=f["command_timeout_s"],
+            # the plain numbers as checked (the plant scale factors are a tuple below)
+            **{k: x for k, x in f.items() if not k.startswith("plant_scale.")},
             command_timeout_action=action,
             frame_id=v["frame_id"],
             imu_mount_rpy_deg=tuple(float(a) for a in rpy),
@@ -274,11 +266,6 @@ class SimulatorParams:
             command_joints=command_joints,
             seed=seed,
             sensors=SensorParams.from_mapping({k: v[k] for k in SENSOR_KEYS}),
-            push_torque_nm=f["push_torque_nm"],
-            push_start_s=f["push_start_s"],
-            push_duration_s=f["push_duration_s"],
-            plant_i_max_arm_a=f["plant_i_max_arm_a"],
-            plant_i_max_wheel_a=f["plant_i_max_wheel_a"],
             plant_scale=scale,
         )
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from wheelarm_control.errors import WheelarmError
+from wheelarm_control.files import write_text_atomic
 from wheelarm_control.params import (
     ControllerParams,
     RobotParams,
@@ -37,6 +38,7 @@ __all__ = [
     "log",
     "plan_outputs",
     "print_json",
+    "write_figure_and_text",
 ]
 
 
@@ -58,6 +60,20 @@ def load_robot_controller(args: argparse.Namespace) -> tuple[RobotParams, Contro
 def plan_outputs(args: argparse.Namespace, *names: str) -> preflight.OutputPlan:
     """The files this command writes into --out, checked now (see preflight)."""
     return preflight.plan_outputs(args.out, names, force=args.force)
+
+
+def write_figure_and_text(
+    outputs: preflight.OutputPlan,
+    figure: tuple[str, Callable[[Path], Path]],
+    text: tuple[str, Callable[[], str]],
+) -> None:
+    """Draw ``figure = (name, draw)`` and write ``text = (name, make)`` into the planned
+    outputs, as one write (see preflight), and log each file written."""
+    with outputs.writing():
+        png = figure[1](outputs.path(figure[0]))
+        out = write_text_atomic(outputs.path(text[0]), text[1]())
+    log(f"wrote {png}")
+    log(f"wrote {out}")
 
 
 def print_json(obj: dict[str, Any]) -> None:

@@ -12,7 +12,6 @@ import json
 from pathlib import Path
 
 from wheelarm_control.errors import WheelarmError
-from wheelarm_control.files import write_text_atomic
 from wheelarm_control.params import ControllerParams, load_controller_params, load_robot_params
 from wheelarm_control.share import config_file
 
@@ -25,6 +24,7 @@ from .cli_common import (
     log,
     plan_outputs,
     print_json,
+    write_figure_and_text,
 )
 from .preflight import check_range
 
@@ -110,14 +110,13 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         for r in sweep
     ]
     if outputs is not None:
-        with outputs.writing():
-            from .plots import plot_robustness  # matplotlib only when a figure is drawn
+        from .plots import plot_robustness  # matplotlib only when a figure is drawn
 
-            png = plot_robustness(res, sweep, outputs.path("robustness.png"))
-            text = json.dumps(summary, indent=1) + "\n"
-            js = write_text_atomic(outputs.path("robustness.json"), text)
-        log(f"wrote {png}")
-        log(f"wrote {js}")
+        write_figure_and_text(
+            outputs,
+            ("robustness.png", lambda path: plot_robustness(res, sweep, path)),
+            ("robustness.json", lambda: json.dumps(summary, indent=1) + "\n"),
+        )
     if args.json:
         print_json(summary)
         return 0
@@ -152,11 +151,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     cmp = compare.compare(robot, ctrl)
     table = compare.markdown_table(cmp)
     if outputs is not None:
-        with outputs.writing():
-            png = compare.plot_compare(cmp, outputs.path("compare_q2.png"))
-            md = write_text_atomic(outputs.path("compare.md"), table)
-        log(f"wrote {png}")
-        log(f"wrote {md}")
+        write_figure_and_text(
+            outputs,
+            ("compare_q2.png", lambda path: compare.plot_compare(cmp, path)),
+            ("compare.md", lambda: table),
+        )
     if args.json:
         print_json(cmp.summary())
         return 0
@@ -272,12 +271,11 @@ def cmd_limits(args: argparse.Namespace) -> int:
         results.append(ls.limits_sweep(robot, ctrl, grid, label=label, duration_s=args.duration))
     summary = ls.summary(results, args.duration)
     if outputs is not None:
-        with outputs.writing():
-            png = ls.plot_limits(results, outputs.path("limits.png"))
-            text = ls.json_text(results, args.duration)
-            js = write_text_atomic(outputs.path("limits.json"), text)
-        log(f"wrote {png}")
-        log(f"wrote {js}")
+        write_figure_and_text(
+            outputs,
+            ("limits.png", lambda path: ls.plot_limits(results, path)),
+            ("limits.json", lambda: ls.json_text(results, args.duration)),
+        )
     if args.json:
         print_json(summary)
         return 0
