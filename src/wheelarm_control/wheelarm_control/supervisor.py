@@ -199,8 +199,8 @@ def step(
     mode = state.mode
     if mode == Mode.FAULT:
         return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, state)
-    xf = tuple(float(v) for v in x)
-    if not all(math.isfinite(v) for v in xf):
+    xf = tuple(map(float, x))  # map: half the cost of a generator, at 100 Hz per run
+    if not all(map(_isfinite, xf)):
         bad = next(i for i, v in enumerate(xf) if not math.isfinite(v))
         new = fault(state, f"non-finite state estimate: x[{bad}] = {xf[bad]}")
         return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, new)
