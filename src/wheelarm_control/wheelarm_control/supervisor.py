@@ -156,6 +156,8 @@ def fault(state: SupervisorState, reason: str) -> SupervisorState:
 
 _NAN = math.nan
 _isfinite = math.isfinite
+# Module constants: an IntEnum member lookup (Mode.SMC) costs ~0.1 us on Python 3.11.
+_M_IDLE, _M_SMC, _M_LQR, _M_FAULT = Mode.IDLE, Mode.SMC, Mode.LQR, Mode.FAULT
 
 
 def _lqr_u(cfg: ControllerConfig, x: tuple[float, ...], q2_ref: float) -> tuple[float, float]:
@@ -197,7 +199,7 @@ def step(
     if len(x) != 6:
         raise ShapeError(f"x: expected 6 values, got {len(x)}")
     mode = state.mode
-    if mode == Mode.FAULT:
+    if mode == _M_FAULT:
         return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, state)
     xf = tuple(map(float, x))  # map: half the cost of a generator, at 100 Hz per run
     if not all(map(_isfinite, xf)):
@@ -212,14 +214,43 @@ def step(
             f"{math.degrees(ctrl.q1_limit_rad):.1f} deg",
         )
         return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, new)
+    law = cfg.law
+    det_B = _NAN
+    # One function, not a helper per mode: this runs at 100 Hz in the node and per run
+    # and step in the simulations, where a call and an enum lookup are each ~0.1 us.
     try:
-        out = _command(cfg, state, xf, t_s)
+        if mode == _M_IDLE:
+            th, dth, s1, s2 = law.surface(xf)
+            return StepOutput((0.0, 0.0), False, th, dth, s1, s2, _NAN, state)
+        if mode == _M_SMC:
+            if law.stateful:
+                res, z = law.step_z(xf, state.law_z)
+                state = SupervisorState(
+                    state.mode, state.q2_ref_rad, state.switch_time_s, state.fault_reason, z
+                )
+            else:
+                res = law.step(xf)
+            th, dth, s1, s2 = res.theta_g, res.dtheta_g, res.s1, res.s2
+            if res.reason:
+                new = fault(state, res.reason)
+                return StepOutput((0.0, 0.0), False, th, dth, s1, s2, res.det_B, new)
+            if (
+                (ctrl.switch_enabled or law.two_level)
+                and abs(th) < ctrl.switch_theta_g_rad
+                and abs(xf[2]) < ctrl.switch_q3_rad
+                and (abs(xf[4]) < ctrl.switch_dq2_rad_s or not law.switch_on_dq2)
+            ):
+                state = SupervisorState(_M_LQR, xf[1], float(t_s), "")
+                u1, u2 = _lqr_u(cfg, xf, xf[1])
+            else:
+                u1, u2 = res.u1, res.u2
+                det_B = res.det_B
+        else:  # LQR
+            th, dth, s1, s2 = law.surface(xf)
+            u1, u2 = _lqr_u(cfg, xf, state.q2_ref_rad)
     except (ArithmeticError, ValueError) as err:  # overflow inside the law: never a NaN out
         new = fault(state, f"{mode.name}: arithmetic error in the control law: {err}")
         return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, new)
-    if isinstance(out, StepOutput):
-        return out
-    (u1, u2), th, dth, s1, s2, det_B, state = out
     if not (_isfinite(u1) and _isfinite(u2)):
         new = fault(state, f"{state.mode.name}: non-finite command u = ({u1}, {u2})")
         return StepOutput((0.0, 0.0), False, th, dth, s1, s2, det_B, new)
@@ -228,47 +259,6 @@ def step(
     c1 = i1 if u1 > i1 else (-i1 if u1 < -i1 else u1)
     c2 = i2 if u2 > i2 else (-i2 if u2 < -i2 else u2)
     return StepOutput((c1, c2), c1 != u1 or c2 != u2, th, dth, s1, s2, det_B, state)
-
-
-def _command(cfg: ControllerConfig, state: SupervisorState, xf: tuple[float, ...], t_s: float):
-    """The mode's command before clipping, or a finished StepOutput (IDLE, a law fault)."""
-    ctrl = cfg.ctrl
-    mode = state.mode
-    law = cfg.law
-    if mode == Mode.IDLE:
-        th, dth, s1, s2 = law.surface(xf)
-        return StepOutput((0.0, 0.0), False, th, dth, s1, s2, _NAN, state)
-
-    det_B = _NAN
-    if mode == Mode.SMC:
-        if law.stateful:
-            res, z = law.step_z(xf, state.law_z)
-            state = SupervisorState(
-                state.mode, state.q2_ref_rad, state.switch_time_s, state.fault_reason, z
-            )
-        else:
-            res = law.step(xf)
-        if res.reason:
-            new = fault(state, res.reason)
-            return StepOutput(
-                (0.0, 0.0), False, res.theta_g, res.dtheta_g, res.s1, res.s2, res.det_B, new
-            )
-        th, dth, s1, s2 = res.theta_g, res.dtheta_g, res.s1, res.s2
-        if (
-            (ctrl.switch_enabled or law.two_level)
-            and abs(th) < ctrl.switch_theta_g_rad
-            and abs(xf[2]) < ctrl.switch_q3_rad
-            and (abs(xf[4]) < ctrl.switch_dq2_rad_s or not law.switch_on_dq2)
-        ):
-            state = SupervisorState(Mode.LQR, xf[1], float(t_s), "")
-            u1, u2 = _lqr_u(cfg, xf, xf[1])
-        else:
-            u1, u2 = res.u1, res.u2
-            det_B = res.det_B
-    else:  # Mode.LQR
-        th, dth, s1, s2 = law.surface(xf)
-        u1, u2 = _lqr_u(cfg, xf, state.q2_ref_rad)
-    return (u1, u2), th, dth, s1, s2, det_B, state
 
 
 # ------------------------------------------------------------------ the batched form
