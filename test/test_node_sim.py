@@ -7,6 +7,7 @@ sends motor_command messages stamped as it chooses.
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 from ros_helpers import PERIOD_NS
@@ -210,6 +211,38 @@ def test_realtime_mode_advances_with_the_wall_clock(ros):
     assert ros.spin_until(lambda: sim.live, timeout_s=5.0)
     t0 = sim.plant_time_s
     assert ros.spin_until(lambda: sim.plant_time_s > t0 + 0.05, timeout_s=10.0)
+
+
+def test_realtime_behind_the_wall_clock_is_logged_counted_and_capped(ros, monkeypatch):
+    import wheelarm_sim.node as sim_node
+
+    ctrl = FakeController(ros)
+    sim = make_sim(ros, clock_mode="realtime")
+    assert ros.spin_until(lambda: len(ctrl.joints) >= 5, timeout_s=10.0)
+    ctrl.send(0, 0.0, 0.0, mode=1)
+    assert ros.spin_until(lambda: sim.live, timeout_s=5.0)
+    sim._rt_timer.cancel()  # this test drives the realtime steps itself, on a frozen clock
+    now = time.monotonic()
+    monkeypatch.setattr(sim_node.time, "monotonic", lambda: now)
+    sim._on_realtime()  # caught up to now (late or not, as the machine was)
+    late, overruns, j = sim.realtime_late, sim.realtime_overruns, sim._run.j
+
+    def pause(seconds: float) -> tuple[int, int, int]:
+        """The process stopped for `seconds`: one realtime step after it."""
+        sim._wall0 -= seconds
+        before = sim._run.j
+        sim._on_realtime()
+        return sim.realtime_late - late, sim.realtime_overruns - overruns, sim._run.j - before
+
+    assert pause(0.0) == (0, 0, 0)
+    # 60 ms (3 x REALTIME_LATE_S): late, caught up at 1 kHz, not skipped
+    assert pause(3 * sim_node.REALTIME_LATE_S) == (1, 0, 60)
+    # 1 s: late again, and the wall time beyond 0.1 s is skipped
+    assert pause(1.0) == (2, 1, 100)
+    sim._finish()
+    assert sim.summary["realtime_late"] == late + 2
+    assert sim.summary["realtime_overruns"] == overruns + 1
+    assert sim._run.j > j
 
 
 @pytest.mark.parametrize(

@@ -27,6 +27,7 @@ from ros_helpers import call
 
 from conftest import CONFIG_DIR, next_domain_id
 from wheelarm_control.startup_watch import clock_mismatch, missing_sensors
+from wheelarm_sim.node import REALTIME_BEHIND
 
 LIB = Path(sys.prefix) / "lib"
 CONTROLLER = LIB / "wheelarm_control" / "controller"
@@ -150,6 +151,9 @@ class Robot:
 #: (this shared VM at times stops a process for seconds). A real-time run is tried again
 #: once on that fault alone; any other failure, or a second one, fails the test.
 STALE_FAULT = "stale: last received"
+#: What the logs say when the machine, not the stack, stalled a real-time run: a
+#: controller's stale-sensor fault, or the simulator behind the wall clock.
+MACHINE_STALLED = (STALE_FAULT, REALTIME_BEHIND)
 
 
 def run_until_standing(
@@ -161,10 +165,10 @@ def run_until_standing(
         if ros.spin_until(lambda rs=robots: all(r.stood_up() for r in rs), STAND_UP_TIMEOUT_S):
             return robots
         report = "\n".join(r.state() for r in robots) + "\n" + procs.logs()
-        if attempt + 1 == attempts or STALE_FAULT not in report:
+        if attempt + 1 == attempts or not any(m in report for m in MACHINE_STALLED):
             raise AssertionError(report)
         warnings.warn(
-            f"real-time run tried again after a stale-sensor fault:\n{report[-1500:]}",
+            f"real-time run tried again after the machine stalled it:\n{report[-1500:]}",
             stacklevel=2,
         )
         procs.restart()

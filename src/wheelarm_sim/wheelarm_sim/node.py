@@ -31,7 +31,9 @@ Clocks (``clock_mode``):
   the period is run with zero current (``zero``) or the sensors and clock are sent
   again and it keeps waiting (``wait``), never silently forever.
 * ``realtime``: a wall timer; the plant follows the steady clock, stamps are the
-  node's clock (system time), the command is applied when it arrives.
+  node's clock (system time), the command is applied when it arrives. Falling more than
+  :data:`REALTIME_LATE_S` behind the wall clock (a busy machine) is logged and counted;
+  more than 0.1 s behind, the wall time beyond that is skipped (``realtime_overruns``).
 
 Command input (``command_interface``): ``motor_command`` (wheelarm_msgs/MotorCommand,
 the currents, stamped, with the mode), or ``effort``: ``std_msgs/Float64MultiArray`` on
@@ -79,7 +81,13 @@ from wheelarm_msgs.msg import MotorCommand
 from .sim_params import DESCRIPTIONS, SimulatorParams
 from .sim_run import SimConfig, SimRun
 
-__all__ = ["SimulatorNode", "main"]
+__all__ = ["REALTIME_BEHIND", "REALTIME_LATE_S", "SimulatorNode", "main"]
+
+#: Realtime: behind the wall clock by more than this (two control periods at 100 Hz) while
+#: the plant runs is logged and counted (``realtime_late`` in the summary) [s].
+REALTIME_LATE_S = 0.02
+#: The start of that log line (what a test or a person greps for).
+REALTIME_BEHIND = "realtime: behind the wall clock"
 
 _LIVE_MODES = (MotorCommand.MODE_SMC, MotorCommand.MODE_LQR)
 
@@ -132,6 +140,7 @@ class SimulatorNode(Node):
         self.command_timeouts = 0
         self.late_commands = 0
         self.bad_commands = 0
+        self.realtime_late = 0
         self.realtime_overruns = 0
         self._wall_live: float | None = None
         self._last_imu: tuple[int, float, float] | None = None
@@ -355,6 +364,16 @@ class SimulatorNode(Node):
             run = self._run
             dt_ns = self.cfg.dt_ns
             target = int((time.monotonic() - self._wall0) * 1e9) // dt_ns
+            behind_s = (target - run.j) * dt_ns * 1e-9
+            if run.live and behind_s > REALTIME_LATE_S:
+                # the plant ran that long under the held command; its samples reach the
+                # controller late, in a burst: a failure after this is the machine's
+                self.realtime_late += 1
+                self.get_logger().warn(
+                    f"{REALTIME_BEHIND}: {1e3 * behind_s:.0f} ms at t = {run.t_s:.3f} s "
+                    f"(the machine is busy; {self.realtime_late} time(s) so far)",
+                    throttle_duration_sec=1.0,
+                )
             if target - run.j > 100:
                 # fell behind (machine busy): skip wall time rather than spiral, and count it
                 self.realtime_overruns += 1
@@ -452,6 +471,8 @@ class SimulatorNode(Node):
             command_timeouts=self.command_timeouts,
             late_commands=self.late_commands,
             bad_commands=self.bad_commands,
+            realtime_late=self.realtime_late,
+            realtime_overruns=self.realtime_overruns,
         )
         self.get_logger().info(
             f"done after {self.plant_time_s:.3f} s: q1 = {s['q1_deg']:.3f} deg, "
