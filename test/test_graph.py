@@ -19,6 +19,11 @@ def test_other_commanders_rule():
     # the effort watchdog may publish zeros on the effort topic
     topic = "/effort_controller/commands"
     assert other_commanders(topic, ["/controller", "/effort_watchdog"], "/controller") == ""
+    # a publisher whose node the graph has not discovered yet is judged at the next check
+    unknown = "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_"
+    assert other_commanders(topic, ["/controller", unknown], "/controller") == ""
+    line = other_commanders(topic, ["/controller", unknown, "/r2/controller"], "/controller")
+    assert "/r2/controller" in line and "UNKNOWN" not in line
 
 
 def test_clock_sources_rule():

@@ -29,6 +29,7 @@ __all__ = [
     "ALLOWED_CO_PUBLISHERS",
     "CHECK_PERIOD_S",
     "SILENCE_S",
+    "UNKNOWN_NODE_NAME",
     "StartupWatch",
     "clock_mismatch",
     "clock_sources",
@@ -39,6 +40,11 @@ __all__ = [
 #: Nodes that may publish on the command topic beside the controller: the effort
 #: watchdog publishes zeros there when the controller has stopped.
 ALLOWED_CO_PUBLISHERS: frozenset[str] = frozenset({"effort_watchdog"})
+
+#: The name the ROS graph gives a publisher whose node it has not discovered yet (rmw's
+#: placeholder): not judged until the next check names it, as a node just starting (the
+#: effort watchdog beside the controller) would otherwise be a second commander.
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 
 #: How often the watch looks [s, wall].
 CHECK_PERIOD_S = 1.0
@@ -91,11 +97,11 @@ def other_commanders(topic: str, publishers: Sequence[str], me: str) -> str:
     """Another node commanding on ``topic``: the line to log and fault with, or ''.
 
     ``publishers`` are the fully qualified names of the topic's publishers; ``me`` this
-    node's. The effort watchdog (:data:`ALLOWED_CO_PUBLISHERS`) is allowed.
+    node's. The effort watchdog (:data:`ALLOWED_CO_PUBLISHERS`) is allowed, and a
+    publisher the graph cannot name yet (:data:`UNKNOWN_NODE_NAME`) waits for the next check.
     """
-    others = sorted(
-        {p for p in publishers if p != me and p.rsplit("/", 1)[-1] not in ALLOWED_CO_PUBLISHERS}
-    )
+    skip = ALLOWED_CO_PUBLISHERS | {UNKNOWN_NODE_NAME}
+    others = sorted({p for p in publishers if p != me and p.rsplit("/", 1)[-1] not in skip})
     if not others:
         return ""
     return (
