@@ -31,22 +31,20 @@ Clocks (``clock_mode``):
   the period is run with zero current (``zero``) or the sensors and clock are sent
   again and it keeps waiting (``wait``), never silently forever.
 * ``realtime``: a wall timer; the plant follows the steady clock, stamps are the
-  node's clock (system time), the command is applied when it arrives. Falling more than
-  :data:`REALTIME_LATE_S` behind the wall clock (a busy machine) is logged and counted;
-  more than 0.1 s behind, the wall time beyond that is skipped (``realtime_overruns``).
+  node's clock (system time), the command is applied when it arrives. Lagging the wall
+  clock is logged and counted (:data:`REALTIME_LATE_S`); beyond 0.1 s the lag is skipped.
 
 Command input (``command_interface``): ``motor_command`` (wheelarm_msgs/MotorCommand,
 the currents, stamped, with the mode), or ``effort``: ``std_msgs/Float64MultiArray`` on
 ``effort_controller/commands``, the four joint efforts [N m] in ``command_joints``
 order, as a ros2_control JointGroupEffortController takes them (converted to currents
 by :class:`wheelarm_control.effort.EffortMap`, with the nominal robot's n Kt). An effort
-command has no stamp and no mode, so: the first non-zero one releases the plant, and in
-lockstep each one is the command of the period whose ``/clock`` was published last: the
-first effort message after the period's ``/clock`` advances it. While the plant is held,
-the periods advance by themselves only until the first effort command; from then on only
-commands (or a ``command_timeout_s`` without one) advance them. A command that arrives
-after its period was run on a timeout (``command_timeout_action: zero``) counts for the
-next period; ``wait`` keeps the stream aligned.
+command has no stamp and no mode: the first non-zero one releases the plant, and in
+lockstep each one is the command of the period whose ``/clock`` was published last.
+Once effort commands flow, only they (or a ``command_timeout_s`` without one) advance
+the periods. A command that arrives after its period was run on a timeout
+(``command_timeout_action: zero``) counts for the next period; ``wait`` keeps the
+stream aligned.
 """
 
 from __future__ import annotations
@@ -79,14 +77,13 @@ from wheelarm_control.spin import run_node
 from wheelarm_msgs.msg import MotorCommand
 
 from .sim_params import DESCRIPTIONS, SimulatorParams
-from .sim_run import SimConfig, SimRun
+from .sim_run import SUMMARY_COUNTERS, SimConfig, SimRun
 
 __all__ = ["REALTIME_BEHIND", "REALTIME_LATE_S", "SimulatorNode", "main"]
 
-#: Realtime: behind the wall clock by more than this (two control periods at 100 Hz) while
-#: the plant runs is logged and counted (``realtime_late`` in the summary) [s].
+#: Realtime: a lag behind the wall clock over this (two 100 Hz periods) while the plant
+#: runs is logged, starting with REALTIME_BEHIND, and counted (``realtime_late``) [s].
 REALTIME_LATE_S = 0.02
-#: The start of that log line (what a test or a person greps for).
 REALTIME_BEHIND = "realtime: behind the wall clock"
 
 _LIVE_MODES = (MotorCommand.MODE_SMC, MotorCommand.MODE_LQR)
@@ -366,8 +363,7 @@ class SimulatorNode(Node):
             target = int((time.monotonic() - self._wall0) * 1e9) // dt_ns
             behind_s = (target - run.j) * dt_ns * 1e-9
             if run.live and behind_s > REALTIME_LATE_S:
-                # the plant ran that long under the held command; its samples reach the
-                # controller late, in a burst: a failure after this is the machine's
+                # the plant ran that long on a held command; its samples arrive in a burst
                 self.realtime_late += 1
                 self.get_logger().warn(
                     f"{REALTIME_BEHIND}: {1e3 * behind_s:.0f} ms at t = {run.t_s:.3f} s "
@@ -465,15 +461,8 @@ class SimulatorNode(Node):
         """duration_s reached: stop, log and hand out the summary."""
         self.done = True
         wall = time.monotonic() - (self._wall_live or time.monotonic())
-        s = self.summary = self._run.summary(
-            wall,
-            periods=self.periods,
-            command_timeouts=self.command_timeouts,
-            late_commands=self.late_commands,
-            bad_commands=self.bad_commands,
-            realtime_late=self.realtime_late,
-            realtime_overruns=self.realtime_overruns,
-        )
+        counters = {name: getattr(self, name) for name in SUMMARY_COUNTERS}
+        s = self.summary = self._run.summary(wall, **counters)
         self.get_logger().info(
             f"done after {self.plant_time_s:.3f} s: q1 = {s['q1_deg']:.3f} deg, "
             f"q3 = {s['q3_deg']:.3f} deg, dq2 = {s['dq2_deg_s']:.3f} deg/s, "

@@ -27,7 +27,17 @@ from .plant import rk4_steps
 from .sensors import DelayLine, SensorModel, SensorParams
 from .sim_params import SimulatorParams
 
-__all__ = ["SimConfig", "SimRun"]
+__all__ = ["SUMMARY_COUNTERS", "SimConfig", "SimRun"]
+
+#: The simulator node's counters, which it adds to :meth:`SimRun.summary` by these names.
+SUMMARY_COUNTERS = (
+    "periods",
+    "command_timeouts",
+    "late_commands",
+    "bad_commands",
+    "realtime_late",
+    "realtime_overruns",
+)
 
 State = tuple[float, ...]
 
