@@ -147,7 +147,7 @@ def _sliding_plant(law, x0, d_true, n_ticks):
     x = list(x0)
     z: tuple = ()
     zs = []
-    l1, l2, l3 = law.gains.lambda1, law.gains.lambda2, law.gains.lambda3
+    l1, l2, l3 = law.ctrl.lambda1, law.ctrl.lambda2, law.ctrl.lambda3
     for _ in range(n_ticks):
         t = sliding_lean(law.consts, l1, l2, l3, x)
         res, z = law.step_z(tuple(x), z)
@@ -227,7 +227,7 @@ _X = st.tuples(
 @given(x=_X, d1=st.floats(-20.0, 20.0), d2=st.floats(-20.0, 20.0))
 def test_saturation_aware_reaching_never_commands_beyond_the_limits(law, x, d1, d2):
     """Wherever the equivalent part -B^-1 (A + d_hat) is inside the bounds, so is u."""
-    t = sliding_lean(law.consts, law.gains.lambda1, law.gains.lambda2, law.gains.lambda3, x)
+    t = sliding_lean(law.consts, law.ctrl.lambda1, law.ctrl.lambda2, law.ctrl.lambda3, x)
     # a z whose correction leaves d_hat = (d1, d2): s_hat = s (no innovation)
     res, _ = law.step_z(x, (t.s1, t.s2, d1, d2))
     a1, a2 = t.A1 + d1, t.A2 + d2

@@ -21,7 +21,7 @@ from wheelarm_tools import cli
 from wheelarm_tools.optimise import minimise
 from wheelarm_tools.outcome import Outcome
 from wheelarm_tools.robustness import ChunkResult
-from wheelarm_tools.tune import W_CURRENT, W_TRAVEL, TuneSettings, estimate_wall_s, objective_terms
+from wheelarm_tools.tune import ObjectiveWeights, TuneSettings, estimate_wall_s, objective_terms
 from wheelarm_tools.tune_space import (
     DEFAULT_SPACE,
     Dimension,
@@ -191,11 +191,15 @@ def test_objective_terms_weigh_success_travel_and_current():
         switch_time_s=np.zeros(n),
     )
     t = objective_terms(runs, ctrl)
+    w = ObjectiveWeights()
     assert t.success_rate == 0.5
     assert t.travel_rev == pytest.approx((1.0 + 0.5 + 4.0 + 4.0) / 4)  # capped at 4 rev
     assert t.current_fraction == pytest.approx((0.5 + 1.0 + 1.0 + 1.0) / 4)
-    assert t.objective == pytest.approx(0.5 + W_TRAVEL * t.travel_rev + W_CURRENT * 0.875)
-    assert W_TRAVEL * 4 + W_CURRENT < 0.05  # secondary terms stay small
+    assert t.objective == pytest.approx(0.5 + 0.005 * t.travel_rev + 0.01 * 0.875)
+    assert w.w_travel_per_rev * w.travel_cap_rev + w.w_current < 0.05  # secondary terms stay small
+    other = objective_terms(runs, ctrl, ObjectiveWeights(w_travel_per_rev=0.0, travel_cap_rev=1.0))
+    assert other.travel_rev == pytest.approx((1.0 + 0.5 + 1.0 + 1.0) / 4)  # capped at 1 rev
+    assert other.objective == pytest.approx(0.5 + 0.01 * 0.875)
 
 
 def test_the_wall_time_estimate_grows_with_the_budget():

@@ -107,14 +107,14 @@ class PaperSmc:
 
     def surface(self, x: tuple[float, ...]) -> tuple[float, float, float, float]:
         k = self.consts
-        g = self.gains
+        c = self.ctrl
         b1, b2 = k.beta1, k.beta2
         cq3 = math.cos(x[2])
         sq3 = math.sin(x[2])
         z = (4.0 * b2 * b2 + 2.0 * b1 * b2 * cq3) / (b1 * b1 + 4.0 * b2 * b2 + 4.0 * b1 * b2 * cq3)
         th = x[0] + math.atan2(2.0 * b2 * sq3, b1 + 2.0 * b2 * cq3)
         dth = x[3] + z * x[5]
-        return th, dth, g.lambda1 * th + g.lambda2 * dth + x[4], g.lambda3 * x[2] + x[5]
+        return th, dth, c.lambda1 * th + c.lambda2 * dth + x[4], c.lambda3 * x[2] + x[5]
 
     def step_batch(self, x: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
         cmd = smc_control(self.robot, self.ctrl, x, self.det_B_min)

@@ -11,6 +11,7 @@ refuses it (``Samples.refuse``: the next tick faults). The conventions are those
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from sensor_msgs.msg import Imu, JointState
@@ -28,70 +29,74 @@ class SensorInputs:
     """
 
     def _on_imu(self, msg: Imu) -> None:
+        self._take("imu/data", self._store_imu, msg)
+
+    def _on_gyro(self, msg: Imu) -> None:
+        self._take("gyro/data", self._store_gyro, msg)
+
+    def _on_joints(self, msg: JointState) -> None:
+        self._take("joint_states", self._store_joints, msg)
+
+    def _take(self, topic: str, store: Callable[[Any], str], msg: Any) -> None:
+        """Call ``store``; its refusal, or any exception, refuses the message (never raises)."""
+        try:
+            bad = store(msg)
+        except Exception as err:
+            bad = f"bad message: {err!r}"
+        if bad:
+            self._samples.refuse(f"{topic}: {bad}")
+
+    def _store_imu(self, msg: Imu) -> str:
         """Store q1 from the orientation (pitch about +y), with a combined IMU dq1 too."""
         sm = self._samples
         rt = self._rt
-        try:
-            bad = imu_nonfinite(msg)
-            if bad:
-                sm.refuse(f"imu/data: non-finite {bad}")
-                return
-            if rt.imu_frame_id and msg.header.frame_id != rt.imu_frame_id:
-                sm.refuse(
-                    f"imu/data: frame_id {msg.header.frame_id!r}, expected {rt.imu_frame_id!r}"
-                )
-                return
-            o = msg.orientation
-            bad = unit_quaternion_error(o.x, o.y, o.z, o.w)
-            if bad:
-                sm.refuse(f"imu/data: {bad}")
-                return
-            rx = self._clock.now().nanoseconds
-            if not self._accept_stamp("imu/data", msg, rx):
-                return
-            mount = rt.imu_mount
-            sm.q1_rad = pitch_from_quaternion(*mount.body_quaternion(o.x, o.y, o.z, o.w))
-            sm.imu_rx_ns = rx
-            if rt.rate_from_imu:
-                w = msg.angular_velocity
-                sm.dq1_rad_s = mount.body_rate_y(w.x, w.y, w.z)
-                sm.gyro_rx_ns = rx
-        except Exception as err:
-            sm.refuse(f"imu/data: bad message: {err!r}")
+        bad = imu_nonfinite(msg)
+        if bad:
+            return f"non-finite {bad}"
+        if rt.imu_frame_id and msg.header.frame_id != rt.imu_frame_id:
+            return f"frame_id {msg.header.frame_id!r}, expected {rt.imu_frame_id!r}"
+        o = msg.orientation
+        bad = unit_quaternion_error(o.x, o.y, o.z, o.w)
+        if bad:
+            return bad
+        rx = self._clock.now().nanoseconds
+        if not self._accept_stamp("imu/data", msg, rx):
+            return ""
+        mount = rt.imu_mount
+        sm.q1_rad = pitch_from_quaternion(*mount.body_quaternion(o.x, o.y, o.z, o.w))
+        sm.imu_rx_ns = rx
+        if rt.rate_from_imu:
+            w = msg.angular_velocity
+            sm.dq1_rad_s = mount.body_rate_y(w.x, w.y, w.z)
+            sm.gyro_rx_ns = rx
+        return ""
 
-    def _on_gyro(self, msg: Imu) -> None:
+    def _store_gyro(self, msg: Imu) -> str:
         """Store dq1 = angular_velocity.y and the receive time."""
         sm = self._samples
-        try:
-            bad = imu_nonfinite(msg)
-            if bad:
-                sm.refuse(f"gyro/data: non-finite {bad}")
-                return
-            rx = self._clock.now().nanoseconds
-            if not self._accept_stamp("gyro/data", msg, rx):
-                return
+        bad = imu_nonfinite(msg)
+        if bad:
+            return f"non-finite {bad}"
+        rx = self._clock.now().nanoseconds
+        if self._accept_stamp("gyro/data", msg, rx):
             sm.dq1_rad_s = msg.angular_velocity.y  # a rate gyro along base_link's axes
             sm.gyro_rx_ns = rx
-        except Exception as err:
-            sm.refuse(f"gyro/data: bad message: {err!r}")
+        return ""
 
-    def _on_joints(self, msg: JointState) -> None:
+    def _store_joints(self, msg: JointState) -> str:
         """Store the four encoder angles (by name), the stamp and the receive time."""
         sm = self._samples
-        try:
-            rx = self._clock.now().nanoseconds
-            if not self._accept_stamp("joint_states", msg, rx):
-                return
-            bad = self._joints.decode(msg, sm.joint_pos_rad, sm.joint_vel_rad_s)
-            if bad:
-                sm.refuse(f"joint_states: {bad}")
-                return
-            sm.joint_has_vel = len(msg.velocity) > 0
-            stamp = stamp_ns(msg.header.stamp)
-            sm.joint_stamp_ns = stamp if stamp > 0 else rx
-            sm.joint_rx_ns = rx
-        except Exception as err:
-            sm.refuse(f"joint_states: bad message: {err!r}")
+        rx = self._clock.now().nanoseconds
+        if not self._accept_stamp("joint_states", msg, rx):
+            return ""
+        bad = self._joints.decode(msg, sm.joint_pos_rad, sm.joint_vel_rad_s)
+        if bad:
+            return bad
+        sm.joint_has_vel = len(msg.velocity) > 0
+        stamp = stamp_ns(msg.header.stamp)
+        sm.joint_stamp_ns = stamp if stamp > 0 else rx
+        sm.joint_rx_ns = rx
+        return ""
 
     def _accept_stamp(self, topic: str, msg: Any, rx_ns: int) -> bool:
         """The stamp rules (tick.stamp_rule); an unset stamp (0) passes (received now)."""

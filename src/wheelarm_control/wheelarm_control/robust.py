@@ -138,8 +138,7 @@ class RobustSmc(PaperSmc):
         LawStep, tuple
             The next z (``()`` while the observer is off; unchanged on a fault).
         """
-        g = self.gains
-        l1, l2, l3, k1, k2, c = g
+        l1, l2, l3, k1, k2, c = self.gains
         s1, s2, th, dth, A1, A2, B11, B12, g31, g32, det = sliding_lean(self.consts, l1, l2, l3, x)
         if not abs(det) > self.det_B_min:
             reason = f"det B = {det:.3g} below {self.det_B_min:.3g}: B near singular, no command"
@@ -217,7 +216,7 @@ class RobustSmc(PaperSmc):
                 fresh[:, None], 0.0, np.clip(z[:, 2:] + self.l_d * e, -self.d_max, self.d_max)
             )
             sh = np.where(fresh[:, None], s, z[:, :2] + self.l_s * e)
-        g = self.gains
+        g = self.ctrl
         K = np.array([g.k1, g.k2])
         p = K * (np.sign(s) if g.c == 0.0 else np.tanh(g.c * s))
 

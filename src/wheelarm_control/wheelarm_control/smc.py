@@ -98,15 +98,8 @@ class SmcCommand(NamedTuple):
     valid: NDArray[np.bool_]
 
 
-class SmcGains(NamedTuple):
-    """The design parameters the lean path reads, as plain floats (see ControllerParams)."""
-
-    lambda1: float
-    lambda2: float
-    lambda3: float
-    k1: float
-    k2: float
-    c: float
+#: (lambda1, lambda2, lambda3, k1, k2, c) of a ControllerParams, for the lean path's unpacking.
+SmcGains = tuple[float, float, float, float, float, float]
 
 
 class SmcLean(NamedTuple):
@@ -136,7 +129,7 @@ class SmcLean(NamedTuple):
 
 def smc_gains(ctrl: ControllerParams) -> SmcGains:
     """The SMC design parameters of ``ctrl`` as floats, for :func:`smc_lean`."""
-    return SmcGains(ctrl.lambda1, ctrl.lambda2, ctrl.lambda3, ctrl.k1, ctrl.k2, ctrl.c)
+    return (ctrl.lambda1, ctrl.lambda2, ctrl.lambda3, ctrl.k1, ctrl.k2, ctrl.c)
 
 
 def proposition1_margin(robot: RobotParams, lambda2: float) -> float:
@@ -181,12 +174,12 @@ def check_proposition1(robot: RobotParams, ctrl: ControllerParams) -> float:
     return margin
 
 
-def reaching_term(ctrl: ControllerParams | SmcGains, s: ArrayLike) -> Array:
+def reaching_term(ctrl: ControllerParams, s: ArrayLike) -> Array:
     """K phi(s) of Eq. (11): K sgn(s) if c = 0, else K tanh(c s).
 
     Parameters
     ----------
-    ctrl : ControllerParams or SmcGains
+    ctrl : ControllerParams
         Supplies k1, k2 [rad/s^2] and c [s/rad].
     s : array_like (..., 2), rad/s
 

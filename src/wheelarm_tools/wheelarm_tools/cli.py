@@ -60,6 +60,7 @@ from wheelarm_control.params import ControllerParams, RobotParams
 from . import preflight
 from .cli_common import (
     Progress,
+    add_duration,
     add_json,
     add_out,
     load_robot_controller,
@@ -136,9 +137,7 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
         metavar="HZ",
         help="controller rate [Hz], held between ticks; 0 = continuous (default 100)",
     )
-    p.add_argument(
-        "--duration", type=float, default=10.0, metavar="S", help="simulated time [s] (default 10)"
-    )
+    add_duration(p, 10.0, "simulated time")
     p.add_argument("--no-switch", action="store_true", help="SMC only, no switch to LQR")
     add_out(p, "directory for the time series npz (default ./runs)", Path("runs"))
     add_json(p)

@@ -91,6 +91,17 @@ def add_json(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
+def add_duration(p: argparse.ArgumentParser, default_s: float, what: str) -> None:
+    """--duration S: the simulated time of each run [s] (checked by the subcommand)."""
+    help = f"{what} [s] (default {default_s:g})"
+    p.add_argument("--duration", type=float, default=default_s, metavar="S", help=help)
+
+
+def add_workers(p: argparse.ArgumentParser) -> None:
+    """--workers N: processes of the pool (None: one per CPU)."""
+    p.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
+
+
 def add_out(p: argparse.ArgumentParser, help: str, default: Path | None = None) -> None:
     """--out DIR: where the subcommand writes its files (None: nothing written); --force."""
     p.add_argument("--out", type=Path, default=default, metavar="DIR", help=help)

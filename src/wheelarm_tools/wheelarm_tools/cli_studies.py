@@ -17,8 +17,10 @@ from wheelarm_control.share import config_file
 
 from . import preflight
 from .cli_common import (
+    add_duration,
     add_json,
     add_out,
+    add_workers,
     load_params,
     load_robot_controller,
     log,
@@ -84,7 +86,7 @@ def add_robustness(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="run i uses default_rng([seed, i])")
     p.add_argument("--no-noise", action="store_true", help="the controller sees the true state")
-    p.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
+    add_workers(p)
     p.add_argument("--engine", choices=("process", "dask"), default="process")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default LocalCluster)")
     add_out(p, "write robustness.json and .png here")
@@ -207,9 +209,7 @@ def add_limits(p: argparse.ArgumentParser) -> None:
         metavar="DEG",
         help="q3(0) grid step from -180 to 0 deg; must divide 180 (default 0.1: 1801 starts)",
     )
-    p.add_argument(
-        "--duration", type=float, default=15.0, metavar="S", help="deadline [s] (default 15)"
-    )
+    add_duration(p, 15.0, "deadline")
     add_out(p, "write limits.png and limits.json here")
     add_json(p)
 

@@ -26,7 +26,16 @@ from wheelarm_control.files import write_text_atomic
 from wheelarm_control.share import config_file
 
 from . import preflight
-from .cli_common import add_json, add_out, load_robot_controller, log, plan_outputs, print_json
+from .cli_common import (
+    add_duration,
+    add_json,
+    add_out,
+    add_workers,
+    load_robot_controller,
+    log,
+    plan_outputs,
+    print_json,
+)
 from .cli_studies import ROBUSTNESS_BYTES_PER_RUN
 from .optimise import MIN_POPSIZE
 from .preflight import check_range
@@ -57,9 +66,7 @@ def add_tune(p: argparse.ArgumentParser) -> None:
         "--mismatch", type=float, default=0.1, help="plant parameter factors U(1-m, 1+m) (0.1)"
     )
     p.add_argument("--no-noise", action="store_true", help="the controller sees the true state")
-    p.add_argument(
-        "--duration", type=float, default=15.0, metavar="S", help="deadline of a run [s] (15)"
-    )
+    add_duration(p, 15.0, "deadline of a run")
     p.add_argument(
         "--param",
         action="append",
@@ -77,7 +84,7 @@ def add_tune(p: argparse.ArgumentParser) -> None:
         help="refuse designs whose nominal run from q3(0) = -120 deg turns the wheels further "
         "(e.g. 212.8, the paper design's)",
     )
-    p.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
+    add_workers(p)
     p.add_argument("--engine", choices=("process", "dask"), default="process")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default LocalCluster)")
     add_out(p, "write controller_tuned.yaml, tune.json, tune.png and tune.md here")

@@ -53,6 +53,7 @@ from wheelarm_sim.sweep import process_pool
 from .outcome import Outcome, SuccessCriterion, confidence_interval, evaluate
 
 __all__ = [
+    "CHUNK_RUNS",
     "CONTROLLERS",
     "DEFAULT_SENSORS",
     "MISMATCH_KEYS",
@@ -68,6 +69,10 @@ Array = NDArray[np.float64]
 
 #: The physical parameters that are mismatched (all of Table I but gravity).
 MISMATCH_KEYS: tuple[str, ...] = tuple(k for k in ROBOT_KEYS if k != "g")
+
+#: Runs in one chunk of :func:`run_study` (at most; a chunk should hold many runs, since
+#: the batched loop's per-step cost is the larger part of a small chunk's time).
+CHUNK_RUNS = 250
 
 #: Controllers the closed loop can run: the paper's SMC + LQR, and the baseline.
 CONTROLLERS: tuple[str, ...] = tuple(LAWS)
@@ -348,7 +353,7 @@ def run_study(
     *,
     engine: str = "process",
     workers: int | None = None,
-    chunk_size: int = 250,
+    chunk_size: int = CHUNK_RUNS,
     scheduler: str | None = None,
     local_processes: bool = True,
 ) -> StudyResult:

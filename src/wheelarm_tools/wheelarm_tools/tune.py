@@ -4,14 +4,14 @@ Each evaluation runs the Monte Carlo study of :mod:`wheelarm_tools.robustness` (
 mismatch, sensor noise, q3(0) ~ U(-130, -110) deg) for one design and scores it
 (:func:`objective_terms`, lower is better)::
 
-    J = (1 - success rate) + W_TRAVEL * wheel travel [rev] + W_CURRENT * peak current
+    J = (1 - success rate) + w_travel * wheel travel [rev] + w_current * peak current
 
 * success rate: :class:`~wheelarm_tools.outcome.SuccessCriterion` (upright and at rest
   at the deadline, no fault, never clipped at a current limit);
 * wheel travel: the mean over the runs of max |q2| in wheel revolutions, each run
-  capped at :data:`TRAVEL_CAP_REV`; :data:`W_TRAVEL` = 0.005 per revolution;
+  capped at ``travel_cap_rev``; ``w_travel`` = 0.005 per revolution;
 * peak current: the mean over the runs of max(peak arm / arm limit, peak wheel /
-  wheel limit), at most 1; :data:`W_CURRENT` = 0.01.
+  wheel limit), at most 1; ``w_current`` = 0.01 (:class:`ObjectiveWeights`).
 
 So the secondary terms together are at most 0.03 and decide only between designs of
 nearly the same success rate: one revolution less of wheel travel is worth half a
@@ -45,16 +45,14 @@ from wheelarm_sim.plant import initial_state
 
 from .optimise import Iteration, OptimiseResult, minimise
 from .outcome import Outcome
-from .robustness import DEFAULT_SENSORS, ChunkResult, StudyResult, StudySpec, run_chunk
+from .robustness import CHUNK_RUNS, DEFAULT_SENSORS, ChunkResult, StudyResult, StudySpec, run_chunk
 from .tune_space import Dimension, changed_values, controller_at, start_point
 
 __all__ = [
     "INVALID_OBJECTIVE",
-    "TRAVEL_CAP_REV",
-    "W_CURRENT",
-    "W_TRAVEL",
     "ChunkRunner",
     "MonteCarloObjective",
+    "ObjectiveWeights",
     "Terms",
     "TuneResult",
     "TuneSettings",
@@ -63,12 +61,6 @@ __all__ = [
     "run_tune",
 ]
 
-#: Weight of the mean wheel travel [1/rev] (secondary term).
-W_TRAVEL = 0.005
-#: A run's wheel travel counts up to this many revolutions [rev].
-TRAVEL_CAP_REV = 4.0
-#: Weight of the mean peak current as a fraction of the limit [-] (secondary term).
-W_CURRENT = 0.01
 #: The objective of a design the parameter rules refuse (worse than any valid one).
 INVALID_OBJECTIVE = 2.0
 
@@ -77,8 +69,6 @@ INVALID_OBJECTIVE = 2.0
 #: part is the batched loop's per-step cost, so a chunk should hold many runs.
 CHUNK_FIXED_S_PER_15S = 2.2
 CHUNK_PER_RUN_S_PER_15S = 0.01
-#: At most this many runs in one chunk (the chunk size of ``run_study``).
-CHUNK_RUNS = 250
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,17 +89,32 @@ class Terms:
         }
 
 
-def objective_terms(runs: ChunkResult, ctrl: ControllerParams) -> Terms:
+@dataclass(frozen=True, slots=True)
+class ObjectiveWeights:
+    """The secondary terms of the objective (recorded in tune.json)."""
+
+    w_travel_per_rev: float = 0.005
+    """Weight of the mean wheel travel [1/rev]."""
+    travel_cap_rev: float = 4.0
+    """A run's wheel travel counts up to this many revolutions [rev]."""
+    w_current: float = 0.01
+    """Weight of the mean peak current as a fraction of the limit [-]."""
+
+
+def objective_terms(
+    runs: ChunkResult, ctrl: ControllerParams, w: ObjectiveWeights = ObjectiveWeights()
+) -> Terms:
     """Score the runs of one design (lower objective is better)."""
     ok = runs.outcome == Outcome.SUCCESS
     success = float(np.mean(ok))
     rev = np.abs(runs.max_abs_q2_rad) / (2.0 * math.pi)
-    rev = np.where(np.isfinite(rev), np.minimum(rev, TRAVEL_CAP_REV), TRAVEL_CAP_REV)
+    cap = w.travel_cap_rev
+    rev = np.where(np.isfinite(rev), np.minimum(rev, cap), cap)
     limits = np.array([ctrl.i_max_arm_a, ctrl.i_max_wheel_a])
     frac = np.max(np.abs(runs.peak_u_a) / limits, axis=1)
     frac = np.where(np.isfinite(frac), np.minimum(frac, 1.0), 1.0)
     travel, current = float(np.mean(rev)), float(np.mean(frac))
-    j = (1.0 - success) + W_TRAVEL * travel + W_CURRENT * current
+    j = (1.0 - success) + w.w_travel_per_rev * travel + w.w_current * current
     return Terms(j, success, travel, current)
 
 
@@ -130,6 +135,7 @@ class TuneSettings:
     #: plant, true state, 10 s) turns the wheels further than this is refused [deg];
     #: None = no such constraint.
     max_nominal_wheel_deg: float | None = None
+    weights: ObjectiveWeights = ObjectiveWeights()
 
     def spec(self, robot: RobotParams, ctrl: ControllerParams, *, final: bool) -> StudySpec:
         """The Monte Carlo study of one evaluation (or of the held-out figure)."""
@@ -292,7 +298,7 @@ class MonteCarloObjective:
         values = np.full(len(points), INVALID_OBJECTIVE)
         for j, p in enumerate(points):
             if j in results:
-                t = objective_terms(results[j].runs, designs[j])
+                t = objective_terms(results[j].runs, designs[j], self.settings.weights)
             else:
                 t = Terms(INVALID_OBJECTIVE, 0.0, 0.0, 0.0)
             self.terms[tuple(float(v) for v in p)] = t

@@ -10,6 +10,7 @@ writes the same file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import textwrap
 from collections.abc import Mapping
@@ -18,7 +19,7 @@ from typing import Any
 import yaml
 
 from .robustness import StudyResult
-from .tune import TRAVEL_CAP_REV, W_CURRENT, W_TRAVEL, TuneResult
+from .tune import TuneResult
 
 __all__ = ["final_json", "markdown", "params_file_text", "summary"]
 
@@ -109,9 +110,7 @@ def summary(result: TuneResult) -> dict[str, Any]:
         "objective": {
             "formula": "(1 - success_rate) + w_travel * mean_wheel_travel_rev "
             "+ w_current * mean_peak_current_fraction",
-            "w_travel_per_rev": W_TRAVEL,
-            "travel_cap_rev": TRAVEL_CAP_REV,
-            "w_current": W_CURRENT,
+            **dataclasses.asdict(s.weights),
         },
         "optimiser": {
             "method": "scipy.optimize.differential_evolution (best1bin, deferred, no polish)",
