@@ -258,6 +258,8 @@ def test_tiny_tuning_run_is_reproducible_loadable_and_changes_only_the_searched(
     report = json.loads((tmp_path / "a" / "tune.json").read_text())
     assert [r["iteration"] for r in report["iterations"]] == [0, 1, 2]
     assert report["settings"]["seed"] != report["final"]["holdout_seed"]
+    weights = {k: v for k, v in report["objective"].items() if k != "formula"}
+    assert weights == {"w_travel_per_rev": 0.005, "travel_cap_rev": 4.0, "w_current": 0.01}
     for design in ("start", "tuned"):
         fin = report["final"][design]
         assert fin["runs"] == 16 and len(fin["ci95_wilson"]) == 2

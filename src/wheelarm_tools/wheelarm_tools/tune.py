@@ -4,12 +4,12 @@ Each evaluation runs the Monte Carlo study of :mod:`wheelarm_tools.robustness` (
 mismatch, sensor noise, q3(0) ~ U(-130, -110) deg) for one design and scores it
 (:func:`objective_terms`, lower is better)::
 
-    J = (1 - success rate) + w_travel * wheel travel [rev] + w_current * peak current
+    J = (1 - success rate) + w_travel_per_rev * wheel travel [rev] + w_current * peak current
 
 * success rate: :class:`~wheelarm_tools.outcome.SuccessCriterion` (upright and at rest
   at the deadline, no fault, never clipped at a current limit);
 * wheel travel: the mean over the runs of max |q2| in wheel revolutions, each run
-  capped at ``travel_cap_rev``; ``w_travel`` = 0.005 per revolution;
+  capped at ``travel_cap_rev``; ``w_travel_per_rev`` = 0.005;
 * peak current: the mean over the runs of max(peak arm / arm limit, peak wheel /
   wheel limit), at most 1; ``w_current`` = 0.01 (:class:`ObjectiveWeights`).
 
@@ -135,6 +135,7 @@ class TuneSettings:
     #: plant, true state, 10 s) turns the wheels further than this is refused [deg];
     #: None = no such constraint.
     max_nominal_wheel_deg: float | None = None
+    #: The secondary terms of the objective (not a CLI option; tune.json records them).
     weights: ObjectiveWeights = ObjectiveWeights()
 
     def spec(self, robot: RobotParams, ctrl: ControllerParams, *, final: bool) -> StudySpec:
