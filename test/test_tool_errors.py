@@ -534,6 +534,69 @@ def test_demo_interrupted_stops_its_processes_and_leaves_nothing(tmp_path):
     assert not runs.exists()
 
 
+@pytest.fixture
+def interrupts():
+    """A fresh Interrupts installed for the test; the old handlers come back after it."""
+    from wheelarm_bag.tool import Interrupts
+
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    it = Interrupts()
+    it.install()
+    try:
+        yield it
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def test_a_stop_signal_is_held_back_to_the_end_of_the_block(interrupts):
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1.0)  # the handler raises at once; never reached
+    done = []
+    with pytest.raises(KeyboardInterrupt), interrupts.held():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        done.append("after the signal")
+    assert done == ["after the signal"]
+    with interrupts.held():  # nothing pending any more
+        done.append("again")
+    assert done == ["after the signal", "again"]
+
+
+def test_a_stop_signal_while_the_demo_starts_a_child_still_stops_that_child(
+    interrupts, tmp_path, monkeypatch
+):
+    """SIGTERM inside Popen (found: an orphaned controller after the interrupted demo)."""
+    from conftest import CONFIG_DIR, next_domain_id
+    from wheelarm_tools import demo
+
+    monkeypatch.setattr(demo, "INTERRUPTS", interrupts)
+    started: list[subprocess.Popen] = []
+    real_popen = subprocess.Popen
+
+    def popen_then_signal(*args, **kwargs):
+        proc = real_popen(*args, **kwargs)
+        started.append(proc)
+        os.kill(os.getpid(), signal.SIGTERM)  # handled before this Popen returns
+        time.sleep(0.05)
+        return proc
+
+    monkeypatch.setattr(demo.subprocess, "Popen", popen_then_signal)
+    sources = {name: CONFIG_DIR / name for name in demo.PARAM_FILES}
+    (tmp_path / "run").mkdir()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            demo._run(tmp_path / "run", sources, 1.0, next_domain_id(), 10.0)
+        assert len(started) == 1  # the recorder; nothing after the signal
+        assert started[0].returncode is not None, "the child started under the signal runs on"
+    finally:
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
 def test_demo_keep_failed_keeps_the_run_directory_and_names_it(tmp_path):
     config_dir(simulator=config_with("simulator.yaml", "physics_rate_hz", "-5.0"))(tmp_path)
     args = ["--config-dir", "cfg", "--runs-dir", "runs", "--keep-failed", "--timeout-s", "30"]

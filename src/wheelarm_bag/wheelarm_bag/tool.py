@@ -116,3 +116,38 @@ def stop_on_signals() -> dict[str, int]:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     return stop
+
+
+class Interrupts:
+    """SIGINT and SIGTERM as Ctrl-C (KeyboardInterrupt), held back inside :meth:`held`.
+
+    A stop signal that comes while a child process is being started would otherwise
+    leave ``Popen`` before its caller has the child, which then outlives the tool.
+    """
+
+    def __init__(self) -> None:
+        self._depth = 0
+        self._pending = False
+
+    def install(self) -> None:
+        """Handle SIGINT and SIGTERM (main thread only; else ``ValueError``)."""
+        signal.signal(signal.SIGINT, self._on_signal)
+        signal.signal(signal.SIGTERM, self._on_signal)
+
+    def _on_signal(self, _signum: int, _frame: object) -> None:
+        if self._depth:
+            self._pending = True
+            return
+        raise KeyboardInterrupt
+
+    @contextmanager
+    def held(self) -> Iterator[None]:
+        """A stop signal during the block is raised at its end."""
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+            if not self._depth and self._pending:
+                self._pending = False
+                raise KeyboardInterrupt

@@ -53,7 +53,7 @@ import yaml
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.layout import foxglove_layout_path
-from wheelarm_bag.tool import OneLineParser, run
+from wheelarm_bag.tool import Interrupts, OneLineParser, run
 from wheelarm_control import share
 from wheelarm_control.errors import ParamError, WheelarmError
 from wheelarm_control.files import write_text_atomic
@@ -63,6 +63,8 @@ from . import preflight
 from .report_cli import make_report
 
 PROG = "demo"
+#: The demo's stop signals (installed by main; a child is never started half).
+INTERRUPTS = Interrupts()
 
 SIM_TOPICS = ("/imu/data", "/gyro/data", "/joint_states", "/sim/true_state", "/clock")
 CONTROLLER_TOPICS = ("/motor_command", "/controller/state", "/diagnostics")
@@ -317,9 +319,10 @@ def _run(
     def start(name: str, cmd: list[str], stdout: Any = None) -> None:
         log = (logs / f"{name}.log").open("wb")
         handles.append(log)
-        procs[name] = subprocess.Popen(
-            cmd, env=env, stdout=stdout or log, stderr=log, stdin=subprocess.DEVNULL
-        )
+        with INTERRUPTS.held():  # every child that exists is in procs, so it is stopped
+            procs[name] = subprocess.Popen(
+                cmd, env=env, stdout=stdout or log, stderr=log, stdin=subprocess.DEVNULL
+            )
 
     try:
         rec_cmd = [str(executable("wheelarm_bag", "recorder")), "-o", str(bag), "--use-sim-time"]
@@ -371,10 +374,11 @@ def _run(
         if stop(rec, 30.0) != 0:  # SIGINT: drains, then closes the bag
             raise exited("recorder", rec, logs, "when stopped")
     finally:
-        for proc in procs.values():
-            stop(proc)
-        for fh in handles:
-            fh.close()
+        with INTERRUPTS.held():  # a second Ctrl-C does not cut the stopping short
+            for proc in procs.values():
+                stop(proc)
+            for fh in handles:
+                fh.close()
     summary, paths = make_report(bag, run)
     rec = read_status(status)
     summary["run_dir"] = str(run)
@@ -430,12 +434,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     args = p.parse_args(argv)
     with contextlib.suppress(ValueError):  # ValueError: not the main thread (a test)
-        signal.signal(signal.SIGTERM, _terminated)  # as Ctrl-C: stop the children, clean up
+        INTERRUPTS.install()  # SIGTERM as Ctrl-C: stop the children, clean up
     return run(PROG, lambda: _main(args))
-
-
-def _terminated(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
 
 
 def _main(args: argparse.Namespace) -> int:
