@@ -15,8 +15,9 @@
 #                    e.g. `bash scripts/flake_loop.sh -n 3 --load 2 -- test/test_node_controller.py`
 #
 # Prints one line per run (exit status, pytest's counts, the failed test ids) and a total
-# at the end: how many runs failed and how often each test failed. Exit status 0 if every
-# run passed, 1 otherwise.
+# at the end: how many runs failed and how often each test failed. A node process of this
+# tree still running after a run (a leak) fails that run too, and is killed. Exit status 0
+# if every run passed, 1 otherwise.
 set -uo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -106,8 +107,18 @@ for i in $(seq 1 "$runs"); do
   rc=$?
   test_pid=""
   dt=$(($(date +%s) - t0))
+  # A node process of this tree that outlives its run is a leak, and it would share a ROS
+  # domain with a later test: the run counts as failed, and the process is named and killed.
+  leaked=$(pgrep -d, -f -- "$root/.venv/lib/wheelarm_" || true)
+  leak_ids=""
+  if [ -n "$leaked" ]; then
+    leak_ids=$(ps -o args= -p "$leaked" | awk '{ n = split($2, p, "/"); print "leaked process: " p[n] }' | sort -u)
+    kill ${leaked//,/ } 2>/dev/null
+    [ "$rc" -eq 0 ] && rc=1
+  fi
   # pytest's short summary (-ra in pytest.ini): "FAILED test/x.py::name - reason", "ERROR ..."
   ids=$(grep -E '^(FAILED|ERROR) ' "$log" | sed -E 's/^(FAILED|ERROR) //; s/ - .*$//' | sort -u)
+  [ -n "$leak_ids" ] && ids=$(printf '%s\n%s' "$ids" "$leak_ids" | sed '/^$/d')
   counts=$(grep -E '^=* ?([0-9]+ (passed|failed|errors?|skipped|deselected|xfailed|xpassed)|no tests ran)' "$log" \
     | tail -n 1 | sed -E 's/^=+ //; s/ =+$//')
   if [ "$rc" -ne 0 ]; then
