@@ -37,16 +37,17 @@ class SensorInputs:
     def _on_joints(self, msg: JointState) -> None:
         self._take("joint_states", self._store_joints, msg)
 
-    def _take(self, topic: str, store: Callable[[Any], str], msg: Any) -> None:
-        """Call ``store``; its refusal, or any exception, refuses the message (never raises)."""
+    def _take(self, topic: str, store: Callable[[str, Any], str], msg: Any) -> None:
+        """Call ``store(topic, msg)``; its refusal, or any exception, refuses the message
+        (never raises)."""
         try:
-            bad = store(msg)
+            bad = store(topic, msg)
         except Exception as err:
             bad = f"bad message: {err!r}"
         if bad:
             self._samples.refuse(f"{topic}: {bad}")
 
-    def _store_imu(self, msg: Imu) -> str:
+    def _store_imu(self, topic: str, msg: Imu) -> str:
         """Store q1 from the orientation (pitch about +y), with a combined IMU dq1 too."""
         sm = self._samples
         rt = self._rt
@@ -60,7 +61,7 @@ class SensorInputs:
         if bad:
             return bad
         rx = self._clock.now().nanoseconds
-        if not self._accept_stamp("imu/data", msg, rx):
+        if not self._accept_stamp(topic, msg, rx):
             return ""
         mount = rt.imu_mount
         sm.q1_rad = pitch_from_quaternion(*mount.body_quaternion(o.x, o.y, o.z, o.w))
@@ -71,23 +72,23 @@ class SensorInputs:
             sm.gyro_rx_ns = rx
         return ""
 
-    def _store_gyro(self, msg: Imu) -> str:
+    def _store_gyro(self, topic: str, msg: Imu) -> str:
         """Store dq1 = angular_velocity.y and the receive time."""
         sm = self._samples
         bad = imu_nonfinite(msg)
         if bad:
             return f"non-finite {bad}"
         rx = self._clock.now().nanoseconds
-        if self._accept_stamp("gyro/data", msg, rx):
+        if self._accept_stamp(topic, msg, rx):
             sm.dq1_rad_s = msg.angular_velocity.y  # a rate gyro along base_link's axes
             sm.gyro_rx_ns = rx
         return ""
 
-    def _store_joints(self, msg: JointState) -> str:
+    def _store_joints(self, topic: str, msg: JointState) -> str:
         """Store the four encoder angles (by name), the stamp and the receive time."""
         sm = self._samples
         rx = self._clock.now().nanoseconds
-        if not self._accept_stamp("joint_states", msg, rx):
+        if not self._accept_stamp(topic, msg, rx):
             return ""
         bad = self._joints.decode(msg, sm.joint_pos_rad, sm.joint_vel_rad_s)
         if bad:
