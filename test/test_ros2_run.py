@@ -164,11 +164,15 @@ def run_until_standing(
         robots = start(f"_{attempt}")
         if ros.spin_until(lambda rs=robots: all(r.stood_up() for r in rs), STAND_UP_TIMEOUT_S):
             return robots
-        report = "\n".join(r.state() for r in robots) + "\n" + procs.logs()
+        states = "\n".join(r.state() for r in robots)
+        report = states + "\n" + procs.logs()
         if attempt + 1 == attempts or not any(m in report for m in MACHINE_STALLED):
             raise AssertionError(report)
+        # quote the lines that name the stall, not a tail cut in the middle of one
+        stalled = [line for line in report.splitlines() if any(m in line for m in MACHINE_STALLED)]
         warnings.warn(
-            f"real-time run tried again after the machine stalled it:\n{report[-1500:]}",
+            f"real-time run tried again after the machine stalled it:\n{states}\n"
+            + "\n".join(stalled[:5]),
             stacklevel=2,
         )
         procs.restart()
