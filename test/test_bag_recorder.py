@@ -151,7 +151,11 @@ def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path, extra):
             Counter(r.topic for r in iter_raw(bag))
     # ... recover salvages the complete chunks and rebuilds metadata.yaml
     result = recover(bag)
-    assert result.data_lost and any(r.status == "unfinished" for r in result.reports)
+    unfinished = any(r.status == "unfinished" for r in result.reports)
+    # with splits, the kill can fall inside the close of a due split, with no file open:
+    # then nothing written was lost, and recover must say so (test_bag_writer pins that)
+    assert unfinished or extra, result.reports
+    assert result.data_lost == unfinished, result.reports
     numbers = topic_numbers(bag)
     assert listed <= result.message_count == sum(len(v) for v in numbers.values())
     # what is there is a gap-free prefix of what was published, on every topic

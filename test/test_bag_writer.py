@@ -26,7 +26,7 @@ from rosbags.interfaces import (
 )
 
 from wheelarm_bag.errors import BagError, DiskFullError
-from wheelarm_bag.metadata import TopicSpec, read_metadata
+from wheelarm_bag.metadata import METADATA_NAME, TopicSpec, read_metadata
 from wheelarm_bag.reader import iter_raw
 from wheelarm_bag.recover import main as recover_main
 from wheelarm_bag.recover import recover
@@ -411,6 +411,38 @@ def test_killed_while_creating_a_split(tmp_path):
     assert [r.status for r in result.reports] == ["ok", "ok", "unfinished"]
     assert result.files == ["bag_0.mcap", "bag_1.mcap"]
     assert sum(1 for _ in iter_raw(killed)) == result.message_count == listed
+    assert not (killed / PARTIAL_DIR).exists()
+
+
+def test_killed_inside_the_close_of_a_split_loses_nothing(tmp_path):
+    """A SIGKILL inside the close of a due split, after the file got its footer and before
+    metadata.yaml listed it (the recorder's idle timer closes a due split; the next file
+    starts with the next message): every file is complete, so nothing written is lost and
+    recover says so; it adds the unlisted file to metadata.yaml."""
+    clock = FakeClock()
+    bag, killed = tmp_path / "bag", tmp_path / "killed"
+    writer, idx = open_writer(bag, period_s=0.5, clock=clock)
+    for i, step in enumerate(serialized(100)):
+        clock.t = i * 0.01
+        for topic, data in step:
+            writer.write(idx[topic], 1_000_000_000 + i * 10_000_000, data)
+    before = (bag / METADATA_NAME).read_text()  # lists bag_0 only: bag_1 had no checkpoint
+    clock.t = 1.0
+    assert writer.poll()  # bag_1 closed, then listed
+    shutil.copytree(bag, killed)
+    (killed / METADATA_NAME).write_text(before)  # the kill came before that listing
+    writer.close()
+    assert read_metadata(killed)["rosbag2_bagfile_information"]["relative_file_paths"] == [
+        "bag_0.mcap"
+    ]
+    result = recover(killed)
+    assert [r.status for r in result.reports] == ["ok", "unlisted"]
+    assert not result.data_lost and result.lost_messages == 0 and result.lost_splits == []
+    assert result.files == ["bag_0.mcap", "bag_1.mcap"]
+    meta = read_metadata(killed)["rosbag2_bagfile_information"]
+    assert meta["relative_file_paths"] == result.files
+    assert meta["message_count"] == result.message_count == 100 * N_TOPICS
+    assert assert_prefix(killed) == 100
     assert not (killed / PARTIAL_DIR).exists()
 
 
