@@ -165,13 +165,16 @@ def serialized(n: int) -> list[list[tuple[object, bytes]]]:
     ]
 
 
-def write_bag(path: Path, n: int, *, storage="mcap", period_s=None, close=True, snapshot=None):
+def write_bag(
+    path: Path, n: int, *, storage="mcap", period_s=None, close=True, snapshot=None, clock=None
+):
     """Write n messages per default topic at 100 Hz of fake wall time; return the writer.
 
     ``period_s``: split period (None: one file). ``snapshot``: a directory to copy the
-    bag to before closing, i.e. what a SIGKILL at that moment leaves on disk.
+    bag to before closing, i.e. what a SIGKILL at that moment leaves on disk. ``clock``:
+    the FakeClock to use, for a test that goes on from where the writing stopped.
     """
-    clock = FakeClock()
+    clock = clock or FakeClock()
     writer, idx = open_writer(path, storage=storage, period_s=period_s, clock=clock)
     for i, step in enumerate(serialized(n)):
         clock.t = i * 0.01
@@ -393,11 +396,7 @@ def test_killed_while_creating_a_split(tmp_path):
     the unfinished last file (not a lost split: metadata.yaml never listed it)."""
     clock = FakeClock()
     bag, killed = tmp_path / "bag", tmp_path / "killed"
-    writer, idx = open_writer(bag, period_s=0.5, clock=clock)
-    for i, step in enumerate(serialized(100)):
-        clock.t = i * 0.01
-        for topic, data in step:
-            writer.write(idx[topic], 1_000_000_000 + i * 10_000_000, data)
+    writer = write_bag(bag, 100, period_s=0.5, close=False, clock=clock)
     clock.t = 1.0
     assert writer.poll()  # bag_1 closed; bag_2 is made at the next message
     shutil.copytree(bag, killed)
@@ -421,11 +420,7 @@ def test_killed_inside_the_close_of_a_split_loses_nothing(tmp_path):
     recover says so; it adds the unlisted file to metadata.yaml."""
     clock = FakeClock()
     bag, killed = tmp_path / "bag", tmp_path / "killed"
-    writer, idx = open_writer(bag, period_s=0.5, clock=clock)
-    for i, step in enumerate(serialized(100)):
-        clock.t = i * 0.01
-        for topic, data in step:
-            writer.write(idx[topic], 1_000_000_000 + i * 10_000_000, data)
+    writer = write_bag(bag, 100, period_s=0.5, close=False, clock=clock)
     before = (bag / METADATA_NAME).read_text()  # lists bag_0 only: bag_1 had no checkpoint
     clock.t = 1.0
     assert writer.poll()  # bag_1 closed, then listed
