@@ -486,12 +486,16 @@ def test_watchdog_zeros_after_the_controller_process_is_killed(ros, ros_env, tmp
         assert 0.0 < gap < timeout_s + 2.0, tail("dog")
         zero = next(d for _, own, d in got[n_before:] if own)
         assert zero == [0.0] * 4
+
         # it keeps the robot at zero: more zeros follow (waited for, not a fixed window: a
         # loaded machine can hold either process for longer than a few periods)
+        def zeros_after_kill() -> int:
+            return sum(own for _, own, _ in got[n_before:])
+
         ros.wait_for(
-            lambda: sum(own for _, own, _ in got[n_before:]) >= 3,
+            lambda: zeros_after_kill() >= 3,
             5.0,
-            lambda: f"3 zeros from the watchdog (got {sum(o for _, o, _ in got[n_before:])})",
+            lambda: f"3 zeros from the watchdog (got {zeros_after_kill()})",
         )
         assert "publishing zeros" in tail("dog")
         assert procs["dog"].poll() is None and procs["sim"].poll() is None

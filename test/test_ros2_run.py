@@ -166,10 +166,10 @@ def run_until_standing(
             return robots
         states = "\n".join(r.state() for r in robots)
         report = states + "\n" + procs.logs()
-        if attempt + 1 == attempts or not any(m in report for m in MACHINE_STALLED):
-            raise AssertionError(report)
-        # quote the lines that name the stall, not a tail cut in the middle of one
+        # the lines that name a stall: whether to try again, and what the warning quotes
         stalled = [line for line in report.splitlines() if any(m in line for m in MACHINE_STALLED)]
+        if attempt + 1 == attempts or not stalled:
+            raise AssertionError(report)
         warnings.warn(
             f"real-time run tried again after the machine stalled it:\n{states}\n"
             + "\n".join(stalled[:5]),
