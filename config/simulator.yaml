@@ -7,10 +7,13 @@
 /**:
   ros__parameters:
     robot_params_file: ""        # robot YAML; empty = config/robot.yaml of wheelarm_control
-    # clock: realtime = wall timer (the default: the controller's default is wall time too);
-    # lockstep = publish /clock and advance one controller period per command (run the
-    # controller with use_sim_time:=true; one lockstep robot per ROS domain, or remap /clock)
+    # clock: realtime = paced to the wall clock (the default); lockstep = advance one
+    # controller period per command, as fast as the machine allows. Both publish the
+    # plant's time on /clock (one simulator per ROS domain, or remap /clock): a controller
+    # with use_sim_time:=true then waits when the simulator is starved instead of
+    # faulting on stale sensors; one on wall time (its default) faults, as on a robot.
     clock_mode: realtime
+    publish_clock: true          # realtime: /clock from the wall time at start (lockstep: always)
     controller_rate_hz: 100.0    # lockstep: one 1/controller_rate_hz per command [Hz]
     physics_rate_hz: 1000.0      # RK4 rate [Hz]; every rate below must divide it
     command_timeout_s: 1.0       # lockstep: wall time to wait for a command before reporting [s]

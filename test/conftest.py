@@ -27,14 +27,31 @@ CONFIG_DIR = REPO_ROOT / "config"
 # DDS discovery on loopback only; tests never reach another host.
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-# Domain ids: spread over pytest-xdist-free runs and parallel CI jobs on one machine.
-_DOMAIN_BASE = 10 + (os.getpid() % 20) * 10
-_domain_counter = iter(range(_DOMAIN_BASE, _DOMAIN_BASE + 10_000))
+#: The ROS domain ids the tests may use, "FIRST-LAST" (e.g. 150-179): keeps the suite off
+#: other ROS work on this machine. Unset: ids 1-200, starting at a pid-dependent offset.
+DOMAINS_VARIABLE = "WHEELARM_TEST_DOMAINS"
+
+
+def domain_range(spec: str | None, pid: int) -> tuple[range, int]:
+    """The ids to cycle through and where to start, from the variable's value (or None)."""
+    if not spec:
+        return range(1, 201), (10 + (pid % 20) * 10) % 200
+    try:
+        first, last = (int(part) for part in spec.split("-"))
+    except ValueError:
+        raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: expected FIRST-LAST") from None
+    if not 0 <= first <= last <= 232:
+        raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: need 0 <= FIRST <= LAST <= 232")
+    return range(first, last + 1), 0
+
+
+_DOMAINS, _DOMAIN_OFFSET = domain_range(os.environ.get(DOMAINS_VARIABLE), os.getpid())
+_domain_counter = iter(range(_DOMAIN_OFFSET, _DOMAIN_OFFSET + 1_000_000))
 
 
 def next_domain_id() -> int:
-    """A ROS domain id no other test of this session uses (0..232 wrap)."""
-    return next(_domain_counter) % 200 + 1
+    """The next ROS domain id of the tests' range (it wraps: tests run one at a time)."""
+    return _DOMAINS[next(_domain_counter) % len(_DOMAINS)]
 
 
 @dataclass

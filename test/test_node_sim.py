@@ -206,11 +206,25 @@ def test_realtime_mode_advances_with_the_wall_clock(ros):
     ctrl = FakeController(ros)
     sim = make_sim(ros, clock_mode="realtime")
     assert ros.spin_until(lambda: len(ctrl.joints) >= 5, timeout_s=10.0)
-    assert not ctrl.clock  # no /clock in real time
     ctrl.send(0, 0.0, 0.0, mode=1)  # stamps are not matched in real time
     assert ros.spin_until(lambda: sim.live, timeout_s=5.0)
     t0 = sim.plant_time_s
     assert ros.spin_until(lambda: sim.plant_time_s > t0 + 0.05, timeout_s=10.0)
+    # /clock: the plant's time, from the wall time at start, one message per 10 ms period
+    assert ros.spin_until(lambda: len(ctrl.clock) >= 5, timeout_s=5.0)
+    ticks = [stamp_ns(c.clock) for c in ctrl.clock]
+    assert all(t % 10_000_000 == ticks[0] % 10_000_000 for t in ticks)
+    assert all(b - a == 10_000_000 for a, b in zip(ticks[-4:], ticks[-3:], strict=False))
+    assert abs(ticks[-1] * 1e-9 - time.time()) < 5.0  # wall-time epoch (5 s: a busy machine)
+    # sensors stamped at their sample times on that clock: none after the newest /clock
+    assert stamp_ns(ctrl.joints[-1].header.stamp) <= sim._run.now_ns
+
+
+def test_realtime_without_publish_clock_sends_no_clock(ros):
+    ctrl = FakeController(ros)
+    make_sim(ros, clock_mode="realtime", publish_clock=False)
+    assert ros.spin_until(lambda: len(ctrl.joints) >= 20, timeout_s=10.0)
+    assert not ctrl.clock
 
 
 def test_realtime_behind_the_wall_clock_is_logged_counted_and_capped(ros, monkeypatch):
@@ -235,13 +249,16 @@ def test_realtime_behind_the_wall_clock_is_logged_counted_and_capped(ros, monkey
         return sim.realtime_late - late, sim.realtime_overruns - overruns, sim._run.j - before
 
     assert pause(0.0) == (0, 0, 0)
-    # 60 ms (3 x REALTIME_LATE_S): late, caught up at 1 kHz, not skipped
-    assert pause(3 * sim_node.REALTIME_LATE_S) == (1, 0, 60)
-    # 1 s: late again, and the wall time beyond 0.1 s is skipped
-    assert pause(1.0) == (2, 1, 100)
+    # 5 ms (under one 10 ms controller period): caught up at 1 kHz, not late
+    assert pause(0.005) == (0, 0, 5)
+    # 60 ms (3 x REALTIME_LATE_S): late; one period caught up, the rest dropped (the
+    # world slows down instead of running the plant open-loop in a burst)
+    assert pause(3 * sim_node.REALTIME_LATE_S) == (1, 1, 10)
+    # 1 s: the same
+    assert pause(1.0) == (2, 2, 10)
     sim._finish()
     assert sim.summary["realtime_late"] == late + 2
-    assert sim.summary["realtime_overruns"] == overruns + 1
+    assert sim.summary["realtime_overruns"] == overruns + 2
     assert sim._run.j > j
 
 

@@ -209,6 +209,8 @@ def test_plain_ros2_run_of_both_nodes_stands_the_robot_up(ros, procs):
     assert "on wall time; waiting for /imu/data, /gyro/data, /joint_states" in ctrl, ctrl
     assert "every sensor received" in ctrl, ctrl
     assert "clock mismatch" not in ctrl and "still waiting" not in ctrl, ctrl
+    # the simulator's /clock follows the wall clock: the controller says how to ride it
+    assert "/clock follows the wall clock" in ctrl and "use_sim_time:=true" in ctrl, ctrl
 
 
 # ---------------------------------------------------------------- mismatches named
@@ -257,6 +259,11 @@ def test_sim_time_without_clock_and_a_missing_sensor_are_named(ros_env, tmp_path
 
 def test_mismatch_lines_pure():
     assert clock_mismatch(False, 0, 100.0) == ""
+    # a wall-time controller beside a real-time simulator's /clock (near the wall clock):
+    # no mismatch; beside a lockstep one (sim time from 0): named; before a sample: wait
+    assert clock_mismatch(False, 1, 0.0, clock_offset_s=-0.3) == ""
+    assert clock_mismatch(False, 1, 0.0, clock_offset_s=None) == ""
+    assert "use_sim_time is false" in clock_mismatch(False, 1, 0.0, clock_offset_s=-1.7e9)
     assert clock_mismatch(True, 1, 0.5) == ""
     assert "use_sim_time is false" in clock_mismatch(False, 1, 0.0)
     assert "/r1/clock has 2" in clock_mismatch(False, 2, 0.0, clock="/r1/clock")
@@ -285,7 +292,7 @@ def _topics_outside(node: Any, namespaces: tuple[str, ...]) -> set[str]:
 
 
 def test_two_robots_under_r1_and_r2_on_one_domain(ros, procs, tmp_path):
-    """Realtime (the default): no /clock, every robot topic under its namespace."""
+    """Realtime (the default): every robot topic under its namespace, /clock remapped too."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rcl_interfaces.srv import GetParameters
 
@@ -304,12 +311,13 @@ def test_two_robots_under_r1_and_r2_on_one_domain(ros, procs, tmp_path):
             lambda m: statuses.update(s.name for s in m.status), DIAGNOSTICS_QOS,
         )  # fmt: skip
         procs.start("sim1", SIMULATOR, "--ros-args", "-r", "__ns:=/r1",
+                    "-r", "/clock:=/r1/clock",
                     "--params-file", shipped["simulator.yaml"])  # fmt: skip
         procs.start("ctl1", CONTROLLER, "--ros-args", "-r", "__ns:=/r1",
                     "--params-file", shipped["controller.yaml"])  # fmt: skip
         # the second robot's nodes renamed too: a "/**" file applies to any name
         procs.start("sim2", SIMULATOR, "--ros-args", "-r", "__ns:=/r2", "-r", "__node:=sim2",
-                    "--params-file", str(sim2))  # fmt: skip
+                    "-r", "/clock:=/r2/clock", "--params-file", str(sim2))  # fmt: skip
         procs.start("ctl2", CONTROLLER, "--ros-args", "-r", "__ns:=/r2", "-r", "__node:=ctl2",
                     "--params-file", str(ctl2))  # fmt: skip
         return [r1, r2]

@@ -19,22 +19,28 @@ The checks themselves are pure functions (:func:`clock_mismatch`,
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from .qos import CLOCK_PUB_QOS
 
 __all__ = [
     "ALLOWED_CO_PUBLISHERS",
     "CHECK_PERIOD_S",
     "SILENCE_S",
     "UNKNOWN_NODE_NAME",
+    "WALL_CLOCK_TOLERANCE_S",
     "StartupWatch",
     "clock_mismatch",
     "clock_sources",
     "missing_sensors",
     "other_commanders",
+    "paced_clock_hint",
 ]
 
 #: Nodes that may publish on the command topic beside the controller: the effort
@@ -45,6 +51,10 @@ ALLOWED_CO_PUBLISHERS: frozenset[str] = frozenset({"effort_watchdog"})
 #: placeholder): not judged until the next check names it, as a node just starting (the
 #: effort watchdog beside the controller) would otherwise be a second commander.
 UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
+
+#: A /clock this close to the wall clock [s] follows it (a real-time simulator's, which
+#: starts at the wall time and falls behind only by the time the machine starved it).
+WALL_CLOCK_TOLERANCE_S = 3600.0
 
 #: How often the watch looks [s, wall].
 CHECK_PERIOD_S = 1.0
@@ -59,6 +69,7 @@ def clock_mismatch(
     clock_still_s: float,
     silence_s: float = SILENCE_S,
     clock: str = "/clock",
+    clock_offset_s: float | None = math.inf,
 ) -> str:
     """The clock mismatch to name (one line), or '' if there is none.
 
@@ -74,8 +85,14 @@ def clock_mismatch(
         How long ROS time may stand still under use_sim_time [s].
     clock : str
         The clock topic as the node resolves it (``/clock`` unless remapped).
+    clock_offset_s : float or None
+        The newest ``/clock`` value minus the wall clock [s]; None while none has
+        arrived. A clock within :data:`WALL_CLOCK_TOLERANCE_S` of the wall clock (a
+        real-time simulator) suits a wall-time controller too.
     """
     if not use_sim_time and clock_publishers > 0:
+        if clock_offset_s is None or abs(clock_offset_s) <= WALL_CLOCK_TOLERANCE_S:
+            return ""
         return (
             f"clock mismatch: use_sim_time is false (wall time) but {clock} has "
             f"{clock_publishers} publisher(s), e.g. a lockstep simulator, which takes only "
@@ -91,6 +108,15 @@ def clock_mismatch(
             "controller with -p use_sim_time:=false"
         )
     return ""
+
+
+def paced_clock_hint(clock: str) -> str:
+    """The INFO line for a wall-time controller beside a /clock that follows the wall."""
+    return (
+        f"{clock} follows the wall clock (a real-time simulator): this controller runs on "
+        "wall time, so a stalled simulator faults it as stalled drivers would on a robot; "
+        "run it with -p use_sim_time:=true to have it wait for the simulator instead"
+    )
 
 
 def other_commanders(topic: str, publishers: Sequence[str], me: str) -> str:
@@ -174,6 +200,10 @@ class StartupWatch:
         self._waiting_since: float | None = None
         self._phase = "off"
         self._named: dict[str, str] = {}  # condition -> the line logged while it holds
+        # wall-time controller: a sample of /clock tells a lockstep from a real-time one
+        self._clock_sub: Any = None
+        self._clock_offset_s: float | None = None
+        self._hinted = False
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = node.create_timer(CHECK_PERIOD_S, self._on_timer, clock=steady)
 
@@ -197,15 +227,22 @@ class StartupWatch:
         use_sim_time = bool(node.get_parameter("use_sim_time").value)
         holds: dict[str, str] = {}
         clock = node.resolve_topic_name("/clock")  # as remapped (-r /clock:=/r1/clock)
+        clock_publishers = node.count_publishers(clock)
+        if not use_sim_time and clock_publishers > 0 and self._clock_sub is None:
+            self._watch_clock(clock)
         line = clock_mismatch(
             use_sim_time,
-            node.count_publishers(clock),
+            clock_publishers,
             now - self._ros_moved,
             self._silence_s,
             clock,
+            self._clock_offset_s,
         )
         if line:
             holds[f"clock, use_sim_time={use_sim_time}"] = line
+        elif not use_sim_time and self._clock_offset_s is not None and not self._hinted:
+            self._hinted = True
+            node.get_logger().info(paced_clock_hint(clock))
         line = clock_sources(clock, _publisher_names(node, clock))
         if line:
             holds["clock sources"] = line
@@ -239,6 +276,15 @@ class StartupWatch:
                 node.get_logger().warn(text)
         self._named = holds
         return holds
+
+    def _watch_clock(self, clock: str) -> None:
+        """Subscribe to /clock (the node does not, on wall time) to read its offset."""
+
+        def on_clock(msg: Any) -> None:
+            t_s = msg.clock.sec + msg.clock.nanosec * 1e-9
+            self._clock_offset_s = t_s - time.time()
+
+        self._clock_sub = self._node.create_subscription(ClockMsg, clock, on_clock, CLOCK_PUB_QOS)
 
     @property
     def holding(self) -> dict[str, str]:

@@ -30,9 +30,16 @@ Clocks (``clock_mode``):
   (wall) is reported (throttled log, counter) and then, per ``command_timeout_action``,
   the period is run with zero current (``zero``) or the sensors and clock are sent
   again and it keeps waiting (``wait``), never silently forever.
-* ``realtime``: a wall timer; the plant follows the steady clock, stamps are the
-  node's clock (system time), the command is applied when it arrives. Lagging the wall
-  clock is logged and counted (:data:`REALTIME_LATE_S`); beyond 0.1 s the lag is skipped.
+* ``realtime``: a wall timer; the plant follows the steady clock, the command is applied
+  when it arrives, and stamps count from the node's clock (system time) at start. With
+  ``publish_clock`` (the default) the plant's time goes out on ``/clock`` at each
+  controller period, after that period's sensors: a controller with
+  ``use_sim_time:=true`` then runs on it, so when the machine starves this simulator
+  the world slows down and nothing goes stale (Gazebo's way); a controller on wall time
+  (its default, as on a robot) still works, and faults on a stall as it would on a
+  robot whose drivers stall. Lagging the wall clock is logged and counted
+  (:data:`REALTIME_LATE_S`); a lag beyond one controller period is dropped (the plant
+  waits) rather than caught up open-loop.
 
 Command input (``command_interface``): ``motor_command`` (wheelarm_msgs/MotorCommand,
 the currents, stamped, with the mode), or ``effort``: ``std_msgs/Float64MultiArray`` on
@@ -195,11 +202,12 @@ class SimulatorNode(Node):
         )
         drop_builtin_event_handlers(self)  # /parameter_events: fewer waitables per spin
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        if cfg.lockstep:
-            t0_ns = 0
+        if cfg.publishes_clock:
             self._clock_pub = self.create_publisher(
                 ClockMsg, "/clock", CLOCK_PUB_QOS, event_callbacks=no_events_pub()
             )
+        if cfg.lockstep:
+            t0_ns = 0
             self._waiting_since = time.monotonic()
             self._watchdog = self.create_timer(cfg.period_s, self._on_watchdog, clock=steady)
         else:
@@ -215,7 +223,7 @@ class SimulatorNode(Node):
             on_true=self._publish_true,
         )
         self._run.start()
-        if cfg.lockstep:
+        if cfg.publishes_clock:
             self._publish_clock()
         p = self.params
         self.get_logger().info(
@@ -229,6 +237,10 @@ class SimulatorNode(Node):
             + (
                 f" and {self._clock_pub.topic_name} (run the controller with use_sim_time:=true)"
                 if cfg.lockstep
+                else f" and {self._clock_pub.topic_name}, paced to the wall clock (a controller "
+                "with use_sim_time:=true waits when this simulator is starved; one on wall "
+                "time, its default, faults then, as on a robot)"
+                if cfg.publishes_clock
                 else " on wall time (run the controller with use_sim_time:=false, its default)"
             )
             + "; the plant rests on its four wheels until the first SMC/LQR (effort: "
@@ -354,29 +366,42 @@ class SimulatorNode(Node):
             self.get_logger().error(f"watchdog failed: {err!r}", throttle_duration_sec=1.0)
 
     def _on_realtime(self) -> None:
-        """Realtime: integrate up to the steady clock (at most 0.1 s per call)."""
+        """Realtime: integrate up to the steady clock, at most one controller period behind.
+
+        A simulator that falls further behind (the machine starved it) drops the excess
+        wall time: the world slows down instead of running the plant open-loop in a burst.
+        /clock is published at each controller period, after that period's sensors (as in
+        lockstep), so a controller on sim time ticks once per period on fresh samples.
+        """
         try:
             if self.done:
                 return
-            run = self._run
-            dt_ns = self.cfg.dt_ns
+            run, cfg = self._run, self.cfg
+            dt_ns, period = cfg.dt_ns, cfg.steps_per_period
             target = int((time.monotonic() - self._wall0) * 1e9) // dt_ns
             behind_s = (target - run.j) * dt_ns * 1e-9
             if run.live and behind_s > REALTIME_LATE_S:
-                # the plant ran that long on a held command; its samples arrive in a burst
                 self.realtime_late += 1
                 self.get_logger().warn(
-                    f"{REALTIME_BEHIND}: {1e3 * behind_s:.0f} ms at t = {run.t_s:.3f} s "
-                    f"(the machine is busy; {self.realtime_late} time(s) so far)",
+                    f"{REALTIME_BEHIND}: {1e3 * behind_s:.0f} ms at t = {run.t_s:.3f} s (the "
+                    f"machine is busy; {self.realtime_late} time(s) so far): the plant waits, "
+                    + (
+                        "and so does a controller with use_sim_time:=true"
+                        if cfg.publishes_clock
+                        else "and a controller on wall time may fault on stale sensors"
+                    ),
                     throttle_duration_sec=1.0,
                 )
-            if target - run.j > 100:
-                # fell behind (machine busy): skip wall time rather than spiral, and count it
+            if target - run.j > period:
+                # the world slows down by the excess rather than catching up open-loop
                 self.realtime_overruns += 1
-                self._wall0 += (target - run.j - 100) * dt_ns * 1e-9
-                target = run.j + 100
-            if target > run.j and run.advance_to(target):
-                self._finish()
+                self._wall0 += (target - run.j - period) * dt_ns * 1e-9
+                target = run.j + period
+            while run.j < target and not self.done:
+                if run.advance_to(min(target, (run.j // period + 1) * period)):
+                    self._finish()
+                if cfg.publishes_clock and run.j % period == 0:
+                    self._publish_clock()
             self._log_divergence()
         except Exception as err:
             self.get_logger().error(f"realtime step failed: {err!r}", throttle_duration_sec=1.0)

@@ -42,6 +42,7 @@ RATE_KEYS: tuple[str, ...] = (
 _DEFAULTS: dict[str, Any] = {
     "robot_params_file": "",
     "clock_mode": "realtime",
+    "publish_clock": True,
     "controller_rate_hz": 100.0,
     "physics_rate_hz": 1000.0,
     "imu_rate_hz": 100.0,
@@ -76,8 +77,11 @@ SIMULATOR_KEYS: tuple[str, ...] = tuple(_DEFAULTS)
 #: ``ros2 param describe`` text of each parameter (unit and rule).
 DESCRIPTIONS: dict[str, str] = {
     "robot_params_file": "robot YAML; empty = config/robot.yaml of wheelarm_control",
-    "clock_mode": "realtime (wall timer; the default, as the controller's wall time) or "
-    "lockstep (publish /clock, wait for each command; controller use_sim_time:=true)",
+    "clock_mode": "realtime (paced to the wall clock; the default) or lockstep (publish "
+    "/clock, wait for each command; controller use_sim_time:=true)",
+    "publish_clock": "realtime: publish the plant's time on /clock (from the wall time at "
+    "start; it falls behind when this simulator is starved, and never jumps): a controller "
+    "with use_sim_time:=true then waits for a stalled simulator instead of faulting",
     "controller_rate_hz": "lockstep: advance one 1/controller_rate_hz per command [Hz]",
     "physics_rate_hz": "RK4 rate [Hz]; the other rates must divide it",
     "imu_rate_hz": "imu/data rate [Hz]",
@@ -149,6 +153,8 @@ class SimulatorParams:
     """Robot YAML of the plant; '' = config/robot.yaml of wheelarm_control."""
     clock_mode: str
     """'lockstep' (publish /clock, one period per command) or 'realtime' (wall timer)."""
+    publish_clock: bool
+    """Realtime: publish the plant's time on /clock (lockstep always does)."""
     controller_rate_hz: float
     """Lockstep: the plant advances 1/controller_rate_hz per command [Hz]."""
     physics_rate_hz: float
@@ -214,6 +220,7 @@ class SimulatorParams:
         for key in ("robot_params_file", "frame_id"):
             rule(key, isinstance(v[key], str), "must be a string")
         rule("clock_mode", v["clock_mode"] in _CLOCK_MODES, "must be lockstep or realtime")
+        rule("publish_clock", isinstance(v["publish_clock"], bool), "must be true or false")
         style = v["joint_states_style"]
         rule("joint_states_style", style in _JOINT_STYLES, "must be minimal or broadcaster")
         rpy = v["imu_mount_rpy_deg"]
@@ -254,6 +261,7 @@ class SimulatorParams:
         return cls(
             robot_params_file=v["robot_params_file"],
             clock_mode=v["clock_mode"],
+            publish_clock=v["publish_clock"],
             # the plain numbers as checked (the plant scale factors are a tuple below)
             **{k: x for k, x in f.items() if not k.startswith("plant_scale.")},
             command_timeout_action=action,

@@ -49,6 +49,8 @@ class SimConfig:
     robot: RobotParams
     """The plant's robot (with the plant_scale mismatch factors applied)."""
     lockstep: bool
+    publishes_clock: bool
+    """The simulator publishes /clock (lockstep always; realtime unless publish_clock is off)."""
     dt_ns: int
     """Physics step [ns]."""
     steps_per_period: int
@@ -103,6 +105,7 @@ class SimConfig:
         return cls(
             robot=robot.scaled(p.plant_scale_factors),
             lockstep=p.clock_mode == "lockstep",
+            publishes_clock=p.clock_mode == "lockstep" or p.publish_clock,
             dt_ns=round(1e9 / physics),
             steps_per_period=round(physics / p.controller_rate_hz),
             every_imu=round(physics / p.imu_rate_hz),

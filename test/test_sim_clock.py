@@ -1,0 +1,76 @@
+"""A starved simulator slows the world; it does not fault the robot it simulates.
+
+The real-time simulator publishes the plant's time on /clock. A controller on that
+clock (``use_sim_time:=true``) waits when the simulator stalls; a controller on wall
+time, as on a robot, still faults on the stale sensors. Both nodes run in-process on
+one executor; the stall is the simulator's timer held for longer than the sensor
+timeout (80 ms) while the controller goes on spinning.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+STALL_S = 0.5
+LIVE_MODES = (1, 2)  # SMC, LQR
+
+
+def start_pair(ros, use_sim_time: bool):
+    from rclpy.parameter import Parameter
+
+    from wheelarm_control.node import ControllerNode
+    from wheelarm_sim.node import SimulatorNode
+
+    sim = ros.add(
+        SimulatorNode(
+            context=ros.context, parameter_overrides=[Parameter("clock_mode", value="realtime")]
+        )
+    )
+    ctrl = ros.add(
+        ControllerNode(
+            context=ros.context,
+            parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)],
+        )
+    )
+    ros.wait_for(
+        lambda: ctrl._startup_phase()[0] == "running" and sim.plant_time_s > 0.3,
+        30.0,
+        "the controller to drive the released plant",
+    )
+    assert ctrl.supervisor_state.mode in LIVE_MODES, ctrl.supervisor_state
+    return sim, ctrl
+
+
+def stall(ros, sim, ctrl, seconds: float) -> list[tuple[int, str]]:
+    """Hold the simulator's timer for `seconds` of wall time; the controller's modes meanwhile."""
+    modes: list[tuple[int, str]] = []
+    sim._rt_timer.cancel()
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        ros.executor.spin_once(timeout_sec=0.01)
+        st = ctrl.supervisor_state
+        modes.append((int(st.mode), st.fault_reason))
+    sim._rt_timer.reset()
+    return modes
+
+
+@pytest.mark.parametrize("use_sim_time", [True, False], ids=["sim_time", "wall_time"])
+def test_a_stalled_simulator(ros, use_sim_time):
+    sim, ctrl = start_pair(ros, use_sim_time)
+    t_before = sim._run.t_s
+    during = stall(ros, sim, ctrl, STALL_S)
+    # a little wall time after the stall: the plant goes on, the controller judges
+    ros.spin_until(lambda: False, timeout_s=0.3)
+    st = ctrl.supervisor_state
+    if use_sim_time:
+        # the controller waited with the world: it never faulted, and still drives
+        assert all(m in LIVE_MODES for m, _ in during), during[-1]
+        assert st.mode in LIVE_MODES, st.fault_reason
+        # the plant lost the stall instead of catching up open-loop
+        assert sim.realtime_overruns >= 1
+        assert sim._run.t_s - t_before < STALL_S
+    else:
+        # on wall time the stall is a robot whose drivers stopped: stale sensors, FAULT
+        assert st.mode == 3 and "stale" in st.fault_reason, (st.mode, st.fault_reason)
