@@ -41,6 +41,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from wheelarm_msgs.msg import ControllerState
 
+from .clock_watch import ClockWatch
 from .command_out import CommandOut
 from .controller_main import run
 from .conventions import JointMap, set_stamp
@@ -135,6 +136,9 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             command_topic=lambda: self._cmd_out.publisher.topic_name if self._cmd_out else None,
             refuse=lambda reason: self._samples.refuse(reason),
         )
+
+        # on use_sim_time: a /clock that stops while driving faults (steady timer)
+        self._clock_watch = ClockWatch(self, self._driving_on_sim_time, self._clock_stopped)
 
         if (
             self.get_parameter("autostart").value is True
@@ -314,6 +318,22 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         if self.lifecycle_state() != "active":
             return "off", got
         return ("running" if self._state.running else "waiting"), got
+
+    def _driving_on_sim_time(self) -> bool:
+        """Active on use_sim_time, every sensor in, and not in FAULT (ClockWatch)."""
+        return (
+            self._timer is not None
+            and self._state.running
+            and self._state.sup.mode != Mode.FAULT
+            and bool(self.get_parameter("use_sim_time").value)
+        )
+
+    def _clock_stopped(self, reason: str) -> None:
+        """ClockWatch: the tick will not run, so latch FAULT and send zero current here."""
+        self._state = dataclasses.replace(self._state, sup=fault(self._state.sup, reason))
+        self._last_fault_logged = reason
+        self.get_logger().error(f"FAULT: {reason}")
+        self.send_zero(Mode.FAULT)
 
     def _reset_run(self) -> None:
         """Forget the measurements and restart the estimator and supervisor."""

@@ -140,6 +140,15 @@ class ParameterCallbacks:
         try:
             values = self._values()
             for p in params:
+                if (
+                    p.name == "use_sim_time"
+                    and self.lifecycle_state() == "active"
+                    and p.value != self.get_parameter("use_sim_time").value
+                ):
+                    raise ParamError(
+                        "use_sim_time cannot change while active (the control timer and "
+                        "every timeout would jump to another time base): deactivate first"
+                    )
                 if p.name not in values:
                     continue  # use_sim_time and other Node parameters
                 if p.type_ == Parameter.Type.NOT_SET:
