@@ -47,6 +47,7 @@ from .controller_main import run
 from .conventions import JointMap, set_stamp
 from .diagnostics import controller_status
 from .errors import ParamError
+from .flood import FloodGate
 from .node_inputs import SensorInputs
 from .node_param_callbacks import ParameterCallbacks
 from .node_params import Runtime, build_runtime, design_lines, one_line
@@ -118,7 +119,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         self._cmd_out: CommandOut | None = None  # motor_command or effort commands
         self._state_pub: Any = None
         self._diag_pub: Any = None
-        self._subs: list[Any] = []
+        self._subs: dict[str, Any] = {}  # sensor topic -> subscription
         self._timer: Any = None
         self._clock = self.get_clock()
         drop_builtin_event_handlers(self)  # /parameter_events, /clock: fewer waitables per spin
@@ -192,24 +193,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         self._diag_pub = self.create_lifecycle_publisher(
             DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS, event_callbacks=no_events_pub()
         )
-        self._subs = [
-            self.create_subscription(
-                Imu, "imu/data", self._on_imu, SENSOR_SUB_QOS, event_callbacks=no_events_sub()
-            ),
-            self.create_subscription(
-                JointState,
-                "joint_states",
-                self._on_joints,
-                SENSOR_SUB_QOS,
-                event_callbacks=no_events_sub(),
-            ),
-        ]
-        if not rt.rate_from_imu:  # a separate rate gyro
-            self._subs.append(
-                self.create_subscription(
-                    Imu, "gyro/data", self._on_gyro, SENSOR_SUB_QOS, event_callbacks=no_events_sub()
-                )
-            )
+        self._subscribe_sensors()
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -273,9 +257,9 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
     def _teardown(self) -> None:
         """Destroy what configure created (idempotent)."""
         self._stop_timer()
-        for sub in self._subs:
+        for sub in self._subs.values():
             self.destroy_subscription(sub)
-        self._subs = []
+        self._subs = {}
         if self._cmd_out is not None:
             self._cmd_out.destroy()
             self._cmd_out = None
@@ -319,6 +303,25 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             return "off", got
         return ("running" if self._state.running else "waiting"), got
 
+    def _subscribe_sensors(self) -> None:
+        """The sensor subscriptions that are not open yet (configure; reset after a flood)."""
+        sensors = (
+            (Imu, "imu/data", self._on_imu),
+            (JointState, "joint_states", self._on_joints),
+            *(() if self._rt.rate_from_imu else ((Imu, "gyro/data", self._on_gyro),)),
+        )
+        for msg_type, topic, callback in sensors:
+            if topic not in self._subs:
+                self._subs[topic] = self.create_subscription(
+                    msg_type, topic, callback, SENSOR_SUB_QOS, event_callbacks=no_events_sub()
+                )
+
+    def _close_flooded(self) -> None:
+        """Close the subscriptions of flooding topics (not from their own callback)."""
+        for topic in self._flooded & self._subs.keys():
+            self.destroy_subscription(self._subs.pop(topic))
+            self.get_logger().error(f"{topic} floods: subscription closed until ~/reset")
+
     def _driving_on_sim_time(self) -> bool:
         """Active on use_sim_time, every sensor in, and not in FAULT (ClockWatch)."""
         return (
@@ -339,6 +342,10 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         """Forget the measurements and restart the estimator and supervisor."""
         self._state = initial_tick_state()
         self._samples = Samples()
+        self._flood_gates = {topic: FloodGate() for topic in SENSORS}
+        self._flooded: set[str] = set()
+        if self._rt is not None:
+            self._subscribe_sensors()  # again, those a flood closed
         self._joints = JointMap(self._rt.joint_names if self._rt else ("",) * 4)
         self._x: tuple[float, ...] = (math.nan,) * 6
         # counters (diagnostics, controller/state)
@@ -365,6 +372,8 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         rt = self._rt
         if rt is None:
             return
+        if self._flooded:
+            self._close_flooded()
         out = tick(rt.tick, self._samples, self._state, now_ns, self._x)
         self._state = out.state
         self._x = out.x

@@ -11,6 +11,7 @@ refuses it (``Samples.refuse``: the next tick faults). The conventions are those
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -39,8 +40,16 @@ class SensorInputs:
 
     def _take(self, topic: str, store: Callable[[str, Any], str], msg: Any) -> None:
         """Call ``store(topic, msg)``; its refusal, or any exception, refuses the message
-        (never raises)."""
+        (never raises). A flooding topic is refused first, and then ignored until the
+        tick has closed its subscription (:meth:`_close_flooded`)."""
+        if topic in self._flooded:
+            return
         try:
+            flood = self._flood_gates[topic].arrive(time.monotonic())
+            if flood:
+                self._flooded.add(topic)
+                self._samples.refuse(f"{topic}: {flood}; its subscription is closed until ~/reset")
+                return
             bad = store(topic, msg)
         except Exception as err:
             bad = f"bad message: {err!r}"
