@@ -11,8 +11,7 @@
 # interfaces. Joint names are wheelarm's defaults; if yours differ, set the same
 # names in the controller's wheel_joints, arm_joints and command_joints.
 #
-# The topics these give, and how wheelarm's nodes connect to them (README, "On a
-# ros2_control robot"):
+# The topics these give, and how wheelarm's nodes connect to them (docs/ROS2_CONTROL.md):
 #   /joint_states                   sensor_msgs/JointState      -> controller joint_states (no remap needed)
 #   /imu_sensor_broadcaster/imu     sensor_msgs/Imu             -> controller imu/data and gyro/data (remap)
 #   /effort_controller/commands     std_msgs/Float64MultiArray  <- controller with command_interface:=effort

@@ -43,7 +43,7 @@ def test_the_limits_are_the_configured_ones(paper, ctrl):
 
 
 def test_minus_100_deg_is_clipped(paper, ctrl):
-    # README: from q3(0) = -100 deg the paper's design needs about 14 A of wheel current
+    # the limits sweep: from q3(0) = -100 deg the paper's design needs about 14 A of wheel current
     i = int(np.argmin(np.abs(np.degrees(COARSE) + 100.0)))
     assert paper.lifted_peak_a[i, 1] == pytest.approx(14.0, abs=1.0)
     assert paper.clipped_ticks[i] > 0

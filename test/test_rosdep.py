@@ -6,7 +6,8 @@ rosdep resolves a key from two places: the rosdistro index (a ROS package releas
 into Jazzy: ``jazzy/distribution.yaml``) and the rosdep database (``rosdep/base.yaml``,
 ``rosdep/python.yaml``). :data:`KEYS` says where each key used here is defined, read
 from github.com/ros/rosdistro at the commit below; a key in no list fails the test.
-Re-check with the real tool (see README, "Building on a normal ROS 2 Jazzy install"):
+Re-check with the real tool (see docs/INSTALL.md, "Building on a normal ROS 2 Jazzy
+install"):
 ``rosdep resolve --os=ubuntu:noble --rosdistro=jazzy <key>``.
 """
 
