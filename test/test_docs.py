@@ -414,3 +414,48 @@ def test_robustness_under_the_current_limits() -> None:
         robust["upright"],
         paper["upright"],
     ]
+
+
+# docs/ROBUST_DESIGN.md, "Tuning"
+
+
+def test_robust_design_measured_table() -> None:
+    doc = DOCS_DIR / "ROBUST_DESIGN.md"
+    rows = table(doc.read_text(encoding="utf-8"), "mismatch ±m")
+    paper = levels(load("robustness.json"))
+    files = (
+        "robust/robustness.json",
+        "robust/seed1/robustness.json",
+        "robust/seed2/robustness.json",
+    )
+    seeds = [levels(load(f)) for f in files]
+    keys = {"0": 0.0, "2 %": 0.02, "5 %": 0.05, "**10 %**": 0.1, "**20 %**": 0.2}
+    assert set(rows) == set(keys)
+    for key, m in keys.items():
+        *robust, p = rows[key]
+        check(numbers(p)[0], rate(paper[m]), 100)
+        for cell, design in zip(robust, seeds, strict=True):
+            if not cell:
+                continue
+            pct, *ci = numbers(cell)
+            check(pct, rate(design[m]), 100)
+            if ci:  # "98.9 % (98.0–99.4)": the rate, then its Wilson interval
+                for printed, value in zip(ci, design[m]["ci95_wilson"], strict=True):
+                    check(printed, value, 100)
+    sim = load("robust/simulate.json")
+    flat = doc_text(doc)
+    m = quoted(
+        flat,
+        rf"largest wheel angle \*\*{NUM}°\*\* \({NUM} m; paper {NUM}°\), "
+        rf"peak currents {NUM} / {NUM} A, switch to LQR at {NUM} s",
+    )
+    values = (
+        sim["max_wheel_angle_deg"],
+        sim["max_travel_m"],
+        load("simulate.json")["max_wheel_angle_deg"],
+        sim["peak_arm_current_a"],
+        sim["peak_wheel_current_a"],
+        sim["switch_time_s"],
+    )
+    for printed, value in zip(m.groups(), values, strict=True):
+        check(printed, value)
