@@ -43,6 +43,7 @@ from .plant import (
     PlantOptions,
     _check_positive,
     _rk4_feedback,
+    floor_rows,
     n_steps_of,
     rk4_batch_step,
     steps_per_period,
@@ -166,7 +167,7 @@ def run(
                 f = plant.forces(K, law_batch(cfg, _s, y)[0], _tau)
                 return np.stack(accel_rows(K, y[:, 0], y[:, 2], y[:, 3], y[:, 5], *f), axis=-1)
 
-            rows = list(_rk4_feedback(acc, np.stack(rows, axis=-1), dt).T.copy())
+            rows = floor_rows(K, list(_rk4_feedback(acc, np.stack(rows, axis=-1), dt).T.copy()))
             continue
         if forces is None or tau != tau_held:
             forces = plant.forces(K, u, tau)
@@ -308,6 +309,10 @@ class LoopResult(NamedTuple):
         The state became non-finite (the run is frozen from then on).
     faulted : ndarray (N,), bool
         The controller ended in FAULT.
+    fell : ndarray (N,), bool
+        The body, once lifted off the floor, reached it again (:mod:`wheelarm_control.floor`).
+    fell_time_s : ndarray (N,), s
+        When it did; NaN if it never fell.
     clipped_ticks : ndarray (N,), int
         Ticks at which the command was clipped at a current limit.
     peak_u_a : ndarray (N, 2), A
@@ -328,6 +333,8 @@ class LoopResult(NamedTuple):
     final_x: Array
     nonfinite: NDArray[np.bool_]
     faulted: NDArray[np.bool_]
+    fell: NDArray[np.bool_]
+    fell_time_s: Array
     clipped_ticks: NDArray[np.int64]
     peak_u_a: Array
     max_abs_q2_rad: Array
@@ -442,6 +449,8 @@ def closed_loop(
         final_x=end.final_x,
         nonfinite=end.nonfinite,
         faulted=end.state.mode == int(Mode.FAULT),
+        fell=np.isfinite(stats.fell_time_s),
+        fell_time_s=stats.fell_time_s.copy(),
         clipped_ticks=stats.clipped,
         peak_u_a=stats.peak,
         max_abs_q2_rad=stats.max_q2,

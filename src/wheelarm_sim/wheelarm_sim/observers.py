@@ -13,6 +13,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from wheelarm_control.floor import FLOOR_Q1_RAD, LIFT_OFF_RAD
 from wheelarm_control.supervisor import BatchState
 
 __all__ = ["Observer", "OutcomeStats", "Recorder", "with_progress"]
@@ -67,7 +68,11 @@ class Recorder:
 
 
 class OutcomeStats:
-    """Observer: clipped ticks, peak |command| and wheel travel of each run."""
+    """Observer: clipped ticks, peak |command|, wheel travel and the fall of each run.
+
+    ``fell_time_s`` is the first time the body, once lifted off the floor, is on it
+    again (:mod:`wheelarm_control.floor`); NaN if it never fell.
+    """
 
     def __init__(self, q2_0: Array) -> None:
         n = q2_0.shape[0]
@@ -75,9 +80,16 @@ class OutcomeStats:
         self.clipped = np.zeros(n, dtype=np.int64)
         self.peak = np.zeros((n, 2))
         self.max_q2 = np.zeros(n)
+        self.lifted = np.zeros(n, dtype=bool)
+        self.fell_time_s = np.full(n, np.nan)
 
     def on_step(self, i, t_s, rows, u, saturated, state, tick) -> None:
         self.max_q2 = np.maximum(self.max_q2, np.abs(np.nan_to_num(rows[1]) - self.q2_0))
+        q1 = np.abs(rows[0])
+        self.lifted |= q1 < FLOOR_Q1_RAD - LIFT_OFF_RAD
+        down = self.lifted & (q1 >= FLOOR_Q1_RAD - 1e-9) & np.isnan(self.fell_time_s)
+        if np.any(down):
+            self.fell_time_s[down] = t_s
         if tick:
             self.clipped += saturated
             self.peak = np.maximum(self.peak, np.abs(u))

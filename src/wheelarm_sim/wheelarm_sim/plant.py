@@ -16,6 +16,15 @@ Q = E u + [tau, 0, 0], where tau is an external pitch torque on the body (a push
 :class:`PlantOptions` says how the plant differs from the controller's model (its
 parameters, one set per run or for all, its drive limits, the push) and turns a command
 into held forces (:meth:`PlantOptions.forces`).
+
+**The floor** (:mod:`wheelarm_control.floor`): the body cannot pass |q1| = pi/2 (lying on
+the floor, the start pose). After every RK4 step, a body beyond it is put back on it
+and, if it still moves into the floor, stopped by an inelastic, frictionless contact:
+the floor's impulse J acts on the q1 row only (the height of a point of the body depends
+on q1 alone), dq+ = dq- + M^-1 e1 J with J such that dq1+ = 0, so the wheel and the arm
+take the momentum that the coupling gives them (:func:`floor_rows`, :func:`floor_lean`,
+the same formulas on arrays and floats). A body resting on the floor is held there the
+same way, step by step.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from wheelarm_control import model
 from wheelarm_control.errors import ParamError
+from wheelarm_control.floor import FLOOR_Q1_RAD
 from wheelarm_control.model import ModelConstants, model_constants
 from wheelarm_control.model_lean import accel_lean, accel_rows, generalised_forces
 from wheelarm_control.params import RobotParams
@@ -36,6 +46,8 @@ from wheelarm_control.params import RobotParams
 __all__ = [
     "Forces",
     "PlantOptions",
+    "floor_lean",
+    "floor_rows",
     "initial_state",
     "integrate",
     "n_steps_of",
@@ -235,10 +247,84 @@ def _rk4(acc: Callable[..., tuple], k: ModelConstants, x: Sequence, f: Forces, h
     )
 
 
+def _impulse_lean(k: ModelConstants, q1: float, q3: float) -> tuple[float, float, float]:
+    """M^-1 e1 of one state (floats): the rates one unit of q1 impulse gives [1/(kg m^2)].
+
+    The kernel's elimination (:func:`wheelarm_control.model_lean.accel_lean`) with the
+    right-hand side Q = e1 (Q1 - Q3 = 1, Q2 = Q3 = 0) and no C, G.
+    """
+    bme = k.rb1 * math.cos(q1)
+    e = k.e0 * math.cos(q1 + q3)
+    ec = e * k.inv_M13
+    bac = bme * k.inv_a_c
+    a2 = -bac / (k.M22 - ec * e - bac * bme)
+    a1 = (1.0 - bme * a2) * k.inv_a_c
+    return a1, a2, -e * a2 * k.inv_M13 - a1
+
+
+def floor_lean(k: ModelConstants, x: Sequence[float]) -> tuple[float, ...]:
+    """The floor on one state (floats): |q1| <= pi/2, an inelastic stop into it.
+
+    Parameters
+    ----------
+    k : ModelConstants
+    x : sequence of 6 floats
+        [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s, after a step.
+
+    Returns
+    -------
+    tuple of 6 floats
+        x itself while the body is off the floor; else q1 = +-pi/2 and, if dq1 goes into
+        the floor, dq1 = 0 with dq2, dq3 changed by the contact impulse (module doc).
+    """
+    q1 = x[0]
+    if -FLOOR_Q1_RAD < q1 < FLOOR_Q1_RAD:
+        return tuple(x)
+    side = FLOOR_Q1_RAD if q1 > 0.0 else -FLOOR_Q1_RAD
+    w1 = x[3]
+    if w1 * side <= 0.0:  # on the floor, moving away from it (or at rest)
+        return (side, x[1], x[2], w1, x[4], x[5])
+    m1, m2, m3 = _impulse_lean(k, side, x[2])
+    j = w1 / m1
+    return (side, x[1], x[2], 0.0, x[4] - m2 * j, x[5] - m3 * j)
+
+
+def floor_rows(k: ModelConstants, x: Sequence[Array]) -> list[Array]:
+    """:func:`floor_lean` on a batch held as rows (6 arrays (N,)); the rows are not modified.
+
+    The constants may be (N,) arrays (one plant per run). Non-finite rows pass unchanged.
+    """
+    q1 = x[0]
+    on = np.abs(q1) >= FLOOR_Q1_RAD
+    if not np.any(on):
+        return list(x)
+    side = np.where(q1 > 0.0, FLOOR_Q1_RAD, -FLOOR_Q1_RAD)
+    w1 = x[3]
+    into = on & (w1 * side > 0.0)
+    q1n = np.where(on, side, q1)
+    bme = k.rb1 * np.cos(q1n)
+    e = k.e0 * np.cos(q1n + x[2])
+    ec = e * k.inv_M13
+    bac = bme * k.inv_a_c
+    m2 = -bac / (k.M22 - ec * e - bac * bme)
+    m1 = (1.0 - bme * m2) * k.inv_a_c
+    m3 = -e * m2 * k.inv_M13 - m1
+    j = np.where(into, w1 / m1, 0.0)
+    return [
+        q1n,
+        x[1],
+        x[2],
+        np.where(into, 0.0, w1),
+        np.where(into, x[4] - m2 * j, x[4]),
+        np.where(into, x[5] - m3 * j, x[5]),
+    ]
+
+
 def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float) -> list[Array]:
     """One RK4 step of a batch held as rows, with the generalised forces held (unchecked).
 
-    The batched twin of :func:`rk4_steps` (same stages and update).
+    The batched twin of :func:`rk4_steps` (same stages and update, then the floor,
+    :func:`floor_rows`).
 
     Parameters
     ----------
@@ -256,7 +342,7 @@ def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float
     list of 6 ndarray (N,)
         The rows after the step (new arrays; x is not modified).
     """
-    return list(_rk4(accel_rows, k, x, f, dt_s))
+    return floor_rows(k, _rk4(accel_rows, k, x, f, dt_s))
 
 
 def _rk4_feedback(acc: Callable[[Array], Array], x: Array, h: float) -> Array:
@@ -316,7 +402,8 @@ def rk4_steps(
     """n_steps RK4 steps of one state with the input held (e.g. 10 x 1 ms per 10 ms tick).
 
     Parameters are as :func:`rk4_step`; ``n_steps`` >= 0. The single-state twin of
-    :func:`rk4_batch_step` (floats and :func:`wheelarm_control.model_lean.accel_lean`).
+    :func:`rk4_batch_step` (floats and :func:`wheelarm_control.model_lean.accel_lean`;
+    the floor after each step, :func:`floor_lean`).
 
     Returns
     -------
@@ -326,7 +413,7 @@ def rk4_steps(
     y = tuple(float(v) for v in x)
     h = float(dt_s)
     for _ in range(n_steps):
-        y = _rk4(accel_lean, k, y, f, h)
+        y = floor_lean(k, _rk4(accel_lean, k, y, f, h))
     return y
 
 

@@ -92,7 +92,8 @@ def compare(
         res = closed_loop(cfg, x0, duration_s, controller=method, record_every=1)
         t = res.t
         q2[method] = res.x[0, :, 1]
-        out = evaluate(res.final_x, res.clipped_ticks, res.faulted, crit, res.nonfinite)[0]
+        flags = (res.clipped_ticks, res.faulted, crit, res.nonfinite, res.fell)
+        out = evaluate(res.final_x, *flags)[0]
         travel = float(res.max_abs_q2_rad[0])
         rows.append(
             {

@@ -139,7 +139,7 @@ def limits_sweep(
     wall = time.perf_counter() - t0
 
     def outcome(r: LoopResult) -> NDArray[np.int8]:
-        return evaluate(r.final_x, r.clipped_ticks, r.faulted, _CRIT, r.nonfinite)
+        return evaluate(r.final_x, r.clipped_ticks, r.faulted, _CRIT, r.nonfinite, r.fell)
 
     return DesignSweep(
         label=label,
@@ -263,7 +263,7 @@ def json_text(designs: Sequence[DesignSweep], duration_s: float = 15.0) -> str:
 _BANDS = (
     ("upright, never clipped", "#1a9641"),
     ("upright, clipped on the way", "#a6d96a"),
-    ("fell: |q1| passed q1_limit (100 deg), safety stop", "#d7191c"),
+    ("fell back to the floor, or a fault (safety stop)", "#d7191c"),
     ("still moving at the deadline", "#fdae61"),
     ("not upright at the deadline", "#7b3294"),
     ("diverged (non-finite)", "#000000"),
@@ -273,7 +273,7 @@ _DESIGN_COLOURS = ("#2166ac", "#e66101", "#5e3c99", "#018571")
 
 def _band_codes(d: DesignSweep) -> NDArray[np.int8]:
     codes = np.full(d.outcome.shape, 4, dtype=np.int8)
-    codes[d.outcome == Outcome.FAULT] = 2
+    codes[(d.outcome == Outcome.FAULT) | (d.outcome == Outcome.FELL)] = 2
     codes[d.outcome == Outcome.MOVING] = 3
     codes[d.outcome == Outcome.NONFINITE] = 5
     codes[d.upright & d.clipped] = 1
@@ -363,7 +363,8 @@ def plot_limits(designs: Sequence[DesignSweep], path: str | Path) -> Path:
 
 #: Outcome names in the text report.
 _TEXT_NAMES = {
-    "fault": "fell (|q1| > q1_limit fault)",
+    "fell": "fell back to the floor",
+    "fault": "fault (safety stop)",
     "moving": "still moving",
     "not_upright": "not upright",
     "nonfinite": "diverged",

@@ -1,7 +1,8 @@
 """When a run counts as a success, and how sure a success rate is.
 
 **Success** (:class:`SuccessCriterion`, evaluated by :func:`evaluate` on the true
-plant state): at the deadline ``|q1| < 1 deg``, ``|q3| < 1 deg`` and
+plant state): the body never fell back to the floor after lift-off
+(:mod:`wheelarm_control.floor`: FELL); at the deadline ``|q1| < 1 deg``, ``|q3| < 1 deg`` and
 ``|dq1|, |dq2|, |dq3| < 1 deg/s``; the state stayed finite; no fault; and the
 current limits were never exceeded, meaning the controller's command never had to
 be clipped at ``i_max_arm_a`` / ``i_max_wheel_a`` (the plant's drives have the
@@ -28,6 +29,7 @@ import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
 from wheelarm_control.errors import ParamError
+from wheelarm_control.floor import fell_index
 from wheelarm_control.supervisor import Mode
 
 __all__ = [
@@ -42,10 +44,16 @@ Array = NDArray[np.float64]
 
 
 class Outcome(IntEnum):
-    """How a run ended; the first failing rule in this order is reported."""
+    """How a run ended; the first failing rule in this order is reported.
+
+    FELL was added after the others (its value is 6, its place in the order second):
+    with the plant's floor, a fall ends on the floor, where |q1| = 90 deg never reaches
+    the controller's q1_limit (100 deg) fault.
+    """
 
     SUCCESS = 0
     NONFINITE = 1
+    FELL = 6
     FAULT = 2
     OVERCURRENT = 3
     NOT_UPRIGHT = 4
@@ -94,6 +102,7 @@ def evaluate(
     faulted: ArrayLike,
     crit: SuccessCriterion,
     nonfinite: ArrayLike | None = None,
+    fell: ArrayLike | None = None,
 ) -> NDArray[np.int8]:
     """The outcome of each run from its final state and its history flags.
 
@@ -108,6 +117,8 @@ def evaluate(
     crit : SuccessCriterion
     nonfinite : array_like (N,), bool, optional
         The state was non-finite at some time (default: only final_x is tested).
+    fell : array_like (N,), bool, optional
+        The body fell back to the floor after lift-off (default: none fell).
 
     Returns
     -------
@@ -133,6 +144,8 @@ def evaluate(
     out[~upright] = Outcome.NOT_UPRIGHT
     out[over] = Outcome.OVERCURRENT
     out[np.asarray(faulted, dtype=bool).reshape(n)] = Outcome.FAULT
+    if fell is not None:
+        out[np.asarray(fell, dtype=bool).reshape(n)] = Outcome.FELL
     out[bad] = Outcome.NONFINITE
     return out
 
@@ -156,6 +169,9 @@ def evaluate_trajectory(
     mode : array_like (N, T), int, optional
         Controller mode; FAULT (3) at the last sample is a fault.
 
+    A run whose body came back to the floor after lift-off (q1, :mod:`wheelarm_control.floor`)
+    fell.
+
     Returns
     -------
     outcome : ndarray (N,), int8
@@ -172,7 +188,8 @@ def evaluate_trajectory(
         if mode is None
         else np.asarray(mode)[:, -1] == int(Mode.FAULT)
     )
-    return evaluate(x[:, -1], clipped, faulted, crit, nonfinite)
+    fell = np.array([fell_index(run[:, 0]) is not None for run in qa], dtype=bool)
+    return evaluate(x[:, -1], clipped, faulted, crit, nonfinite, fell)
 
 
 def confidence_interval(

@@ -157,7 +157,7 @@ def region_of_attraction(
     for v in variants:
         cfg = make_config(robot, _variant_ctrl(ctrl, v))
         res = closed_loop(cfg, flat, duration_s)
-        out = evaluate(res.final_x, res.clipped_ticks, res.faulted, crit, res.nonfinite)
+        out = evaluate(res.final_x, res.clipped_ticks, res.faulted, crit, res.nonfinite, res.fell)
         outcome[v] = out.reshape(x0.shape[:-1])
         success[v] = outcome[v] == Outcome.SUCCESS
     return RoaResult(

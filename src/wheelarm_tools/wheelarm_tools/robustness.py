@@ -220,7 +220,7 @@ def run_chunk(spec: StudySpec, index: Sequence[int]) -> ChunkResult:
         rngs=[d[2] for d in draws] if spec.sensors is not None else None,
     )
     crit = spec.criterion
-    outcome = evaluate(res.final_x, res.clipped_ticks, res.faulted, crit, res.nonfinite)
+    outcome = evaluate(res.final_x, res.clipped_ticks, res.faulted, crit, res.nonfinite, res.fell)
     return ChunkResult(
         idx,
         factors,
