@@ -7,6 +7,17 @@ bag (a report tool). Nothing here knows where the arrays came from.
 
 The paper (Section VI) reports the largest wheel angle during the transformation,
 246 deg = 0.86 m with r = 0.2 m, and the switch to LQR at t = 4.9 s.
+
+**Upright** has one definition, here, for every tool (``wheelarm simulate``, the main
+job's report, the simulator node's summary): :data:`UPRIGHT`, |q1| and |q3| within
+0.5 deg and |dq2| within 0.5 deg/s; a run is **upright at t** (:func:`settle_time`)
+when it is inside that band from t to its end. (The Monte Carlo's *success*,
+``wheelarm_tools.outcome.SuccessCriterion``, is another, named rule: 1 deg, 1 deg/s on
+every rate, at the deadline, never clipped.)
+
+**The verdict** (:func:`verdict`, :class:`Verdict`) is the one line a run ends with:
+``upright at t``, or ``fell`` / ``fault`` / ``over-current`` / ``not upright`` at t
+with the reason, and the exit code of the tools (:data:`EXIT_CODES`).
 """
 
 from __future__ import annotations
@@ -20,22 +31,66 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import ShapeError
 
 __all__ = [
+    "EXIT_CODES",
+    "EXIT_CODES_HELP",
+    "MODE_FAULT",
     "MODE_LQR",
+    "UPRIGHT",
     "TransformationMetrics",
+    "UprightBand",
+    "Verdict",
     "final_state",
     "max_wheel_angle",
     "peak_currents",
+    "settle_time",
     "settling_time",
     "switch_time",
     "transformation_metrics",
+    "verdict",
+    "verdict_of",
 ]
 
 Array = NDArray[np.float64]
 
-#: Value of ``Mode.LQR`` in wheelarm_control.supervisor and wheelarm_msgs.
+#: Values of ``Mode.LQR`` and ``Mode.FAULT`` in wheelarm_control.supervisor and wheelarm_msgs.
 MODE_LQR = 2
+MODE_FAULT = 3
 
 _HALF_DEG = math.radians(0.5)
+
+
+class UprightBand(NamedTuple):
+    """The band of "upright and at rest": |q1|, |q3| <= angle_tol_rad, |dq2| <= rate_tol_rad_s."""
+
+    angle_tol_rad: float = _HALF_DEG
+    rate_tol_rad_s: float = _HALF_DEG
+
+    def describe(self) -> str:
+        """The band in words (degrees), for the tools' lines."""
+        return (
+            f"q1, q3 within {math.degrees(self.angle_tol_rad):g} deg, "
+            f"dq2 within {math.degrees(self.rate_tol_rad_s):g} deg/s"
+        )
+
+    def contains(self, q1_rad: float, q3_rad: float, dq2_rad_s: float) -> bool:
+        """Whether one state is inside the band."""
+        a = self.angle_tol_rad
+        return abs(q1_rad) <= a and abs(q3_rad) <= a and abs(dq2_rad_s) <= self.rate_tol_rad_s
+
+
+#: The one definition of upright (0.5 deg, 0.5 deg/s: the issue's "upright and at rest").
+UPRIGHT = UprightBand()
+
+#: The exit code of each verdict (``wheelarm simulate``, the main job); 1 and 2 are the
+#: tools' error and usage codes.
+EXIT_CODES = {"upright": 0, "fell": 3, "fault": 4, "over-current": 5, "not upright": 6}
+
+#: The exit codes in words, for the tools' --help.
+EXIT_CODES_HELP = (
+    "exit codes: 0 the robot ended upright; 1 error; 2 usage; 3 it fell (the body back on "
+    "the floor); 4 fault (the controller stopped); 5 over-current (not upright, the "
+    "current limits clipped the command); 6 not upright at the end"
+)
 
 
 class TransformationMetrics(NamedTuple):
@@ -52,8 +107,8 @@ class TransformationMetrics(NamedTuple):
     switch_time_s : float
         Time of the first sample in LQR mode, relative to t0 [s]; nan if none.
     settle_time_s : float
-        Time (relative to t0) after which |q1|, |q3| <= angle_tol_rad and
-        |dq2| <= rate_tol_rad_s for good [s]; nan if the last sample is outside.
+        Time (relative to t0) from which the run is upright for good
+        (:func:`settle_time`, :data:`UPRIGHT`) [s]; nan if the last sample is outside.
     final_q1_rad, final_q3_rad : float
         q1 and q3 at the last sample [rad].
     final_dq2_rad_s : float
@@ -194,6 +249,36 @@ def settling_time(t: ArrayLike, y: ArrayLike, tol: float) -> float:
     return float(ts[first] - ts[0])
 
 
+def settle_time(t: ArrayLike, q: ArrayLike, dq: ArrayLike, band: UprightBand = UPRIGHT) -> float:
+    """When the run is upright for good: inside ``band`` from then to its last sample.
+
+    Parameters
+    ----------
+    t : array_like (T,), s
+    q : array_like (T, 3), rad
+    dq : array_like (T, 3), rad/s
+    band : UprightBand
+
+    Returns
+    -------
+    float, s
+        Relative to t[0]; nan if the last sample is outside the band (not upright).
+    """
+    ts = _series("t", t, None)
+    qa = np.asarray(q, dtype=np.float64)
+    dqa = np.asarray(dq, dtype=np.float64)
+    if qa.shape != (ts.shape[0], 3) or dqa.shape != qa.shape:
+        raise ShapeError(f"q, dq: expected ({ts.shape[0]}, 3) each, got {qa.shape}, {dqa.shape}")
+    scaled = np.column_stack(
+        [
+            qa[:, 0] / band.angle_tol_rad,
+            qa[:, 2] / band.angle_tol_rad,
+            dqa[:, 1] / band.rate_tol_rad_s,
+        ]
+    )
+    return settling_time(ts, np.nan_to_num(scaled, nan=np.inf), 1.0)
+
+
 def final_state(q: ArrayLike, dq: ArrayLike) -> tuple[float, float, float]:
     """q1, q3 and dq2 at the last sample.
 
@@ -219,8 +304,7 @@ def transformation_metrics(
     mode: ArrayLike,
     *,
     r_m: float,
-    angle_tol_rad: float = _HALF_DEG,
-    rate_tol_rad_s: float = _HALF_DEG,
+    band: UprightBand = UPRIGHT,
 ) -> TransformationMetrics:
     """All metrics of one transformation from its time series.
 
@@ -233,9 +317,9 @@ def transformation_metrics(
     mode : array_like (T,), int
     r_m : float
         Wheel radius [m], for the travel.
-    angle_tol_rad, rate_tol_rad_s : float
-        Bands of |q1|, |q3| [rad] and |dq2| [rad/s] for the settling time (0.5 deg,
-        0.5 deg/s: the issue's "upright and at rest").
+    band : UprightBand
+        The upright band of the settling time (:func:`settle_time`; default
+        :data:`UPRIGHT`, the one every tool uses).
 
     Returns
     -------
@@ -248,9 +332,6 @@ def transformation_metrics(
     _same_length(ts, q=qa, dq=dqa, u=ua, mode=np.asarray(mode))
     angle = max_wheel_angle(qa[:, 1])
     arm, wheel = peak_currents(ua)
-    band = np.column_stack(
-        [qa[:, 0] / angle_tol_rad, qa[:, 2] / angle_tol_rad, dqa[:, 1] / rate_tol_rad_s]
-    )
     q1f, q3f, dq2f = final_state(qa, dqa)
     return TransformationMetrics(
         max_wheel_angle_rad=angle,
@@ -258,8 +339,166 @@ def transformation_metrics(
         peak_arm_current_a=arm,
         peak_wheel_current_a=wheel,
         switch_time_s=switch_time(ts, mode),
-        settle_time_s=settling_time(ts, band, 1.0),
+        settle_time_s=settle_time(ts, qa, dqa, band),
         final_q1_rad=q1f,
         final_q3_rad=q3f,
         final_dq2_rad_s=dq2f,
     )
+
+
+# ------------------------------------------------------------------ the verdict
+
+
+class Verdict(NamedTuple):
+    """How a run ended, in one line (:func:`verdict`).
+
+    Attributes
+    ----------
+    outcome : str
+        ``"upright"``, ``"fell"``, ``"fault"``, ``"over-current"`` or ``"not upright"``
+        (the keys of :data:`EXIT_CODES`).
+    t_s : float, s
+        When: upright from, the fall, the fault; the end of the run otherwise.
+    reason : str
+        Why, in words ('' for none).
+    """
+
+    outcome: str
+    t_s: float
+    reason: str = ""
+
+    @property
+    def exit_code(self) -> int:
+        """The tools' exit code of this verdict (:data:`EXIT_CODES`)."""
+        return EXIT_CODES[self.outcome]
+
+    @property
+    def upright(self) -> bool:
+        return self.outcome == "upright"
+
+    def line(self) -> str:
+        """``verdict: <outcome> at <t> s[: <reason>]``, the last line a tool prints."""
+        return f"verdict: {self.outcome} at {self.t_s:.2f} s" + (
+            f": {self.reason}" if self.reason else ""
+        )
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "outcome": self.outcome,
+            "t_s": self.t_s,
+            "reason": self.reason,
+            "exit_code": self.exit_code,
+            "line": self.line(),
+        }
+
+
+def verdict(
+    t: ArrayLike,
+    q: ArrayLike,
+    dq: ArrayLike,
+    *,
+    fault_time_s: float = math.nan,
+    fault_reason: str = "",
+    clipped: int = 0,
+    band: UprightBand = UPRIGHT,
+) -> Verdict:
+    """The verdict of a run from its true state and what the controller reported.
+
+    The first of a fall (the body back on the floor after lift-off,
+    :func:`wheelarm_control.floor.fell_index`) and a fault is the verdict, naming the
+    other if it followed; else upright at :func:`settle_time`; else over-current if the
+    command was clipped, else not upright, at the end.
+
+    Parameters
+    ----------
+    t : array_like (T,), s
+    q : array_like (T, 3), rad
+    dq : array_like (T, 3), rad/s
+        The plant's true state (the body's q1 against the floor); a non-finite sample is
+        a fault (the plant diverged).
+    fault_time_s : float, s
+        When the controller faulted, relative to t[0]; nan if it never did.
+    fault_reason : str
+        The controller's reason for the fault.
+    clipped : int
+        Control periods whose command was clipped at a current limit.
+    band : UprightBand
+
+    Returns
+    -------
+    Verdict
+    """
+    from .floor import fell_index
+
+    ts = _series("t", t, None)
+    qa = np.asarray(q, dtype=np.float64)
+    dqa = np.asarray(dq, dtype=np.float64)
+    _same_length(ts, q=qa, dq=dqa)
+    rel = ts - ts[0]
+    bad = np.flatnonzero(~(np.all(np.isfinite(qa), axis=1) & np.all(np.isfinite(dqa), axis=1)))
+    if bad.size and not fault_time_s <= rel[bad[0]]:
+        fault_time_s = float(rel[bad[0]])
+        fault_reason = "the plant's state became non-finite (it diverged)"
+    k = fell_index(qa[:, 0])
+    return verdict_of(
+        fell_s=math.nan if k is None else float(rel[k]),
+        fault_s=fault_time_s,
+        fault_reason=fault_reason,
+        settled_s=settle_time(ts, qa, dqa, band),
+        end_s=float(rel[-1]),
+        final=(float(qa[-1, 0]), float(qa[-1, 2]), float(dqa[-1, 1])),
+        clipped=clipped,
+        band=band,
+    )
+
+
+def verdict_of(
+    *,
+    fell_s: float,
+    fault_s: float,
+    fault_reason: str,
+    settled_s: float,
+    end_s: float,
+    final: tuple[float, float, float],
+    clipped: int = 0,
+    band: UprightBand = UPRIGHT,
+) -> Verdict:
+    """The rules of :func:`verdict` on what a run found out (for a tool that streams).
+
+    Parameters
+    ----------
+    fell_s, fault_s : float, s
+        When the body fell back to the floor / the controller faulted; nan if never.
+    fault_reason : str
+    settled_s : float, s
+        Upright from then to the end (:func:`settle_time`); nan if not upright at the end.
+    end_s : float, s
+        The run's length.
+    final : (q1, q3, dq2), rad and rad/s
+        The state at the end.
+    clipped : int
+        Control periods whose command was clipped at a current limit.
+    band : UprightBand
+    """
+    on_floor = "the body is back on the floor (|q1| = 90 deg) after lift-off"
+    fell = math.isfinite(fell_s)
+    if fell and not fault_s < fell_s:
+        after = f"; then FAULT at {fault_s:.2f} s: {fault_reason}" if math.isfinite(fault_s) else ""
+        return Verdict("fell", fell_s, on_floor + after)
+    if math.isfinite(fault_s):
+        after = f"; then the body fell to the floor at {fell_s:.2f} s" if fell else ""
+        return Verdict("fault", fault_s, (fault_reason or "the controller faulted") + after)
+    if math.isfinite(settled_s):
+        return Verdict(
+            "upright", settled_s, f"{band.describe()} from then to the end ({end_s:.2f} s)"
+        )
+    q1f, q3f, dq2f = (math.degrees(v) for v in final)
+    state = f"q1 {q1f:.2f} deg, q3 {q3f:.2f} deg, dq2 {dq2f:.2f} deg/s at the end"
+    if clipped > 0:
+        return Verdict(
+            "over-current",
+            end_s,
+            f"not upright ({state}); the current limits clipped the command in {clipped} "
+            "control periods",
+        )
+    return Verdict("not upright", end_s, f"{state}, outside the band ({band.describe()})")

@@ -49,12 +49,14 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from wheelarm_bag.tool import OneLineParser, run
 from wheelarm_control.errors import WheelarmError
 from wheelarm_control.files import write_atomic
+from wheelarm_control.metrics import EXIT_CODES_HELP
 from wheelarm_control.params import ControllerParams, RobotParams
 
 from . import preflight
@@ -80,7 +82,11 @@ from .cli_studies import (
 from .cli_tune import add_tune, cmd_tune
 from .preflight import check_range
 
-__all__ = ["COMMANDS", "Command", "build_parser", "main"]
+if TYPE_CHECKING:
+    from wheelarm_control.supervisor import ControllerConfig
+    from wheelarm_sim.closed_loop import SimResult
+
+__all__ = ["COMMANDS", "Command", "build_parser", "fault_of", "main"]
 
 
 # ------------------------------------------------------------------ stability
@@ -184,8 +190,33 @@ def _check_simulate_args(args: argparse.Namespace) -> float | None:
     return args.rate
 
 
+def fault_of(cfg: ControllerConfig, res: SimResult) -> tuple[float, str]:
+    """When and why the run of a one-run :class:`SimResult` faulted; (nan, '') if it never did.
+
+    The reason is the scalar mode machine's (:func:`wheelarm_control.supervisor.step`),
+    asked again at the sample where the batched one faulted, from the mode before it.
+    """
+    from wheelarm_control import supervisor
+
+    hits = np.flatnonzero(res.mode == int(supervisor.Mode.FAULT))
+    if hits.size == 0:
+        return math.nan, ""
+    k = int(hits[0])
+    before = supervisor.Mode(int(res.mode[k - 1])) if k else supervisor.Mode.SMC
+    q2_ref = float(res.q[k, 1])
+    if before == supervisor.Mode.LQR:
+        q2_ref = float(res.q[int(np.flatnonzero(res.mode == int(before))[0]), 1])
+    state = supervisor.SupervisorState(before, q2_ref, float(res.switch_time_s))
+    x = (*res.q[k], *res.dq[k])
+    out = supervisor.step(cfg, state, x, float(res.t[k]))
+    return float(res.t[k] - res.t[0]), out.state.fault_reason or "the controller faulted"
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """One transformation from (pi/2, 0, q3(0)); writes the time series, prints metrics."""
+    """One transformation from (pi/2, 0, q3(0)); writes the time series, prints metrics.
+
+    Ends with the verdict line; the exit code is the verdict's (0 only when upright).
+    """
     from wheelarm_control import metrics, supervisor
     from wheelarm_sim import plant
     from wheelarm_sim.closed_loop import simulate
@@ -203,16 +234,33 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )
     x0 = plant.initial_state(math.radians(args.q3_0))
     res = simulate(cfg, x0, args.duration, dt_s=SIMULATE_DT_S, rate_hz=rate)
+    finite = bool(np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.dq)))
+    fault_t, fault_reason = fault_of(cfg, res)
+    v = metrics.verdict(
+        res.t,
+        res.q,
+        res.dq,
+        fault_time_s=fault_t,
+        fault_reason=fault_reason,
+        clipped=int(np.count_nonzero(res.saturated)),
+    )
+    if not finite:  # the metrics need finite series: up to the last finite sample
+        n_ok = int(
+            np.argmin(np.all(np.isfinite(res.q), axis=1) & np.all(np.isfinite(res.dq), axis=1))
+        )
+        res = res._replace(
+            **{f: getattr(res, f)[: max(n_ok, 1)] for f in ("t", "q", "dq", "u", "mode")}
+        )
     m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=robot.r)
     with outputs.writing():
         out = write_atomic(outputs.path(name), lambda fh: np.savez(fh, **res._asdict()))
     log(f"wrote {out}")
     if args.json:
-        print_json(m.to_json())
-        return 0
+        print_json(m.to_json() | {"settle_time_s": _num(m.settle_time_s), "verdict": v.to_json()})
+        return v.exit_code
     j = m.to_json()
     switch = "none" if j["switch_time_s"] is None else f"{j['switch_time_s']:.2f} s"
-    settle = "not settled" if math.isnan(m.settle_time_s) else f"{m.settle_time_s:.2f} s"
+    settle = "not upright" if math.isnan(m.settle_time_s) else f"from {m.settle_time_s:.2f} s"
     print(
         f"transformation from q3(0) = {args.q3_0:g} deg, c = {args.c:g}, "
         f"{'continuous' if rate is None else f'{args.rate:g} Hz'}, {args.duration:g} s"
@@ -223,12 +271,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"wheel {m.peak_wheel_current_a:.2f} A"
     )
     print(f"  switch to LQR        {switch}")
-    print(f"  settled (0.5 deg, 0.5 deg/s)  {settle}")
+    print(f"  upright ({metrics.UPRIGHT.describe()})  {settle}")
     print(
         f"  final q1 {j['final_q1_deg']:.4f} deg, q3 {j['final_q3_deg']:.4f} deg, "
         f"dq2 {j['final_dq2_deg_s']:.4f} deg/s"
     )
-    return 0
+    print(v.line())
+    return v.exit_code
+
+
+def _num(v: float) -> float | None:
+    return None if math.isnan(v) else float(v)
 
 
 # ------------------------------------------------------------------ sweep
@@ -327,11 +380,21 @@ class Command:
     help: str
     add_arguments: Callable[[argparse.ArgumentParser], None]
     handler: Callable[[argparse.Namespace], int]
+    epilog: str = ""
 
 
 COMMANDS: list[Command] = [
     Command("stability", "Proposition 1, Assumption 1, gamma, E on q3(0)", add_json, cmd_stability),
-    Command("simulate", "one transformation; time series and metrics", _add_simulate, cmd_simulate),
+    Command(
+        "simulate",
+        "one transformation; time series, metrics and the verdict",
+        _add_simulate,
+        cmd_simulate,
+        "The last line is the verdict: 'verdict: upright at T s' or 'verdict: fell / fault "
+        "/ over-current / not upright at T s: <reason>'; --json puts it under 'verdict'. "
+        + EXIT_CODES_HELP
+        + ".",
+    ),
     Command("sweep", "Section V: 1801 runs, does any leave E?", add_json, cmd_sweep),
     Command("plot", "Fig. 4 and Fig. 5 as PNG", _add_plot, cmd_plot),
     Command("robustness", "Monte Carlo: mismatch, noise, q3(0)", add_robustness, cmd_robustness),
@@ -359,14 +422,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="<command>")
     for c in COMMANDS:
-        p = sub.add_parser(c.name, help=c.help, description=c.help, parents=[common])
+        p = sub.add_parser(
+            c.name, help=c.help, description=c.help, epilog=c.epilog or None, parents=[common]
+        )
         c.add_arguments(p)
         p.set_defaults(handler=c.handler)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``wheelarm``; return the exit code (0 ok, 1 error, 2 usage).
+    """Run ``wheelarm``; return the exit code (0 ok, 1 error, 2 usage; ``simulate``: its
+    verdict's, :data:`wheelarm_control.metrics.EXIT_CODES`).
 
     Every error is one line on stderr, ``wheelarm <command>: error: ...``
     (``wheelarm_bag.tool.run``; ``WHEELARM_DEBUG=1`` shows the traceback of an

@@ -41,15 +41,20 @@ if TYPE_CHECKING:
 
 __all__ = [
     "TransformationSeries",
+    "fault_spans",
     "plot_region_e",
     "plot_robustness",
     "plot_transformation",
     "plot_tune",
     "region_e_boundary",
     "save_png",
+    "transformation_panels",
 ]
 
 _MODE_NAMES = {0: "IDLE", 1: "SMC", 2: "LQR", 3: "FAULT"}
+_FAULT = 3
+#: The panels that show what the controller computes (theta_g, s1, s2): none in FAULT.
+_CONTROLLER_PANELS = ("theta_g [deg]", "s1 [deg/s]", "s2 [deg/s]")
 
 
 class TransformationSeries(Protocol):
@@ -96,6 +101,42 @@ def save_png(fig: Figure, out_path: str | Path, *, dpi: int = 120) -> Path:
         plt.close(fig)
 
 
+def fault_spans(t: ArrayLike, mode: ArrayLike) -> list[tuple[float, float]]:
+    """The intervals [t_start, t_end] in which the mode is FAULT (t_end: the next sample's
+    time, or the last sample's)."""
+    ta = np.asarray(t, dtype=np.float64)
+    on = np.asarray(mode) == _FAULT
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+    return [
+        (float(ta[a]), float(ta[min(b, ta.size - 1)]))
+        for a, b in zip(edges[::2], edges[1::2], strict=True)
+    ]
+
+
+def transformation_panels(run: TransformationSeries) -> dict[str, NDArray[np.float64]]:
+    """The eight curves of :func:`plot_transformation` (degrees, A), by panel label.
+
+    theta_g, s1 and s2 are the controller's quantities: NaN wherever the mode is FAULT
+    (the controller computes none there; a line that went on at 0 would read as the
+    target reached). q1, q2, q3 are the plant's, u1, u2 the currents it was sent.
+    """
+    fault = np.asarray(run.mode) == _FAULT
+
+    def ctrl(y: ArrayLike) -> NDArray[np.float64]:
+        return np.where(fault, np.nan, np.asarray(y, dtype=np.float64))
+
+    return {
+        "theta_g [deg]": ctrl(np.degrees(run.theta_g)),
+        "q1 [deg]": np.degrees(run.q[:, 0]),
+        "q2 [deg]": np.degrees(run.q[:, 1]),
+        "q3 [deg]": np.degrees(run.q[:, 2]),
+        "u1 (arm) [A]": np.asarray(run.u[:, 0], dtype=np.float64),
+        "u2 (wheel) [A]": np.asarray(run.u[:, 1], dtype=np.float64),
+        "s1 [deg/s]": ctrl(np.degrees(run.s[:, 0])),
+        "s2 [deg/s]": ctrl(np.degrees(run.s[:, 1])),
+    }
+
+
 def plot_transformation(
     runs: Sequence[tuple[str, TransformationSeries]],
     out_path: str | Path,
@@ -104,9 +145,11 @@ def plot_transformation(
 ) -> Path:
     """Time responses of a transformation, Fig. 5 (simulation) / Fig. 6 (experiment).
 
-    Eight panels: theta_g, q1, q2, q3 [deg], u1, u2 [A], s1, s2 [deg/s]. Each run is
-    one colour; a dotted vertical line of that colour marks each change of its
-    supervisor mode (e.g. SMC -> LQR), annotated with the new mode.
+    Eight panels: theta_g, q1, q2, q3 [deg], u1, u2 [A], s1, s2 [deg/s]
+    (:func:`transformation_panels`). Each run is one colour; a dotted vertical line of
+    that colour marks each change of its supervisor mode (e.g. SMC -> LQR), annotated
+    with the new mode; a FAULT interval is shaded red on every panel, and the
+    controller's curves (theta_g, s1, s2) stop where it begins.
 
     Parameters
     ----------
@@ -121,22 +164,17 @@ def plot_transformation(
     Path
         out_path.
     """
-    panels = [
-        ("theta_g [deg]", lambda r: np.degrees(r.theta_g)),
-        ("q1 [deg]", lambda r: np.degrees(r.q[:, 0])),
-        ("q2 [deg]", lambda r: np.degrees(r.q[:, 1])),
-        ("q3 [deg]", lambda r: np.degrees(r.q[:, 2])),
-        ("u1 (arm) [A]", lambda r: r.u[:, 0]),
-        ("u2 (wheel) [A]", lambda r: r.u[:, 1]),
-        ("s1 [deg/s]", lambda r: np.degrees(r.s[:, 0])),
-        ("s2 [deg/s]", lambda r: np.degrees(r.s[:, 1])),
-    ]
+    curves = [transformation_panels(run) for _label, run in runs]
+    labels = list(curves[0]) if curves else []
     fig, axes = plt.subplots(4, 2, figsize=(12, 11), sharex=True, layout="constrained")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, (ylabel, get) in zip(axes.T.ravel(), panels, strict=True):
+    spans = [fault_spans(run.t, run.mode) for _label, run in runs]
+    for ax, ylabel in zip(axes.T.ravel(), labels, strict=True):
         for i, (label, run) in enumerate(runs):
             colour = colours[i % len(colours)]
-            ax.plot(run.t, get(run), color=colour, lw=1.3, label=label)
+            for a, b in spans[i]:
+                ax.axvspan(a, b, color="#d7191c", alpha=0.12, lw=0)
+            ax.plot(run.t, curves[i][ylabel], color=colour, lw=1.3, label=label)
             mode = np.asarray(run.mode)
             for k in np.flatnonzero(mode[1:] != mode[:-1]) + 1:
                 ax.axvline(run.t[k], color=colour, ls=":", lw=1.0)
@@ -158,6 +196,17 @@ def plot_transformation(
                 textcoords="offset points",
                 fontsize=8,
                 color=colours[i % len(colours)],
+            )
+    for i, _ in enumerate(runs):
+        for a, _b in spans[i]:
+            top.annotate(
+                "FAULT (no controller output)",
+                xy=(a, 0.5),
+                xycoords=("data", "axes fraction"),
+                xytext=(4, 0),
+                textcoords="offset points",
+                fontsize=8,
+                color="#d7191c",
             )
     axes[0, 0].legend(loc="upper right")
     if title:

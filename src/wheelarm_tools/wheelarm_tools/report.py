@@ -70,8 +70,8 @@ def report_series(state: StateSeries, true: TrueSeries | None) -> ReportSeries:
         q=q,
         dq=dq,
         u=state.u[k0:],
-        s=np.nan_to_num(state.s[k0:]),
-        theta_g=np.nan_to_num(state.theta_g[k0:]),
+        s=state.s[k0:],  # NaN where the controller computed none (FAULT): not zeros
+        theta_g=state.theta_g[k0:],
         mode=state.mode[k0:],
         source=source,
     )
@@ -137,6 +137,14 @@ def summarize(series: ReportSeries, state: StateSeries, r_m: float) -> dict[str,
     out["faults"] = faults
     out["saturated_ticks"] = int(np.count_nonzero(state.saturated))
     out["final_mode"] = Mode(int(series.mode[-1])).name
+    out["verdict"] = metrics.verdict(
+        t,
+        q,
+        dq,
+        fault_time_s=faults[0]["t_s"] if faults else math.nan,
+        fault_reason=faults[0]["reason"] if faults else "",
+        clipped=out["saturated_ticks"],
+    ).to_json()
     return out
 
 
@@ -163,7 +171,7 @@ def markdown(summary: dict[str, Any], title: str = "wheelarm run") -> str:
         f"| peak arm current u1 | {fmt(summary['peak_arm_current_a'], ' A', 2)} |",
         f"| peak wheel current u2 | {fmt(summary['peak_wheel_current_a'], ' A', 2)} |",
         f"| SMC → LQR switch | {fmt(summary['switch_time_s'], ' s', 2)} |",
-        f"| settling time (q1, q3 within 0.5 deg, dq2 within 0.5 deg/s) "
+        f"| upright from ({metrics.UPRIGHT.describe()}, to the end) "
         f"| {fmt(summary['settle_time_s'], ' s', 2)} |",
         f"| settling time q1 / q3 / theta_g (0.5 deg) | {fmt(summary['settle_time_q1_s'], ' s', 2)}"
         f" / {fmt(summary['settle_time_q3_s'], ' s', 2)}"
@@ -184,6 +192,8 @@ def markdown(summary: dict[str, Any], title: str = "wheelarm run") -> str:
         "",
         "Faults: "
         + ("; ".join(f"{x['reason']} (at {x['t_s']:.2f} s)" for x in summary["faults"]) or "none"),
+        "",
+        f"**{summary['verdict']['line']}**",
         "",
     ]
     return "\n".join(lines)
