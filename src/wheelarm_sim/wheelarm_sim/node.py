@@ -142,6 +142,7 @@ class SimulatorNode(Node):
         self._wall_live: float | None = None
         self._last_imu: tuple[int, float, float] | None = None
         self._diverged_logged = False
+        self._fell_logged = False
         self._last_gyro: tuple[int, float] | None = None
         self._last_joints: tuple[int, float, float, float, float] | None = None
 
@@ -271,6 +272,8 @@ class SimulatorNode(Node):
                     throttle_duration_sec=1.0,
                 )
                 u = (0.0, 0.0)
+            if msg.mode == MotorCommand.MODE_FAULT:
+                self._note_fault()
             if not self.cfg.lockstep:
                 run.u = u
                 if not run.live and msg.mode in _LIVE_MODES:
@@ -315,6 +318,18 @@ class SimulatorNode(Node):
                 self._advance_period()
         except Exception as err:
             self.get_logger().error(f"command handling failed: {err!r}", throttle_duration_sec=1.0)
+
+    def _note_fault(self) -> None:
+        """The controller's command says FAULT: the first one goes into the verdict."""
+        run = self._run
+        if run.live and math.isnan(run.fault_s):
+            run.note_fault(
+                "the controller reported FAULT (its reason is in its log and on controller/state)"
+            )
+            self.get_logger().warn(
+                f"the controller reported FAULT at t = {run.plant_time_s:.3f} s (plant time): "
+                "it commands zero current"
+            )
 
     def _go_live(self) -> None:
         self._run.release()
@@ -384,10 +399,15 @@ class SimulatorNode(Node):
     # ---------------------------------------------------------------- stepping
 
     def _log_divergence(self) -> None:
-        """One ERROR line when an absurd command has stopped the plant."""
+        """One ERROR line when an absurd command has stopped the plant; one WARN at a fall."""
         if self._run.diverged and not self._diverged_logged:
             self._diverged_logged = True
             self.get_logger().error(self._run.diverged)
+        if not self._fell_logged and not math.isnan(self._run.fell_s):
+            self._fell_logged = True
+            self.get_logger().warn(
+                f"the body fell back to the floor at t = {self._run.fell_s:.3f} s (plant time)"
+            )
 
     def _advance_period(self) -> None:
         """Lockstep: one controller period, then /clock; start waiting for its command."""
@@ -465,9 +485,11 @@ class SimulatorNode(Node):
         s = self.summary = self._run.summary(wall, **counters)
         self.get_logger().info(
             f"done after {self.plant_time_s:.3f} s: q1 = {s['q1_deg']:.3f} deg, "
-            f"q3 = {s['q3_deg']:.3f} deg, dq2 = {s['dq2_deg_s']:.3f} deg/s, "
-            f"upright = {s['upright']}"
+            f"q3 = {s['q3_deg']:.3f} deg, dq2 = {s['dq2_deg_s']:.3f} deg/s"
         )
+        line = s["verdict"]["line"]
+        log = self.get_logger().info if s["upright"] else self.get_logger().warn
+        log(line)
         if self._on_done is not None:
             self._on_done(self.summary)
 

@@ -19,6 +19,8 @@ import numpy as np
 
 from wheelarm_control.conventions import wheel_encoder_from_q2
 from wheelarm_control.effort import EffortMap
+from wheelarm_control.floor import FLOOR_Q1_RAD, LIFT_OFF_RAD
+from wheelarm_control.metrics import UPRIGHT, Verdict, verdict_of
 from wheelarm_control.model import model_constants
 from wheelarm_control.params import RobotParams, load_robot_params
 from wheelarm_control.share import config_file
@@ -163,9 +165,9 @@ class SimRun:
     """
 
     __slots__ = (
-        "_gyro_q", "_imu_q", "_joint_q", "_k", "_on_gyro", "_on_imu", "_on_joints",
-        "_on_true", "_sensors", "cfg", "diverged", "j", "live_j", "max_abs_q2", "t0_ns", "u",
-        "x",
+        "_gyro_q", "_imu_q", "_joint_q", "_k", "_lifted", "_on_gyro", "_on_imu", "_on_joints",
+        "_on_true", "_sensors", "cfg", "clipped", "diverged", "diverged_s", "fault_reason",
+        "fault_s", "fell_s", "j", "live_j", "max_abs_q2", "t0_ns", "u", "upright_since_s", "x",
     )  # fmt: skip
 
     def __init__(
@@ -196,6 +198,14 @@ class SimRun:
         self.live_j: int | None = None  # step of the first live command (None: held)
         self.max_abs_q2 = 0.0
         self.diverged = ""  # why the plant stopped: its state would have become non-finite
+        # what the verdict needs (plant times [s]; nan = not yet)
+        self.diverged_s = math.nan
+        self._lifted = False  # the body has left the floor (wheelarm_control.floor)
+        self.fell_s = math.nan  # ... and came back to it
+        self.fault_s = math.nan  # the controller's first FAULT command (note_fault)
+        self.fault_reason = ""
+        self.upright_since_s: float | None = None  # inside metrics.UPRIGHT since
+        self.clipped = 0  # commands the plant's drive limits clipped
 
     def start(self) -> None:
         """Take and deliver the samples of step 0 and the true state (the first messages)."""
@@ -228,10 +238,52 @@ class SimRun:
         self.live_j = self.j
 
     def currents(self, u1: float, u2: float) -> tuple[float, float] | None:
-        """A command's drive currents clipped to the plant's limits; None if not finite."""
+        """A command's drive currents clipped to the plant's limits; None if not finite.
+
+        A command that the limits clip counts in ``clipped`` once the plant is live.
+        """
         if not (math.isfinite(u1) and math.isfinite(u2)):
             return None
-        return _clip(u1, self.cfg.i_max_arm_a), _clip(u2, self.cfg.i_max_wheel_a)
+        c = _clip(u1, self.cfg.i_max_arm_a), _clip(u2, self.cfg.i_max_wheel_a)
+        if self.live_j is not None and c != (u1, u2):
+            self.clipped += 1
+        return c
+
+    def note_fault(self, reason: str) -> None:
+        """The controller reported FAULT (its command's mode): the first one is kept."""
+        if self.live_j is not None and math.isnan(self.fault_s):
+            self.fault_s = self.plant_time_s
+            self.fault_reason = reason
+
+    def _watch(self, t_s: float) -> None:
+        """After a stretch of integration: the floor, the upright band, at plant time t_s."""
+        x = self.x
+        q1 = abs(x[0])
+        if q1 < FLOOR_Q1_RAD - LIFT_OFF_RAD:
+            self._lifted = True
+        elif self._lifted and q1 >= FLOOR_Q1_RAD - 1e-9 and math.isnan(self.fell_s):
+            self.fell_s = t_s
+        if UPRIGHT.contains(x[0], x[2], x[4]):
+            if self.upright_since_s is None:
+                self.upright_since_s = t_s
+        else:
+            self.upright_since_s = None
+
+    def verdict(self) -> Verdict:
+        """The run's verdict so far (:func:`wheelarm_control.metrics.verdict_of`)."""
+        fault_s, reason = self.fault_s, self.fault_reason
+        if self.diverged and not fault_s <= self.diverged_s:
+            fault_s, reason = self.diverged_s, self.diverged
+        settled = self.upright_since_s
+        return verdict_of(
+            fell_s=self.fell_s,
+            fault_s=fault_s,
+            fault_reason=reason,
+            settled_s=math.nan if settled is None or self.diverged else settled,
+            end_s=self.plant_time_s,
+            final=(self.x[0], self.x[2], self.x[4]),
+            clipped=self.clipped,
+        )
 
     def advance_to(self, target: int) -> bool:
         """Integrate to step `target`, delivering the sensors on the way.
@@ -267,7 +319,9 @@ class SimRun:
                     x = rk4_steps(self._k, self.x, self.u, cfg.dt_ns * 1e-9, nxt - j, tau)
                     if all(math.isfinite(v) for v in x):
                         self.x = x
+                        self._watch((nxt - live) * cfg.dt_ns * 1e-9)
                     else:  # an absurd command: hold the last finite state, never NaN out
+                        self.diverged_s = (nxt - live) * cfg.dt_ns * 1e-9
                         self.diverged = (
                             f"the plant state became non-finite at t = "
                             f"{(nxt - live) * cfg.dt_ns * 1e-9:.3f} s under the currents "
@@ -317,10 +371,16 @@ class SimRun:
                 self._on_joints(t_ns, wheel, arm, wheel_rate, arm_rate)
 
     def summary(self, wall_s: float, **counters: int) -> dict[str, Any]:
-        """The run's summary: final state [deg], max |q2|, upright, counters, speed."""
+        """The run's summary: final state [deg], max |q2|, the verdict, counters, speed.
+
+        ``upright`` is the verdict's (:data:`wheelarm_control.metrics.UPRIGHT` from
+        ``upright_since_s`` to the end, no fall, no fault); ``verdict`` is
+        :meth:`Verdict.to_json`.
+        """
         x = self.x
         plant_t = self.plant_time_s
         q1, q3, dq2 = (math.degrees(v) for v in (x[0], x[2], x[4]))
+        v = self.verdict()
         return {
             "plant_time_s": round(plant_t, 6),
             "q1_deg": q1,
@@ -328,7 +388,12 @@ class SimRun:
             "q3_deg": q3,
             "dq2_deg_s": dq2,
             "max_abs_q2_deg": math.degrees(self.max_abs_q2),
-            "upright": abs(q1) < 1.0 and abs(q3) < 1.0 and abs(dq2) < 1.0 and not self.diverged,
+            "upright": v.upright,
+            "upright_since_s": self.upright_since_s if v.upright else None,
+            "fell_s": None if math.isnan(self.fell_s) else self.fell_s,
+            "fault_s": None if math.isnan(self.fault_s) else self.fault_s,
+            "plant_clipped_commands": self.clipped,
+            "verdict": v.to_json(),
             "diverged": self.diverged,
             **counters,
             "wall_time_s": wall_s,
