@@ -18,8 +18,12 @@ Safety: a sensor not received within ``sensor_timeout_periods`` control periods,
 a NaN/Inf anywhere in an input, unknown/missing/duplicate joint names or
 mismatched array lengths, a non-unit quaternion, |q1| > ``q1_limit_deg`` or a
 near-singular B put the node in FAULT: zero current, the reason in
-``controller/state`` and a throttled log, latched until ``~/reset`` or ``~/start``
-(or a new activation). No exception escapes a callback.
+``controller/state`` and one ERROR line that names ``~/reset``, latched until
+``~/reset`` or ``~/start`` (or a new activation). No exception escapes a callback.
+
+What happens in a run is one log line per event (:class:`wheelarm_control.run_log.RunLog`):
+SMC started, the switch to LQR, upright, FAULT (with its reason and how to clear it),
+back to IDLE.
 
 Services (std_srvs/Trigger): ``~/start`` configures and activates as needed, or
 restarts the transformation when active; ``~/stop`` deactivates (zero current);
@@ -58,6 +62,7 @@ from .qos import (
     no_events_pub,
     no_events_sub,
 )
+from .run_log import RunLog
 from .startup_watch import StartupWatch
 from .supervisor import Mode, SupervisorState, fault
 from .tick import SENSORS, Samples, TickOutput, initial_tick_state, tick
@@ -124,6 +129,8 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
 
         self._state_msg = ControllerState()
         self._diag_msg = DiagnosticArray()
+        # one log line per event of a run (SMC started, LQR, upright, FAULT, IDLE)
+        self._run_log = RunLog(f"{self.get_fully_qualified_name()}/reset")
         self._reset_run()
 
         self._create_services()
@@ -240,6 +247,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         """Publish one zero command and stop the timer; SUCCESS -> inactive."""
         self._stop_timer()
         self.send_zero(Mode.IDLE)
+        self._log_line(self._run_log.idle(self._clock.now().nanoseconds * 1e-9, "deactivated"))
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -325,7 +333,18 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         self._ticks = 0
         self._saturated_ticks = 0
         self._compute_max_s = 0.0
-        self._last_fault_logged = ""
+        self._run_log.reset()
+
+    def _log_line(self, line: tuple[str, str]) -> None:
+        """Log one line of the run log at its level (one call site per level: rclpy)."""
+        level, text = line
+        log = self.get_logger()
+        if level == "error":
+            log.error(text)
+        elif level == "warn":
+            log.warn(text)
+        else:
+            log.info(text)
 
     # ---------------------------------------------------------------- the tick
 
@@ -353,9 +372,8 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             self._saturated_ticks += 1
         self._publish(out, now_ns, w0)
         sup = out.state.sup
-        if sup.mode == Mode.FAULT and sup.fault_reason != self._last_fault_logged:
-            self._last_fault_logged = sup.fault_reason
-            self.get_logger().error(f"FAULT: {sup.fault_reason}", throttle_duration_sec=1.0)
+        for line in self._run_log.tick(out.mode, now_ns * 1e-9, out.x, sup.fault_reason):
+            self._log_line(line)
         if self._ticks % max(1, round(rt.cfg.ctrl.rate_hz)) == 0:
             self._publish_diagnostics(rt, out.mode, now_ns)
 

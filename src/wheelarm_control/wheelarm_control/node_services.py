@@ -71,6 +71,9 @@ class TriggerServices:
             self._reset_run()
             response.success = True
             response.message = f"reset (cleared fault: {reason})" if reason else "reset"
+            self.get_logger().info(
+                f"{response.message}: the run starts again once every sensor is fresh"
+            )
         except Exception as err:
             response.success, response.message = False, f"reset failed: {err!r}"
         return response
