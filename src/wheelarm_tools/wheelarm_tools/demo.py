@@ -23,6 +23,18 @@ What a run directory holds: ``bag/`` (with the parameter files in ``bag/params/`
 (the simulator's own summary line), ``recorder_status.json`` and ``logs/`` (each
 process's stdout and stderr).
 
+The last line it prints is the run's verdict (:func:`wheelarm_control.metrics.verdict`):
+``verdict: upright at T s``, or ``verdict: fell / fault / over-current / not upright at
+T s: <reason>``; the exit code is the verdict's (:data:`~wheelarm_control.metrics.EXIT_CODES`:
+0 only when the robot ended upright).
+
+``--params-file F`` and ``--sim-params-file F`` may be partial: F's parameters go on top
+of the shipped file (:func:`merged_params`), as the nodes take a partial file on top of
+their defaults; the run's params/ holds the merged, complete file.
+
+The ROS domain is ``--domain-id``, else ``ROS_DOMAIN_ID`` when it is set, else one of
+its own (100 + pid % 100).
+
 Errors are one line on stderr (``demo: error: ...``), exit 1, usage errors exit 2
 (``wheelarm_bag.tool``). The arguments, the parameter files and the runs directory
 (not a file, writable, enough disk and memory for the run's length) are checked before
@@ -57,7 +69,13 @@ from wheelarm_bag.tool import Interrupts, OneLineParser, run
 from wheelarm_control import share
 from wheelarm_control.errors import ParamError, WheelarmError
 from wheelarm_control.files import write_text_atomic
-from wheelarm_control.params import load_controller_params, load_robot_params
+from wheelarm_control.metrics import EXIT_CODES, EXIT_CODES_HELP
+from wheelarm_control.params import (
+    NODE_ONLY_KEYS,
+    ControllerParams,
+    load_controller_params,
+    load_robot_params,
+)
 
 from . import preflight
 from .report_cli import make_report
@@ -234,15 +252,77 @@ def check_arguments(duration_s: float, domain_id: int, timeout_s: float) -> None
         raise ParamError(f"--timeout-s {timeout_s:g}: must be > 0 s")
 
 
-def check_param_files(sources: dict[str, Path]) -> None:
+def read_param_file(path: Path) -> dict[str, Any]:
+    """A parameter file's YAML mapping; ParamError naming the file if it is not one."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ParamError(f"{path}: not a text (UTF-8 YAML) file") from None
+    except OSError as err:
+        raise ParamError(f"{path}: cannot read: {err.strerror}") from None
+    except yaml.YAMLError as err:
+        raise ParamError(f"{path}: invalid YAML: {' '.join(str(err).split())}") from None
+    if not isinstance(data, dict):
+        raise ParamError(f"{path}: expected a ROS parameter file (a YAML mapping)")
+    return data
+
+
+def ros_parameters(data: dict[str, Any]) -> dict[str, Any]:
+    """The parameters of a ROS parameter file: every node entry's ``ros__parameters``
+    merged in file order (``/**`` and named nodes alike); a flat mapping is the
+    parameters themselves."""
+    nodes = [v for v in data.values() if isinstance(v, dict) and "ros__parameters" in v]
+    if not nodes:
+        return dict(data)
+    out: dict[str, Any] = {}
+    for node in nodes:
+        out = _merge(out, node["ros__parameters"] or {})
+    return out
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``, nested mappings (``plant_scale:``) key by key."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def merged_params(base: Path, partial: Path) -> dict[str, Any]:
+    """The shipped file ``base`` with the (possibly partial) file ``partial`` on top.
+
+    Returns
+    -------
+    dict
+        ``{"/**": {"ros__parameters": {...}}}``: the complete file the node is given.
+    """
+    params = _merge(ros_parameters(read_param_file(base)), ros_parameters(read_param_file(partial)))
+    return {"/**": {"ros__parameters": params}}
+
+
+def check_param_files(
+    sources: dict[str, Path], merged: dict[str, dict[str, Any]] | None = None
+) -> None:
     """Refuse parameter files that cannot be read or are refused by their loaders.
 
     robot.yaml and controller.yaml go through the stack's loaders; simulator.yaml must
     be a YAML mapping here (the simulator validates its values, and a refusal ends the
-    run with its log's line).
+    run with its log's line). ``merged`` (by name): a partial file on top of the shipped
+    one (:func:`merged_params`), checked as the node will get it.
     """
+    for name, data in (merged or {}).items():
+        if name == "controller.yaml":
+            params = data["/**"]["ros__parameters"]
+            ControllerParams.from_mapping(
+                {k: v for k, v in params.items() if k not in NODE_ONLY_KEYS}
+            )
     loaders = {"robot.yaml": load_robot_params, "controller.yaml": load_controller_params}
     for name, path in sources.items():
+        if name in (merged or {}):
+            continue
         try:
             if name in loaders:
                 loaders[name](path)
@@ -269,18 +349,20 @@ def run_demo(
 ) -> dict[str, Any]:
     """Run one transformation; return the summary with the paths (see module doc).
 
-    ``files`` replaces single parameter files by name (``{"controller.yaml": path}``:
-    ``--params-file``; ``"simulator.yaml"``: ``--sim-params-file``). Everything is
-    checked before a process starts; a run that fails leaves nothing behind
-    (``keep_failed``: its run directory stays, and the error names it).
+    ``files`` goes on top of single parameter files by name (``{"controller.yaml":
+    path}``: ``--params-file``; ``"simulator.yaml"``: ``--sim-params-file``): a partial
+    file is enough (:func:`merged_params`). Everything is checked before a process
+    starts; a run that fails leaves nothing behind (``keep_failed``: its run directory
+    stays, and the error names it).
     """
     check_arguments(duration_s, domain_id, timeout_s)
     sources = {name: config_file(name, config_dir) for name in PARAM_FILES}
+    merged: dict[str, dict[str, Any]] = {}
     for name, path in (files or {}).items():
         if not Path(path).is_file():
             raise BagError(f"{path}: no such parameter file")
-        sources[name] = Path(path)
-    check_param_files(sources)
+        merged[name] = merged_params(sources[name], Path(path))
+    check_param_files(sources, merged)
     outputs = preflight.plan_outputs(runs_dir, option="--runs-dir")
     preflight.check_disk(
         f"--duration-s {duration_s:g}", runs_dir, RUN_FIXED_BYTES + BAG_BYTES_PER_SIM_S * duration_s
@@ -291,7 +373,7 @@ def run_demo(
     with outputs.writing():
         run_dir = new_run_dir(runs_dir)
         try:
-            return _run(run_dir, sources, duration_s, domain_id, timeout_s)
+            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged)
         except BaseException as err:
             if not keep_failed:
                 shutil.rmtree(run_dir, ignore_errors=True)
@@ -301,13 +383,25 @@ def run_demo(
 
 
 def _run(
-    run: Path, sources: dict[str, Path], duration_s: float, domain_id: int, timeout_s: float
+    run: Path,
+    sources: dict[str, Path],
+    duration_s: float,
+    domain_id: int,
+    timeout_s: float,
+    merged: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     from lifecycle_msgs.msg import Transition
 
     params = run / "params"
     params.mkdir()
-    files = {name: shutil.copyfile(src, params / name) for name, src in sources.items()}
+    files: dict[str, Path] = {}
+    for name, src in sources.items():
+        if name in (merged or {}):
+            header = f"# {name} of this run: {src} with the parameters of the given file on top\n"
+            text = header + yaml.safe_dump(merged[name], sort_keys=False)
+            files[name] = write_text_atomic(params / name, text)
+        else:
+            files[name] = Path(shutil.copyfile(src, params / name))
     logs = run / "logs"
     logs.mkdir()
     env = child_env(domain_id)
@@ -410,22 +504,33 @@ def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(
         prog=PROG,
         description="Run controller, simulator and recorder for one transformation; report it.",
+        epilog="The last line is the verdict: 'verdict: upright at T s' or 'verdict: fell / "
+        "fault / over-current / not upright at T s: <reason>' (--json: under 'verdict'). "
+        + EXIT_CODES_HELP
+        + ".",
     )
     p.add_argument("--duration-s", type=float, default=10.0, help="sim time of the run [s]")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"))
-    p.add_argument("--domain-id", type=int, default=None, help="default: 100 + pid %% 100")
+    p.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help="ROS domain of the run (default: $ROS_DOMAIN_ID if set, else 100 + pid %% 100)",
+    )
     p.add_argument("--config-dir", type=Path, default=None, help="controller/robot/simulator.yaml")
     p.add_argument(
         "--params-file",
         type=Path,
         default=None,
-        help="the controller's parameter file (e.g. config/controller_robust.yaml)",
+        help="controller parameters on top of the shipped controller.yaml; a partial file "
+        "is enough (e.g. config/controller_robust.yaml)",
     )
     p.add_argument(
         "--sim-params-file",
         type=Path,
         default=None,
-        help="the simulator's parameter file (e.g. config/simulator_mismatch.yaml)",
+        help="simulator parameters on top of the shipped simulator.yaml; a partial file is "
+        "enough (e.g. config/simulator_mismatch.yaml)",
     )
     p.add_argument("--timeout-s", type=float, default=60.0, help="wall time per start-up step")
     p.add_argument(
@@ -438,8 +543,24 @@ def main(argv: list[str] | None = None) -> int:
     return run(PROG, lambda: _main(args))
 
 
+def domain_id_of(option: int | None, env: dict[str, str] | os._Environ[str]) -> int:
+    """The run's ROS domain: ``--domain-id``, else ``ROS_DOMAIN_ID`` if set, else 100 + pid % 100.
+
+    Raises ParamError if ``ROS_DOMAIN_ID`` is set but not an integer.
+    """
+    if option is not None:
+        return option
+    value = env.get("ROS_DOMAIN_ID", "").strip()
+    if value:
+        try:
+            return int(value)
+        except ValueError:
+            raise ParamError(f"ROS_DOMAIN_ID={value!r}: not an integer domain id") from None
+    return 100 + os.getpid() % 100
+
+
 def _main(args: argparse.Namespace) -> int:
-    domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
+    domain = domain_id_of(args.domain_id, os.environ)
     files = {
         name: path
         for name, path in (
@@ -457,9 +578,11 @@ def _main(args: argparse.Namespace) -> int:
         args.keep_failed,
         files,
     )
+    verdict = summary["verdict"]
+    code = EXIT_CODES[verdict["outcome"]]
     if args.json:
         print(json.dumps(summary))
-        return 0
+        return code
     f = summary["final_state"]
     print(f"run: {summary['run_dir']}")
     for kind, path in summary["files"].items():
@@ -470,11 +593,12 @@ def _main(args: argparse.Namespace) -> int:
         f"peak currents arm {summary['peak_arm_current_a']:.2f} A, wheel "
         f"{summary['peak_wheel_current_a']:.2f} A; switch to LQR at "
         f"{_seconds(summary['switch_time_s'])}; "
-        f"settled at {_seconds(summary['settle_time_s'])}; final q1 {f['q1_deg']:.2f} deg, "
+        f"upright from {_seconds(summary['settle_time_s'])}; final q1 {f['q1_deg']:.2f} deg, "
         f"q3 {f['q3_deg']:.2f} deg; faults: {len(summary['faults'])}; "
         f"{summary['recorded_messages']} messages recorded"
     )
-    return 0
+    print(verdict["line"])
+    return code
 
 
 if __name__ == "__main__":
