@@ -12,8 +12,8 @@ import pytest
 from wheelarm_tools.cli import COMMANDS, main
 
 
-def run_json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:
-    assert main(argv) == 0
+def run_json(capsys: pytest.CaptureFixture[str], argv: list[str], code: int = 0) -> dict:
+    assert main(argv) == code
     out = capsys.readouterr().out
     assert out.count("\n") == 1  # exactly one JSON object on stdout
     return json.loads(out)
@@ -35,8 +35,10 @@ def test_simulate_json_and_time_series(capsys, tmp_path: Path) -> None:
     j = run_json(capsys, ["simulate", "--duration", "5", "--out", str(tmp_path), "--json"])
     assert set(j) == {
         "max_wheel_angle_deg", "max_travel_m", "peak_arm_current_a", "peak_wheel_current_a",
-        "switch_time_s", "final_q1_deg", "final_q3_deg", "final_dq2_deg_s",
+        "switch_time_s", "final_q1_deg", "final_q3_deg", "final_dq2_deg_s", "settle_time_s",
+        "verdict",
     }  # fmt: skip
+    assert j["verdict"]["outcome"] == "upright" and j["verdict"]["t_s"] == j["settle_time_s"]
     assert j["max_travel_m"] == pytest.approx(0.2 * math.radians(j["max_wheel_angle_deg"]))
     assert 0.0 < j["switch_time_s"] < 5.0
     assert abs(j["final_q1_deg"]) < 0.5 and abs(j["final_q3_deg"]) < 0.5
@@ -47,8 +49,8 @@ def test_simulate_json_and_time_series(capsys, tmp_path: Path) -> None:
 
 def test_simulate_no_switch_has_no_switch_time(capsys, tmp_path: Path) -> None:
     argv = ["simulate", "--no-switch", "--duration", "1", "--c", "50", "--out", str(tmp_path)]
-    j = run_json(capsys, [*argv, "--json"])
-    assert j["switch_time_s"] is None
+    j = run_json(capsys, [*argv, "--json"], code=6)  # 1 s of SMC: not upright yet
+    assert j["switch_time_s"] is None and j["verdict"]["outcome"] == "not upright"
 
 
 def test_sweep_json(capsys) -> None:

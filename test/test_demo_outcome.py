@@ -109,6 +109,8 @@ def test_the_domain_comes_from_ros_domain_id_unless_given():
     assert demo.domain_id_of(None, {"ROS_DOMAIN_ID": " "}) == own  # set but empty: unset
     with pytest.raises(ParamError, match="ROS_DOMAIN_ID"):
         demo.domain_id_of(None, {"ROS_DOMAIN_ID": "abc"})
+    with pytest.raises(ParamError, match=r"ROS_DOMAIN_ID=500: must be in \[0, 232\]"):
+        demo.domain_id_of(None, {"ROS_DOMAIN_ID": "500"})
 
 
 def test_the_main_job_runs_on_ros_domain_id(tmp_path, monkeypatch):
@@ -127,7 +129,9 @@ def test_the_main_job_runs_on_ros_domain_id(tmp_path, monkeypatch):
 # ---------------------------------------------------------------- end to end
 
 
-def test_the_paper_design_on_the_mismatched_plant_says_fell_and_exits_non_zero(tmp_path):
+def test_the_paper_design_on_the_mismatched_plant_says_fault_and_fell_exits_non_zero(tmp_path):
+    """The arm swings past its encoder's plausible range (a FAULT at 0.80 s), then the body
+    falls back to the floor; before, the demo exited 0 and said "faults: 1"."""
     from conftest import next_domain_id
     from wheelarm_control.share import config_file
 
@@ -138,9 +142,9 @@ def test_the_paper_design_on_the_mismatched_plant_says_fell_and_exits_non_zero(t
         capture_output=True, timeout=240, check=False, text=True,
     )  # fmt: skip
     last = out.stdout.strip().splitlines()[-1]
-    assert out.returncode == EXIT_CODES["fell"], (out.returncode, out.stdout, out.stderr[-2000:])
-    assert last.startswith("verdict: fell at 0.") and "floor" in last
-    run = Path(json.loads(next((tmp_path).glob("*/run.json")).read_text())["run_dir"])
-    summary = json.loads((run / "summary.json").read_text())
-    assert summary["verdict"]["outcome"] == "fell"
-    assert summary["verdict"]["t_s"] == pytest.approx(0.88, abs=0.1)  # as the batched loop
+    assert out.returncode == EXIT_CODES["fault"], (out.returncode, out.stdout, out.stderr[-2000:])
+    assert last.startswith("verdict: fault at 0.") and "fell to the floor at" in last
+    summary = json.loads(next(tmp_path.glob("*/summary.json")).read_text())
+    v = summary["verdict"]
+    assert v["outcome"] == "fault" and v["t_s"] == pytest.approx(0.8, abs=0.1)
+    assert v["t_s"] == summary["faults"][0]["t_s"]

@@ -112,9 +112,11 @@ def test_held_until_a_live_command_then_one_period_per_command(ros, lockstep):
 
 def test_sensors_follow_the_controller_conventions(ros, lockstep):
     sim, ctrl = lockstep
-    t = ctrl.release(sim, 1.0, -2.0)
-    for _ in range(20):  # drive the plant for 20 periods with some current
-        ctrl.send(t, 1.0, -2.0)
+    # drive the plant for 20 periods with a current that lifts the body off the floor
+    # (q1 from 90 to about 76 deg; 1 A, -2 A would press it into the floor, where it stays)
+    t = ctrl.release(sim, 3.0, 8.0)
+    for _ in range(20):
+        ctrl.send(t, 3.0, 8.0)
         ctrl.wait_clock(t + PERIOD_NS)
         t += PERIOD_NS
     ros.spin_until(

@@ -140,7 +140,9 @@ def test_simulate_runs_the_baseline(cfg) -> None:
 
 
 def test_rk4_fourth_order_against_solve_ivp(robot: RobotParams) -> None:
+    # off the floor (q1 stays within 46..67 deg): the free model, which solve_ivp integrates
     x0 = plant.initial_state(math.radians(-120.0))
+    x0[0] = 0.8
     u = np.array([1.0, 2.0])
 
     def rhs(_t: float, y: np.ndarray) -> np.ndarray:

@@ -35,6 +35,8 @@ TOOLS = {
     "rerun": Path(sys.prefix) / "lib" / "wheelarm_bag" / "rerun",
 }
 CONFIG = REPO_ROOT / "config"
+#: The exit code of a run that ended, but not upright (wheelarm_control.metrics.EXIT_CODES).
+NOT_UPRIGHT = 6
 SIMULATE_NPZ = "simulate_q3_-120_c1_100hz.npz"
 
 
@@ -384,7 +386,8 @@ def recorded_bag(tmp_path_factory):
     """A real run's bag: the main job for 2 s of sim time."""
     runs = tmp_path_factory.mktemp("recorded")
     proc = run_tool("demo", ["--duration-s", "2", "--runs-dir", str(runs), "--json"], runs, 240)
-    assert proc.returncode == 0, proc.stderr.decode()[-3000:]
+    # 2 s is a whole run but too short to end upright: the demo says so in its exit code
+    assert proc.returncode == NOT_UPRIGHT, proc.stderr.decode()[-3000:]
     return Path(json.loads(proc.stdout)["files"]["bag"])
 
 
@@ -480,13 +483,14 @@ def test_report_failing_half_way_keeps_an_existing_dir_as_it_was(
 def test_an_existing_out_dir_is_fine_and_force_replaces_only_the_outputs(tmp_path):
     out_with()(tmp_path)
     args = ["simulate", "--duration", "0.1", "--out", "out"]
-    assert run_tool("wheelarm", args, tmp_path).returncode == 0
+    # 0.1 s: the run is written, and its exit code says it did not end upright
+    assert run_tool("wheelarm", args, tmp_path).returncode == NOT_UPRIGHT
     npz = tmp_path / "out" / SIMULATE_NPZ
     first = npz.stat().st_mtime_ns
     proc = run_tool("wheelarm", args, tmp_path)
     assert_one_line_error(proc, "wheelarm")
     assert npz.stat().st_mtime_ns == first
-    assert run_tool("wheelarm", [*args, "--force"], tmp_path).returncode == 0
+    assert run_tool("wheelarm", [*args, "--force"], tmp_path).returncode == NOT_UPRIGHT
     assert npz.stat().st_mtime_ns != first
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["notes.txt", SIMULATE_NPZ]
 

@@ -23,6 +23,11 @@ Every subcommand takes ``--robot PATH`` and ``--controller PATH`` (default: the
 installed ``config/robot.yaml`` and ``config/controller.yaml``). ``--json`` prints
 exactly one JSON object on stdout; logs and the progress bar go to stderr.
 
+``simulate`` ends with its verdict line (``verdict: upright at T s``, or ``fell`` /
+``fault`` / ``over-current`` / ``not upright`` at T s with the reason) and exits with the
+verdict's code: 0 only when the robot ended upright, 3 fell, 4 fault, 5 over-current, 6
+not upright (:data:`wheelarm_control.metrics.EXIT_CODES`).
+
 Errors are one line on stderr, ``wheelarm <command>: error: <what is wrong>``, and
 no traceback (``wheelarm_bag.tool``): a
 :class:`~wheelarm_control.errors.WheelarmError` (a bad YAML file, an argument out of

@@ -546,16 +546,19 @@ def main(argv: list[str] | None = None) -> int:
 def domain_id_of(option: int | None, env: dict[str, str] | os._Environ[str]) -> int:
     """The run's ROS domain: ``--domain-id``, else ``ROS_DOMAIN_ID`` if set, else 100 + pid % 100.
 
-    Raises ParamError if ``ROS_DOMAIN_ID`` is set but not an integer.
+    Raises ParamError if ``ROS_DOMAIN_ID`` is set but not an integer in [0, DOMAIN_ID_MAX].
     """
     if option is not None:
         return option
     value = env.get("ROS_DOMAIN_ID", "").strip()
     if value:
         try:
-            return int(value)
+            domain = int(value)
         except ValueError:
             raise ParamError(f"ROS_DOMAIN_ID={value!r}: not an integer domain id") from None
+        if not 0 <= domain <= DOMAIN_ID_MAX:
+            raise ParamError(f"ROS_DOMAIN_ID={domain}: must be in [0, {DOMAIN_ID_MAX}]")
+        return domain
     return 100 + os.getpid() % 100
 
 

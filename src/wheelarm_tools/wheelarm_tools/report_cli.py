@@ -1,5 +1,9 @@
 """``report BAG [-o DIR] [--force] [--json]``: figures and summary of a recorded run.
 
+The last line is the recorded run's verdict (``verdict: upright at T s`` or ``fell /
+fault / over-current / not upright at T s: <reason>``); the exit code says whether the
+report was made (0), not how the run ended (the main job's exit code does).
+
 Errors are one line on stderr (``report: error: ...``) and exit 1, usage errors exit 2
 (``wheelarm_bag.tool``). ``DIR`` (default ``<bag>_report``) may exist; a file of the
 report that is there already is refused unless ``--force``; everything is checked before
@@ -65,6 +69,7 @@ def _main(args: argparse.Namespace) -> int:
     else:
         for kind, path in paths.items():
             print(f"{kind}: {path}")
+        print(summary["verdict"]["line"])  # what the run did (the report itself succeeded)
     return 0
 
 
