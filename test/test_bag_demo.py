@@ -210,8 +210,10 @@ def test_demo_with_the_robust_design_and_a_mismatched_simulator(tmp_path):
 
     controller = config_file("controller_robust.yaml", "wheelarm_control")
     simulator = config_file("simulator_mismatch.yaml", "wheelarm_sim")
+    # 15 s: on this plant the robust design is upright (dq2 within 0.5 deg/s for good) from
+    # about 11.6 s; its wheel creeps back to q2(ts) slowly
     out = subprocess.run(
-        [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "demo"), "--duration-s", str(DURATION_S),
+        [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "demo"), "--duration-s", "15",
          "--runs-dir", str(tmp_path), "--domain-id", str(next_domain_id()), "--json",
          "--params-file", str(controller), "--sim-params-file", str(simulator)],
         capture_output=True, timeout=240, check=False,
