@@ -86,6 +86,7 @@ KEYS: dict[str, tuple[str, str]] = {
     "python3-pytest": (f"{_PY}:7446", "apt python3-pytest"),
     "python3-rosbags-pip": (f"{_PY}:7996", "pip rosbags"),
     "mcap-ros2-support": (f"{_PY}:328", "pip mcap-ros2-support (which requires mcap)"),
+    "python3-mujoco-pip": (f"{_PY}:5708", "pip mujoco"),
 }
 
 #: Keys that are no longer used because rosdistro does not define them (the old names).
@@ -101,6 +102,7 @@ MODULE_KEYS = {
     "matplotlib": "python3-matplotlib",
     "rosbags": "python3-rosbags-pip",
     "mcap": "mcap-ros2-support",
+    "mujoco": "python3-mujoco-pip",
 }
 #: Imported only where a feature is asked for, with an error naming what to install.
 OPTIONAL_MODULES = {"distributed": "wheelarm robustness --engine dask (dask[distributed])"}

@@ -16,6 +16,8 @@
   <exec_depend>wheelarm_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the MuJoCo plant (wheelarm_sim.mujoco_plant, physics: mujoco); imported only there -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

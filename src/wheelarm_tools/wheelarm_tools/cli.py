@@ -18,6 +18,8 @@ Subcommands (``wheelarm <name> --help``)::
                   [--holdout-seed S] [--n-final N] [--mismatch M] [--no-noise]
                   [--duration S] [--param NAME=LO:HI[:log]] [--only-params] [--workers W]
                   [--engine {process,dask}] [--scheduler ADDRESS] [--force] [--json]
+    wheelarm mjcf --out FILE [--drives {paper,physical}] [--rolling {contact,constraint}]
+                  [--no-body-contact] [--no-front-contact] [--friction MU] [--force]
 
 Every subcommand takes ``--robot PATH`` and ``--controller PATH`` (default: the
 installed ``config/robot.yaml`` and ``config/controller.yaml``). ``--json`` prints
@@ -54,7 +56,7 @@ import numpy as np
 
 from wheelarm_bag.tool import OneLineParser, run
 from wheelarm_control.errors import WheelarmError
-from wheelarm_control.files import write_atomic
+from wheelarm_control.files import write_atomic, write_text_atomic
 from wheelarm_control.params import ControllerParams, RobotParams
 
 from . import preflight
@@ -316,6 +318,60 @@ def _plot(outputs: preflight.OutputPlan, robot: RobotParams, ctrl: ControllerPar
     return [fig4, fig5, fig6]
 
 
+# ------------------------------------------------------------------ mjcf
+
+
+def _add_mjcf(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--out", type=Path, required=True, metavar="FILE", help="the MJCF file to write (.xml)"
+    )
+    p.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    p.add_argument(
+        "--drives",
+        choices=("paper", "physical"),
+        default="paper",
+        help="E of Eq. (1) as printed, or each motor between the parts it joins (default paper)",
+    )
+    p.add_argument(
+        "--rolling",
+        choices=("contact", "constraint"),
+        default="contact",
+        help="rear wheels on the floor with friction, or exact rolling (default contact)",
+    )
+    p.add_argument(
+        "--no-body-contact", action="store_true", help="the body never touches the floor"
+    )
+    p.add_argument(
+        "--no-front-contact", action="store_true", help="the front wheels never touch the floor"
+    )
+    p.add_argument(
+        "--friction", type=float, default=1.0, metavar="MU", help="floor friction (default 1)"
+    )
+
+
+def cmd_mjcf(args: argparse.Namespace) -> int:
+    """The robot as MuJoCo MJCF (docs/MUJOCO.md); the current limits of --controller."""
+    from wheelarm_sim.mjcf import MjcfOptions, robot_mjcf
+
+    check_range("--friction", args.friction, 0.0, lo_open=True)
+    robot, ctrl = load_robot_controller(args)
+    options = MjcfOptions.from_controller(
+        ctrl,
+        drives=args.drives,
+        rolling=args.rolling,
+        body_contact=not args.no_body_contact,
+        front_contact=not args.no_front_contact,
+        friction=args.friction,
+    )
+    text = robot_mjcf(robot, options)
+    out = Path(args.out)
+    outputs = preflight.plan_outputs(out.parent, [out.name], force=args.force)
+    with outputs.writing():
+        path = write_text_atomic(outputs.path(out.name), text)
+    log(f"wrote {path}")
+    return 0
+
+
 # ------------------------------------------------------------------ parser, main
 
 
@@ -339,6 +395,7 @@ COMMANDS: list[Command] = [
     Command("roa", "region of attraction vs E", add_out_json, cmd_roa),
     Command("limits", "the 1801 starts under the current limits", add_limits, cmd_limits),
     Command("tune", "search the design for the best Monte Carlo outcome", add_tune, cmd_tune),
+    Command("mjcf", "the robot as MuJoCo MJCF (XML)", _add_mjcf, cmd_mjcf),
 ]
 
 

@@ -1,0 +1,186 @@
+"""The robot in MuJoCo: the generated MJCF (wheelarm_sim.mjcf), its state mapping, and
+the MuJoCo plant (wheelarm_sim.mujoco_plant) against the numpy model (issue 22)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import yaml
+
+from wheelarm_control import model
+from wheelarm_control.errors import ParamError
+from wheelarm_control.params import ControllerParams, load_robot_params
+from wheelarm_control.share import config_file
+from wheelarm_sim.mjcf import JOINTS, MjcfOptions, joint_state, project_state, robot_mjcf
+from wheelarm_tools.cli import main
+
+DEG = math.pi / 180.0
+ROBOT = load_robot_params(config_file("robot.yaml"))
+# a robot unlike the reference one in every value the model takes from the file
+OTHER = ROBOT.scaled(
+    {"m1": 1.3, "m2": 0.8, "m3": 1.5, "m4": 0.7, "J1": 1.2, "J2": 0.9, "J3": 1.4, "J4": 0.6,
+     "r": 0.9, "l1": 1.1, "l2": 0.8, "L": 1.2, "n1": 0.5, "Kt1": 1.3, "n2": 2.0, "Kt2": 0.7}
+)  # fmt: skip
+
+
+def _load(robot=ROBOT, options=None):
+    m = mujoco.MjModel.from_xml_string(robot_mjcf(robot, options))
+    return m, mujoco.MjData(m)
+
+
+def _set(m, d, pos, vel=None):
+    for n in JOINTS:
+        d.qpos[m.joint(n).qposadr[0]] = pos[n]
+        d.qvel[m.joint(n).dofadr[0]] = 0.0 if vel is None else vel[n]
+
+
+@pytest.mark.parametrize("robot", [ROBOT, OTHER], ids=["reference", "other"])
+def test_masses_inertias_and_lengths_are_the_files(robot):
+    ctrl = ControllerParams.defaults()
+    m, _ = _load(robot, MjcfOptions.from_controller(ctrl))
+    assert m.nq == m.nv == len(JOINTS) and [m.joint(i).name for i in range(m.njnt)] == list(JOINTS)
+    parts = {
+        "body": (robot.m1, robot.J1, robot.l1),
+        "wheel_left": (robot.m2, robot.J2, 0.0),
+        "wheel_right": (robot.m2, robot.J2, 0.0),
+        "arm_left": (robot.m3, robot.J3, robot.l2),
+        "arm_right": (robot.m3, robot.J3, robot.l2),
+        "front_left": (robot.m4, robot.J4, 0.0),
+        "front_right": (robot.m4, robot.J4, 0.0),
+    }
+    for name, (mass, j_yy, cog) in parts.items():
+        b = m.body(name)
+        assert b.mass[0] == pytest.approx(mass, rel=1e-12), name
+        assert b.inertia[1] == pytest.approx(j_yy, rel=1e-12), name  # about the axle axis +y
+        assert b.ipos[2] == pytest.approx(cog, abs=1e-12) and b.ipos[0] == 0.0, name
+    assert m.body("front_left").pos[2] == pytest.approx(robot.L, rel=1e-12)
+    assert m.body("body").pos[2] == pytest.approx(robot.r, rel=1e-12)  # axle at wheel height
+    for g in ("wheel_left", "front_right"):
+        assert m.geom(g).size[0] == pytest.approx(robot.r, rel=1e-12)
+    assert m.opt.gravity[2] == pytest.approx(-robot.g)
+    for name, gear, i_max in (
+        ("arm_left", robot.n1 * robot.Kt1, ctrl.i_max_arm_a),
+        ("wheel_right", robot.n2 * robot.Kt2, ctrl.i_max_wheel_a),
+    ):
+        a = m.actuator(name)
+        assert a.gear[0] == pytest.approx(gear, rel=1e-12)
+        np.testing.assert_allclose(a.ctrlrange, [-i_max, i_max])
+
+
+def test_a_known_pose_maps_to_the_expected_q():
+    m, d = _load()
+    r = ROBOT.r
+    pos = dict.fromkeys(JOINTS, 0.0)
+    pos.update(
+        base_x=0.4, pitch=0.3, wheel_left=0.5, wheel_right=0.7, arm_left=-1.0, arm_right=-1.2
+    )
+    vel = dict.fromkeys(JOINTS, 0.0)
+    vel.update(pitch=-0.2, wheel_left=1.0, wheel_right=2.0, arm_left=0.4, arm_right=0.6)
+    x = project_state(pos, vel)
+    np.testing.assert_allclose(x, [0.3, 0.3 + 0.6, -1.1, -0.2, -0.2 + 1.5, 0.5], atol=1e-15)
+    # the conventions: q1 > 0 tips the body's z axis towards +x; the arm at q1 + q3 from
+    # the vertical, the COGs and the front axle where Eq. (1) puts them
+    _set(m, d, pos)
+    mujoco.mj_kinematics(m, d)
+    q1, q3 = 0.3, -1.0  # the left arm
+    x0 = 0.4
+    np.testing.assert_allclose(
+        d.body("body").xipos[[0, 2]],
+        [x0 + ROBOT.l1 * math.sin(q1), r + ROBOT.l1 * math.cos(q1)],
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        d.body("arm_left").xipos[[0, 2]],
+        [x0 + ROBOT.l2 * math.sin(q1 + q3), r + ROBOT.l2 * math.cos(q1 + q3)],
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        d.body("front_left").xpos[[0, 2]],
+        [x0 + ROBOT.L * math.sin(q1 + q3), r + ROBOT.L * math.cos(q1 + q3)],
+        atol=1e-12,
+    )
+    # and back: the project's state -> joints -> the same state
+    x = (math.pi / 2, 1.0, -120.0 * DEG, 0.1, -0.3, 0.2)
+    p, v = joint_state(x, r)
+    np.testing.assert_allclose(project_state(p, v), x, atol=1e-15)
+    assert p["base_x"] == pytest.approx(r * 1.0) and v["base_x"] == pytest.approx(r * -0.3)
+    assert p["front_left"] + p["arm_left"] == pytest.approx(p["wheel_left"])  # on the belt
+
+
+@pytest.mark.parametrize("drives", ["paper", "physical"])
+def test_idealised_accelerations_are_those_of_eq_1(drives):
+    """MuJoCo's forward dynamics = M^-1 (E u - C - G) of Eq. (1) at random states and
+    currents (exact rolling and belt: soft equality constraints of impedance 0.9999,
+    so 1e-4 of the constraint forces leaks: tolerance 1e-3 of the acceleration scale).
+    ``physical`` has E = [[0, -E2], [0, E2], [E1, 0]] (each motor between its parts)."""
+    rng = np.random.default_rng(3)
+    E1, E2 = 2 * OTHER.n1 * OTHER.Kt1, 2 * OTHER.n2 * OTHER.Kt2
+    E = model.E(OTHER) if drives == "paper" else np.array([[0, -E2], [0, E2], [E1, 0]])
+    m, d = _load(OTHER, MjcfOptions.idealised(drives=drives))
+    ids = [m.actuator(n).id for n in ("arm_left", "arm_right", "wheel_left", "wheel_right")]
+    for _ in range(20):
+        q = rng.uniform([-math.pi, -10, -math.pi], [math.pi, 10, math.pi])
+        dq = rng.uniform(-3, 3, 3)
+        u = rng.uniform(-5, 5, 2)
+        p, v = joint_state((*q, *dq), OTHER.r)
+        _set(m, d, p, v)
+        d.ctrl[ids] = [u[0], u[0], u[1], u[1]]
+        mujoco.mj_forward(m, d)
+        a = {n: d.qacc[m.joint(n).dofadr[0]] for n in JOINTS}
+        got = project_state(p, a)[3:]  # accelerations map as the rates do
+        M, C, G = model.M(OTHER, q), model.C(OTHER, q, dq), model.G(OTHER, q)
+        want = np.linalg.solve(M, E @ u - C - G)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-3 * max(1.0, np.abs(want).max()))
+
+
+def test_the_four_wheeled_start_rests_on_the_floor():
+    """Zero current from (q1, q3) = (90, -120) deg: the body lies on the floor and stays
+    there (the axle at wheel height, a few mm of contact softness); the unpowered arms
+    fall back until their front wheels rest on the floor behind, at q1 + q3 = -90 deg."""
+    from wheelarm_sim.mujoco_plant import MujocoPlant
+
+    plant = MujocoPlant(ROBOT, MjcfOptions())
+    plant.reset((math.pi / 2, 0.0, -120.0 * DEG, 0.0, 0.0, 0.0))
+    plant.step(1000)
+    q1, _q2, q3, dq1, _dq2, dq3 = plant.x
+    x_m, z_m = plant.base_xz
+    assert abs(q1 - math.pi / 2) < 1.0 * DEG and abs(q3 + 180.0 * DEG) < 1.0 * DEG
+    assert abs(dq1) < 0.01 and abs(dq3) < 0.01
+    assert abs(x_m) < 0.005 and -0.01 < z_m <= 0.0
+    # without the body's contact the model has nothing to hold it: it falls past 90 deg
+    free = MujocoPlant(ROBOT, MjcfOptions(body_contact=False))
+    free.reset((math.pi / 2, 0.0, -120.0 * DEG, 0.0, 0.0, 0.0))
+    free.step(300)
+    assert free.x[0] > math.pi / 2 + 5.0 * DEG
+
+
+def test_options_are_checked():
+    with pytest.raises(ParamError, match="drives"):
+        MjcfOptions(drives="ideal")  # type: ignore[arg-type]
+    with pytest.raises(ParamError, match="friction"):
+        MjcfOptions(friction=0.0)
+    with pytest.raises(ParamError, match="i_max_arm_a"):
+        MjcfOptions(i_max_arm_a=-1.0)
+
+
+def test_cli_writes_a_loadable_file_and_refuses_to_replace_it(tmp_path: Path, capsys):
+    out = tmp_path / "robot.xml"
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(yaml.safe_dump(OTHER.to_mapping()))
+    assert main(["mjcf", "--out", str(out), "--robot", str(robot)]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.body("body").mass[0] == pytest.approx(OTHER.m1)
+    capsys.readouterr()
+    assert main(["mjcf", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("wheelarm mjcf: error: ") and "exists already" in err
+    assert err.count("\n") == 1
+    assert main(["mjcf", "--out", str(out), "--force", "--drives", "physical"]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.body("body").mass[0] == pytest.approx(ROBOT.m1) and m.ntendon == 2  # belts only
+    assert main(["mjcf", "--out", str(tmp_path / "x.xml"), "--friction", "0"]) == 1
+    assert main(["mjcf", "--out", str(tmp_path / "x.xml"), "--drives", "magic"]) == 2
