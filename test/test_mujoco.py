@@ -184,3 +184,65 @@ def test_cli_writes_a_loadable_file_and_refuses_to_replace_it(tmp_path: Path, ca
     assert m.body("body").mass[0] == pytest.approx(ROBOT.m1) and m.ntendon == 2  # belts only
     assert main(["mjcf", "--out", str(tmp_path / "x.xml"), "--friction", "0"]) == 1
     assert main(["mjcf", "--out", str(tmp_path / "x.xml"), "--drives", "magic"]) == 2
+
+
+# ------------------------------------------------------------------ step 2: the two engines agree
+
+
+@pytest.fixture(scope="module")
+def numpy_run():
+    """The oracle: the numpy model's closed loop (1 kHz RK4, 100 Hz controller on the true
+    state), the paper's design from q3(0) = -120 deg."""
+    from wheelarm_control.supervisor import make_config
+    from wheelarm_sim.closed_loop import simulate
+    from wheelarm_sim.plant import initial_state
+
+    cfg = make_config(ROBOT, ControllerParams.defaults())
+    x0 = initial_state(-120.0 * DEG)
+    return cfg, tuple(x0), simulate(cfg, x0, 10.0, rate_hz=100.0)
+
+
+def _figures(res):
+    from wheelarm_control import metrics
+
+    m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=ROBOT.r)
+    return m.to_json()
+
+
+@pytest.mark.parametrize("rolling", ["constraint", "contact"])
+def test_idealised_mujoco_reproduces_the_numpy_run(numpy_run, rolling):
+    """No body or front-wheel contact, no joint friction, the paper's drives: MuJoCo (RK4,
+    1 ms) in closed loop with the paper's design reproduces the numpy model's run. The
+    tolerances of issue 22: largest wheel angle 2 %, switch to LQR 0.05 s, peak currents
+    5 %. Measured: 212.8205 (exact rolling) and 212.8224 (friction contact) vs 212.8205
+    deg, 3.29 vs 3.29 s, the peaks equal to 1e-9 A (both at t = 0, the same state); the
+    trajectories differ by at most 0.025 deg (exact rolling: soft equality constraints)
+    and 0.019 deg (contact: the wheels sink ~1 mm), so 0.1 deg bounds them."""
+    from wheelarm_sim import mujoco_plant
+
+    cfg, x0, ref = numpy_run
+    opts = MjcfOptions.idealised(rolling=rolling, friction=1.0)
+    res = mujoco_plant.simulate(cfg, x0, 10.0, options=opts)
+    want, got = _figures(ref), _figures(res)
+    assert got["max_wheel_angle_deg"] == pytest.approx(want["max_wheel_angle_deg"], rel=0.02)
+    assert abs(got["switch_time_s"] - want["switch_time_s"]) <= 0.05
+    assert got["peak_arm_current_a"] == pytest.approx(want["peak_arm_current_a"], rel=0.05)
+    assert got["peak_wheel_current_a"] == pytest.approx(want["peak_wheel_current_a"], rel=0.05)
+    dq = np.degrees(np.abs(res.q - ref.q).max(axis=0))
+    assert dq.max() < 0.1
+    assert res.mode[-1] == 2 and abs(res.q[-1, 0]) < 0.01 * DEG  # upright, in LQR
+
+
+def test_physical_drives_fall(numpy_run):
+    """With each motor between the parts it joins (E = [[0, -E2], [0, E2], [E1, 0]]) the
+    paper's controller, designed on E as printed, does not stand the robot up: it faults
+    on |q1| > 100 deg (numpy with that E: at 1.47 s). MuJoCo says the same."""
+    from wheelarm_sim import mujoco_plant
+
+    cfg, x0, _ = numpy_run
+    ctrl = cfg.ctrl
+    opts = MjcfOptions.idealised(
+        drives="physical", i_max_arm_a=ctrl.i_max_arm_a, i_max_wheel_a=ctrl.i_max_wheel_a
+    )
+    res = mujoco_plant.simulate(cfg, x0, 3.0, options=opts)
+    assert res.mode[-1] == 3 and np.isnan(res.switch_time_s)
