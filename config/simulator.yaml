@@ -16,6 +16,7 @@
     publish_clock: true          # realtime: /clock from the wall time at start (lockstep: always)
     controller_rate_hz: 100.0    # lockstep: one 1/controller_rate_hz per command [Hz]
     physics_rate_hz: 1000.0      # RK4 rate [Hz]; every rate below must divide it
+    physics: model               # the plant: model (RK4 of Eq. (1)-(6)) | mujoco (floor, contacts) | mujoco_ideal; docs/MUJOCO.md
     command_timeout_s: 1.0       # lockstep: wall time to wait for a command before reporting [s]
     command_timeout_action: zero # after a timeout: zero (advance with zero current) | wait (resend, keep waiting)
     duration_s: 0.0              # stop after this plant time [s] and print a JSON summary; 0 = run until killed

@@ -246,3 +246,60 @@ def test_physical_drives_fall(numpy_run):
     )
     res = mujoco_plant.simulate(cfg, x0, 3.0, options=opts)
     assert res.mode[-1] == 3 and np.isnan(res.switch_time_s)
+
+
+# ------------------------------------------------------------------ step 3: physics: mujoco
+
+
+def _sim_run(physics: str):
+    from wheelarm_sim.sim_params import SimulatorParams
+    from wheelarm_sim.sim_run import SimConfig, SimRun
+
+    values = {**SimulatorParams.defaults().to_mapping(), "physics": physics}
+    cfg = SimConfig.from_params(SimulatorParams.from_mapping(values))
+
+    def ignore(*_a) -> None:
+        return None
+
+    run = SimRun(cfg, 0, on_imu=ignore, on_gyro=ignore, on_joints=ignore, on_true=ignore)
+    run.start()
+    return run
+
+
+def test_physics_parameter_is_checked():
+    from wheelarm_sim.sim_params import SimulatorParams
+
+    assert SimulatorParams.defaults().physics == "model"
+    values = {**SimulatorParams.defaults().to_mapping(), "physics": "bullet"}
+    with pytest.raises(ParamError, match=r"simulator\.physics = 'bullet': must be one of model"):
+        SimulatorParams.from_mapping(values)
+
+
+def test_simulator_run_on_mujoco_ideal_follows_the_model():
+    """SimRun's plant behind the same interface: held, then released with held currents,
+    MuJoCo where the model holds moves as the RK4 of the model (0.5 s, the currents of
+    the first command: within 1e-3 rad and rad/s; measured 2e-5)."""
+    runs = [_sim_run(p) for p in ("model", "mujoco_ideal")]
+    for run in runs:
+        run.advance_to(50)  # held: the plant does not move before the first command
+        assert run.x == run.cfg.x0
+        run.release()
+        run.u = run.currents(2.58, 8.57)
+        run.advance_to(550)
+    np.testing.assert_allclose(runs[1].x, runs[0].x, rtol=0, atol=1e-3)
+    assert runs[0].x[0] < math.pi / 2 - 5.0 * DEG  # it moved: the body lifts
+
+
+def test_simulator_node_on_mujoco_ideal_stands_up(ros, numpy_run):
+    """The real nodes (controller + simulator, lockstep, the encoders' difference
+    quotients) with the MuJoCo plant where the model holds: upright, in LQR, the wheel
+    travel of the numpy model's run within 2 % (measured 213.15 vs 212.82 deg: the
+    node's rates are 10 ms difference quotients, the oracle's the true ones)."""
+    from test_closed_loop import run_loop
+
+    sim, ctrl, _u = run_loop(ros, 10.0, sim_params={"physics": "mujoco_ideal"})
+    q1, _q2, q3, _dq1, dq2, _dq3 = sim.x
+    assert abs(q1) < 1.0 * DEG and abs(q3) < 1.0 * DEG and abs(dq2) < 1.0 * DEG
+    assert sim.summary["upright"] and ctrl.supervisor_state.mode == 2
+    want = _figures(numpy_run[2])["max_wheel_angle_deg"]
+    assert sim.summary["max_abs_q2_deg"] == pytest.approx(want, rel=0.02)

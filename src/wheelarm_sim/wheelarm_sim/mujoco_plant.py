@@ -1,7 +1,7 @@
 """The plant in MuJoCo: the generated model (:mod:`wheelarm_sim.mjcf`) stepped by mujoco.
 
-The only module with ``import mujoco`` besides the MuJoCo stepper of the simulator
-(:mod:`wheelarm_sim.mujoco_run`); nothing else in the project needs mujoco installed.
+The only module with ``import mujoco``; nothing else in the project needs mujoco
+installed (the simulator imports it only for ``physics: mujoco``).
 
 :class:`MujocoPlant` holds one MjModel and MjData: set the project's state
 (:meth:`~MujocoPlant.reset`), hold the drive currents (:meth:`~MujocoPlant.set_currents`),
@@ -9,6 +9,8 @@ step, read the project's state back (:attr:`~MujocoPlant.x`, through
 :func:`wheelarm_sim.mjcf.project_state`). :func:`simulate` is the closed loop of
 :func:`wheelarm_sim.closed_loop.simulate` (the controller sees the true state, sampled
 and held at its rate) on this plant, one run, with the same :class:`SimResult`.
+:class:`MujocoStepper` is the simulator's plant (:class:`wheelarm_sim.sim_run.SimRun`)
+with ``physics: mujoco`` or ``mujoco_ideal``.
 """
 
 from __future__ import annotations
@@ -27,7 +29,9 @@ from wheelarm_control.params import RobotParams
 from .closed_loop import SimResult
 from .mjcf import ACTUATORS, JOINTS, MjcfOptions, joint_state, project_state, robot_mjcf
 
-__all__ = ["MujocoPlant", "simulate"]
+__all__ = ["MujocoPlant", "MujocoStepper", "simulate"]
+
+_NAN6 = (float("nan"),) * 6
 
 
 class MujocoPlant:
@@ -97,6 +101,47 @@ class MujocoPlant:
     def time_s(self) -> float:
         """MuJoCo's time [s] since the reset."""
         return float(self.data.time)
+
+
+class MujocoStepper:
+    """The simulator's plant in MuJoCo: held currents and push in, the project's state out.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The plant's robot.
+    x0 : 6 floats
+        The initial state [rad, rad/s].
+    dt_s : float
+        The physics step [s] (MuJoCo's timestep).
+    ideal : bool
+        True: where the model holds (:meth:`MjcfOptions.idealised`); False: the floor with
+        contacts and friction (:class:`MjcfOptions` defaults). The paper's drives either
+        way; the simulator clips the currents itself (no ctrlrange).
+    """
+
+    def __init__(
+        self, robot: RobotParams, x0: Sequence[float], dt_s: float, *, ideal: bool
+    ) -> None:
+        opts = MjcfOptions.idealised(timestep_s=dt_s) if ideal else MjcfOptions(timestep_s=dt_s)
+        self.plant = MujocoPlant(robot, opts)
+        self.plant.reset(x0)
+        self._bad = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+    def advance(self, u: tuple[float, float], n: int, tau_nm: float = 0.0) -> tuple[float, ...]:
+        """n steps with the currents u (arm, wheel) [A] and the push tau_nm [N m] held.
+
+        Returns the state; all NaN once MuJoCo found its accelerations non-finite (it
+        would reset itself to the upright pose and go on: the simulator must see it).
+        """
+        p = self.plant
+        warnings = p.data.warning[self._bad].number
+        p.set_currents(*u)
+        p.set_push(tau_nm)
+        p.step(n)
+        if p.data.warning[self._bad].number != warnings:
+            return _NAN6
+        return p.x
 
 
 def simulate(

@@ -69,6 +69,7 @@ _DEFAULTS: dict[str, Any] = {
     "plant_i_max_arm_a": 0.0,
     "plant_i_max_wheel_a": 0.0,
     **{f"plant_scale.{k}": 1.0 for k in ROBOT_KEYS},
+    "physics": "model",
 }
 
 #: Every simulator parameter, in declaration order.
@@ -119,11 +120,17 @@ DESCRIPTIONS: dict[str, str] = {
     "plant_i_max_arm_a": "plant arm drive current limit [A], 0 = none",
     "plant_i_max_wheel_a": "plant wheel drive current limit [A], 0 = none",
     **{f"plant_scale.{k}": "plant/controller mismatch factor [-]" for k in ROBOT_KEYS},
+    "physics": "the plant: model (RK4 of Eq. (1)-(6), the controller's own model), mujoco "
+    "(MuJoCo: the body, wheels and arms on a floor with contact and friction) or "
+    "mujoco_ideal (MuJoCo where the model holds: exact rolling, no body or front-wheel "
+    "contact); docs/MUJOCO.md",
 }
 
 _CLOCK_MODES = ("lockstep", "realtime")
 _JOINT_STYLES = ("minimal", "broadcaster")
 _TIMEOUT_ACTIONS = ("zero", "wait")
+#: The plants of ``physics`` (the MuJoCo ones need the mujoco package).
+PHYSICS = ("model", "mujoco", "mujoco_ideal")
 _NUMBER_KEYS: tuple[str, ...] = (
     "physics_rate_hz",
     *RATE_KEYS,
@@ -200,6 +207,8 @@ class SimulatorParams:
     """Plant drive current limits [A], >= 0; 0 = none."""
     plant_scale: tuple[float, ...]
     """Plant parameter = factor x robot parameter, in :data:`ROBOT_KEYS` order, > 0."""
+    physics: str = "model"
+    """The plant: one of :data:`PHYSICS` (model = RK4 of the controller's model)."""
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> Self:
@@ -248,6 +257,7 @@ class SimulatorParams:
         action = v["command_timeout_action"]
         rule("command_timeout_action", action in _TIMEOUT_ACTIONS, "must be zero or wait")
         rule("command_timeout_s", f["command_timeout_s"] > 0, "must be > 0")
+        rule("physics", v["physics"] in PHYSICS, f"must be one of {', '.join(PHYSICS)}")
         rule("duration_s", f["duration_s"] >= 0, "must be >= 0")
         seed = v["seed"]
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -275,6 +285,7 @@ class SimulatorParams:
             seed=seed,
             sensors=SensorParams.from_mapping({k: v[k] for k in SENSOR_KEYS}),
             plant_scale=scale,
+            physics=v["physics"],
         )
 
     @classmethod

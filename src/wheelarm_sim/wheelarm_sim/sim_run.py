@@ -2,7 +2,8 @@
 
 :class:`SimConfig` is the run's configuration in integer nanoseconds and physics steps
 (so that lockstep is exact); :class:`SimRun` integrates the model with RK4 through the
-lean single-state path :func:`wheelarm_sim.plant.rk4_steps`, samples the sensors
+lean single-state path :func:`wheelarm_sim.plant.rk4_steps` (or, with ``physics:
+mujoco``, steps MuJoCo: :class:`wheelarm_sim.mujoco_plant.MujocoStepper`), samples the sensors
 through :mod:`wheelarm_sim.sensors` (in the conventions of
 :mod:`wheelarm_control.conventions`), and hands every message that falls due to the
 callables it was given. The simulator node owns the clock protocol and the publishers.
@@ -19,6 +20,7 @@ import numpy as np
 
 from wheelarm_control.conventions import wheel_encoder_from_q2
 from wheelarm_control.effort import EffortMap
+from wheelarm_control.errors import ParamError
 from wheelarm_control.model import model_constants
 from wheelarm_control.params import RobotParams, load_robot_params
 from wheelarm_control.share import config_file
@@ -80,6 +82,9 @@ class SimConfig:
     currents with the nominal robot's n Kt (the plant's own, mismatched constants then
     make the torque, as on a robot whose driver converts with its nominal constants);
     None = ``motor_command``."""
+    physics: str = "model"
+    """The plant: ``model`` (RK4 of Eq. (1)-(6)), ``mujoco`` or ``mujoco_ideal``
+    (:class:`wheelarm_sim.mujoco_plant.MujocoStepper`)."""
 
     @classmethod
     def from_params(cls, p: SimulatorParams, robot: RobotParams | None = None) -> Self:
@@ -126,6 +131,7 @@ class SimConfig:
             i_max_arm_a=p.plant_i_max_arm_a if p.plant_i_max_arm_a > 0 else math.inf,
             i_max_wheel_a=p.plant_i_max_wheel_a if p.plant_i_max_wheel_a > 0 else math.inf,
             effort=_effort_map(p, robot),
+            physics=p.physics,
         )
 
     @property
@@ -167,8 +173,8 @@ class SimRun:
 
     __slots__ = (
         "_gyro_q", "_imu_q", "_joint_q", "_k", "_on_gyro", "_on_imu", "_on_joints",
-        "_on_true", "_sensors", "cfg", "diverged", "j", "live_j", "max_abs_q2", "t0_ns", "u",
-        "x",
+        "_on_true", "_sensors", "_stepper", "cfg", "diverged", "j", "live_j", "max_abs_q2",
+        "t0_ns", "u", "x",
     )  # fmt: skip
 
     def __init__(
@@ -199,6 +205,18 @@ class SimRun:
         self.live_j: int | None = None  # step of the first live command (None: held)
         self.max_abs_q2 = 0.0
         self.diverged = ""  # why the plant stopped: its state would have become non-finite
+        self._stepper = None  # the MuJoCo plant, or None: RK4 of the model
+        if cfg.physics != "model":
+            try:  # only here: nothing else needs mujoco
+                from .mujoco_plant import MujocoStepper
+            except ImportError as err:
+                raise ParamError(
+                    f"simulator.physics = {cfg.physics!r}: needs the mujoco package "
+                    f"(requirements/requirements.txt): {err}"
+                ) from None
+            self._stepper = MujocoStepper(
+                cfg.robot, cfg.x0, cfg.dt_ns * 1e-9, ideal=cfg.physics == "mujoco_ideal"
+            )
 
     def start(self) -> None:
         """Take and deliver the samples of step 0 and the true state (the first messages)."""
@@ -267,7 +285,10 @@ class SimRun:
                 if cfg.duration_steps:
                     nxt = min(nxt, live + cfg.duration_steps)
                 if not self.diverged:
-                    x = rk4_steps(self._k, self.x, self.u, cfg.dt_ns * 1e-9, nxt - j, tau)
+                    if self._stepper is None:
+                        x = rk4_steps(self._k, self.x, self.u, cfg.dt_ns * 1e-9, nxt - j, tau)
+                    else:
+                        x = self._stepper.advance(self.u, nxt - j, tau)
                     if all(math.isfinite(v) for v in x):
                         self.x = x
                     else:  # an absurd command: hold the last finite state, never NaN out

@@ -4,7 +4,7 @@ Subcommands (``wheelarm <name> --help``)::
 
     wheelarm stability [--json]
     wheelarm simulate [--q3-0 DEG] [--c C] [--rate HZ] [--duration S] [--no-switch]
-                      [--out DIR] [--force] [--json]
+                      [--physics {model,mujoco,mujoco_ideal}] [--out DIR] [--force] [--json]
     wheelarm sweep [--json]
     wheelarm plot [--out DIR] [--force]
     wheelarm robustness [--n N] [--mismatch M] [--levels M1,M2] [--seed S] [--workers W]
@@ -51,6 +51,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -81,6 +82,10 @@ from .cli_studies import (
 )
 from .cli_tune import add_tune, cmd_tune
 from .preflight import check_range
+
+if TYPE_CHECKING:
+    from wheelarm_control.controller_config import ControllerConfig
+    from wheelarm_sim.closed_loop import SimResult
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main"]
 
@@ -141,6 +146,13 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
     )
     add_duration(p, 10.0, "simulated time")
     p.add_argument("--no-switch", action="store_true", help="SMC only, no switch to LQR")
+    p.add_argument(
+        "--physics",
+        choices=("model", "mujoco", "mujoco_ideal"),
+        default="model",
+        help="the plant: RK4 of the model (default), MuJoCo on a floor with contacts, or "
+        "MuJoCo where the model holds (docs/MUJOCO.md)",
+    )
     add_out(p, "directory for the time series npz (default ./runs)", Path("runs"))
     add_json(p)
 
@@ -196,7 +208,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     robot, ctrl = load_robot_controller(args)
     ctrl = ctrl.replace(c=args.c, switch_enabled=not args.no_switch)
     cfg = supervisor.make_config(robot, ctrl)
+    if args.physics != "model" and rate is None:
+        raise WheelarmError("--rate 0 (continuous control): only with --physics model")
     name = f"simulate_q3_{args.q3_0:g}_c{args.c:g}_{args.rate:g}hz"
+    name += "" if args.physics == "model" else f"_{args.physics}"
     name += "_smc.npz" if args.no_switch else ".npz"
     outputs = plan_outputs(args, name)
     preflight.check_memory(
@@ -204,7 +219,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         simulate_bytes(args.duration),
     )
     x0 = plant.initial_state(math.radians(args.q3_0))
-    res = simulate(cfg, x0, args.duration, dt_s=SIMULATE_DT_S, rate_hz=rate)
+    if args.physics == "model":
+        res = simulate(cfg, x0, args.duration, dt_s=SIMULATE_DT_S, rate_hz=rate)
+    else:
+        res = _simulate_mujoco(cfg, x0, args.duration, rate, ideal=args.physics == "mujoco_ideal")
     m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=robot.r)
     with outputs.writing():
         out = write_atomic(outputs.path(name), lambda fh: np.savez(fh, **res._asdict()))
@@ -231,6 +249,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"dq2 {j['final_dq2_deg_s']:.4f} deg/s"
     )
     return 0
+
+
+def _simulate_mujoco(
+    cfg: ControllerConfig, x0: np.ndarray, duration_s: float, rate_hz: float, *, ideal: bool
+) -> SimResult:
+    """The run on the MuJoCo plant, the paper's drives and the controller's current limits."""
+    try:
+        from wheelarm_sim import mujoco_plant
+    except ImportError as err:
+        raise WheelarmError(f"--physics mujoco: needs the mujoco package: {err}") from None
+    from wheelarm_sim.mjcf import MjcfOptions
+
+    kw = {"timestep_s": SIMULATE_DT_S}
+    opts = MjcfOptions.idealised(**kw) if ideal else MjcfOptions(**kw)
+    return mujoco_plant.simulate(cfg, tuple(x0), duration_s, options=opts, rate_hz=rate_hz)
 
 
 # ------------------------------------------------------------------ sweep
