@@ -165,6 +165,8 @@ def test_options_are_checked():
         MjcfOptions(friction=0.0)
     with pytest.raises(ParamError, match="i_max_arm_a"):
         MjcfOptions(i_max_arm_a=-1.0)
+    with pytest.raises(ParamError, match="body_friction"):
+        MjcfOptions(body_friction=-0.1)
 
 
 def test_cli_writes_a_loadable_file_and_refuses_to_replace_it(tmp_path: Path, capsys):
@@ -303,3 +305,31 @@ def test_simulator_node_on_mujoco_ideal_stands_up(ros, numpy_run):
     assert sim.summary["upright"] and ctrl.supervisor_state.mode == 2
     want = _figures(numpy_run[2])["max_wheel_angle_deg"]
     assert sim.summary["max_abs_q2_deg"] == pytest.approx(want, rel=0.02)
+
+
+# ------------------------------------------------------------------ where the model does not hold
+
+
+@pytest.mark.parametrize(
+    ("body_friction", "stands_up"),
+    # measured: the body lifts at 0.17 s, switch 3.29 s, 212.8 deg (mu 0); never in 10 s,
+    # 0.5 deg (mu 1, the wheels' 77 N of thrust against the body's friction)
+    [(0.0, True), (1.0, False)],
+)
+def test_from_four_wheels_on_the_floor(numpy_run, body_friction, stands_up):
+    """Everything on the floor with contacts (rear wheels rolling at mu 1, the body
+    lying on its face, the front wheels free to land): the paper's design stands the
+    robot up if the body slides freely (a skid), as in the model; with the body's
+    friction at 1 it never lifts the body (docs/MUJOCO.md)."""
+    from wheelarm_sim import mujoco_plant
+
+    cfg, x0, ref = numpy_run
+    opts = MjcfOptions.from_controller(cfg.ctrl, body_friction=body_friction)
+    res = mujoco_plant.simulate(cfg, x0, 10.0, options=opts)
+    if stands_up:
+        assert res.mode[-1] == 2 and abs(res.q[-1, 0]) < 1.0 * DEG
+        want = _figures(ref)["max_wheel_angle_deg"]
+        assert _figures(res)["max_wheel_angle_deg"] == pytest.approx(want, rel=0.02)
+    else:
+        assert res.mode[-1] == 1 and res.q[:, 0].min() > 85.0 * DEG
+        assert np.abs(res.q[:, 1]).max() < 5.0 * DEG

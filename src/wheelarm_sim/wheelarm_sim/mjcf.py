@@ -36,8 +36,9 @@ explains every choice; in short:
   paper's rolling without slip as equality constraints (tendon ``roll_*`` = x - r pitch
   - r wheel held at 0, base_z held at 0) and no wheel contact. The body (a box whose
   faces are r from the axle, so that lying at q1 = +-90 deg it rests on the floor with
-  the axle at wheel height) and the front wheels (cylinders of radius r) touch the floor
-  unless switched off (``body_contact``, ``front_contact``). Robot parts never touch
+  the axle at wheel height; its own friction ``body_friction``) and the front wheels
+  (cylinders of radius r) touch the floor unless switched off (``body_contact``,
+  ``front_contact``). Robot parts never touch
   each other (contype 0, conaffinity 1; the floor contype 1, conaffinity 0).
 
 The mapping between MuJoCo's joints and the project's state is :func:`project_state`
@@ -104,7 +105,9 @@ class MjcfOptions:
     body_contact, front_contact : bool
         Whether the body and the front wheels touch the floor.
     friction : float
-        Sliding friction coefficient of the floor contacts [-], > 0.
+        Sliding friction coefficient of the wheels on the floor [-], > 0.
+    body_friction : float or None
+        The body's on the floor [-], >= 0 (0: a free skid); None = ``friction``.
     timestep_s : float
         MuJoCo's step [s], > 0.
     integrator : str
@@ -118,6 +121,7 @@ class MjcfOptions:
     body_contact: bool = True
     front_contact: bool = True
     friction: float = 1.0
+    body_friction: float | None = None
     timestep_s: float = 1e-3
     integrator: Literal["RK4", "implicitfast", "implicit", "Euler"] = "RK4"
 
@@ -129,6 +133,9 @@ class MjcfOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ParamError(f"mjcf.{name} = {v!r}: must be finite and > 0")
+        bf = self.body_friction
+        if bf is not None and not (math.isfinite(bf) and bf >= 0.0):
+            raise ParamError(f"mjcf.body_friction = {bf!r}: must be finite and >= 0")
         choices = {
             "drives": ("paper", "physical"),
             "rolling": ("contact", "constraint"),
@@ -209,6 +216,7 @@ def robot_mjcf(robot: RobotParams, options: MjcfOptions | None = None) -> str:
     default = _sub(root, "default")
     # contacts and equalities stiff against the 1 ms step (time constant two steps)
     solref = _f(2.0 * o.timestep_s, 1.0)
+    # MuJoCo takes the larger friction of a pair: the floor has none, each part its own
     _sub(default, "geom", friction=_f(o.friction, 0.0, 0.0), condim="3", solref=solref)
     _sub(default, "equality", solref=solref, solimp=_f(0.9999, 0.9999, 0.001, 0.5, 2.0))
     _sub(default, "joint", damping="0", armature="0", frictionloss="0")
@@ -220,6 +228,7 @@ def robot_mjcf(robot: RobotParams, options: MjcfOptions | None = None) -> str:
         name="floor",
         type="plane",
         size=_f(0.0, 0.0, 1.0),
+        friction=_f(0.0, 0.0, 0.0),
         contype="1",
         conaffinity="0",
     )
@@ -237,6 +246,7 @@ def robot_mjcf(robot: RobotParams, options: MjcfOptions | None = None) -> str:
         type="box",
         pos=_f(0.0, 0.0, robot.l1),
         size=_f(r, BODY_HALF_WIDTH_M, robot.l1),
+        friction=_f(o.friction if o.body_friction is None else o.body_friction, 0.0, 0.0),
         **_contact(o.body_contact),
     )
     wheel_floor = o.rolling == "contact"

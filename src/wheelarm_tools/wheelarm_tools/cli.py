@@ -19,7 +19,8 @@ Subcommands (``wheelarm <name> --help``)::
                   [--duration S] [--param NAME=LO:HI[:log]] [--only-params] [--workers W]
                   [--engine {process,dask}] [--scheduler ADDRESS] [--force] [--json]
     wheelarm mjcf --out FILE [--drives {paper,physical}] [--rolling {contact,constraint}]
-                  [--no-body-contact] [--no-front-contact] [--friction MU] [--force]
+                  [--no-body-contact] [--no-front-contact] [--friction MU]
+                  [--body-friction MU] [--force]
 
 Every subcommand takes ``--robot PATH`` and ``--controller PATH`` (default: the
 installed ``config/robot.yaml`` and ``config/controller.yaml``). ``--json`` prints
@@ -378,7 +379,14 @@ def _add_mjcf(p: argparse.ArgumentParser) -> None:
         "--no-front-contact", action="store_true", help="the front wheels never touch the floor"
     )
     p.add_argument(
-        "--friction", type=float, default=1.0, metavar="MU", help="floor friction (default 1)"
+        "--friction", type=float, default=1.0, metavar="MU", help="wheel friction (default 1)"
+    )
+    p.add_argument(
+        "--body-friction",
+        type=float,
+        default=None,
+        metavar="MU",
+        help="the body's friction on the floor (default: --friction; 0 = a free skid)",
     )
 
 
@@ -387,6 +395,8 @@ def cmd_mjcf(args: argparse.Namespace) -> int:
     from wheelarm_sim.mjcf import MjcfOptions, robot_mjcf
 
     check_range("--friction", args.friction, 0.0, lo_open=True)
+    if args.body_friction is not None:
+        check_range("--body-friction", args.body_friction, 0.0)
     robot, ctrl = load_robot_controller(args)
     options = MjcfOptions.from_controller(
         ctrl,
@@ -395,6 +405,7 @@ def cmd_mjcf(args: argparse.Namespace) -> int:
         body_contact=not args.no_body_contact,
         front_contact=not args.no_front_contact,
         friction=args.friction,
+        body_friction=args.body_friction,
     )
     text = robot_mjcf(robot, options)
     out = Path(args.out)
