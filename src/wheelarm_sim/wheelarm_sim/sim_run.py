@@ -2,7 +2,8 @@
 
 :class:`SimConfig` is the run's configuration in integer nanoseconds and physics steps
 (so that lockstep is exact); :class:`SimRun` integrates the model with RK4 through the
-lean single-state path :func:`wheelarm_sim.plant.rk4_steps`, samples the sensors
+lean single-state path :func:`wheelarm_sim.plant.rk4_steps` (or, with ``physics:
+mujoco``, steps MuJoCo: :class:`wheelarm_sim.mujoco_plant.MujocoStepper`), samples the sensors
 through :mod:`wheelarm_sim.sensors` (in the conventions of
 :mod:`wheelarm_control.conventions`), and hands every message that falls due to the
 callables it was given. The simulator node owns the clock protocol and the publishers.
@@ -19,6 +20,7 @@ import numpy as np
 
 from wheelarm_control.conventions import wheel_encoder_from_q2
 from wheelarm_control.effort import EffortMap
+from wheelarm_control.errors import ParamError
 from wheelarm_control.floor import FLOOR_Q1_RAD, LIFT_OFF_RAD
 from wheelarm_control.metrics import UPRIGHT, Verdict, verdict_of
 from wheelarm_control.model import model_constants
@@ -82,6 +84,9 @@ class SimConfig:
     currents with the nominal robot's n Kt (the plant's own, mismatched constants then
     make the torque, as on a robot whose driver converts with its nominal constants);
     None = ``motor_command``."""
+    physics: str = "model"
+    """The plant: ``model`` (RK4 of Eq. (1)-(6)), ``mujoco`` or ``mujoco_ideal``
+    (:class:`wheelarm_sim.mujoco_plant.MujocoStepper`)."""
 
     @classmethod
     def from_params(cls, p: SimulatorParams, robot: RobotParams | None = None) -> Self:
@@ -128,6 +133,7 @@ class SimConfig:
             i_max_arm_a=p.plant_i_max_arm_a if p.plant_i_max_arm_a > 0 else math.inf,
             i_max_wheel_a=p.plant_i_max_wheel_a if p.plant_i_max_wheel_a > 0 else math.inf,
             effort=_effort_map(p, robot),
+            physics=p.physics,
         )
 
     @property
@@ -169,8 +175,9 @@ class SimRun:
 
     __slots__ = (
         "_gyro_q", "_imu_q", "_joint_q", "_k", "_lifted", "_on_gyro", "_on_imu", "_on_joints",
-        "_on_true", "_sensors", "cfg", "clipped", "diverged", "diverged_s", "fault_reason",
-        "fault_s", "fell_s", "j", "live_j", "max_abs_q2", "t0_ns", "u", "upright_since_s", "x",
+        "_on_true", "_sensors", "_stepper", "cfg", "clipped", "diverged", "diverged_s",
+        "fault_reason", "fault_s", "fell_s", "j", "live_j", "max_abs_q2", "t0_ns", "u",
+        "upright_since_s", "x",
     )  # fmt: skip
 
     def __init__(
@@ -209,6 +216,18 @@ class SimRun:
         self.fault_reason = ""
         self.upright_since_s: float | None = None  # inside metrics.UPRIGHT since
         self.clipped = 0  # commands the plant's drive limits clipped
+        self._stepper = None  # the MuJoCo plant, or None: RK4 of the model
+        if cfg.physics != "model":
+            try:  # only here: nothing else needs mujoco
+                from .mujoco_plant import MujocoStepper
+            except ImportError as err:
+                raise ParamError(
+                    f"simulator.physics = {cfg.physics!r}: needs the mujoco package "
+                    f"(requirements/requirements.txt): {err}"
+                ) from None
+            self._stepper = MujocoStepper(
+                cfg.robot, cfg.x0, cfg.dt_ns * 1e-9, ideal=cfg.physics == "mujoco_ideal"
+            )
 
     def start(self) -> None:
         """Take and deliver the samples of step 0 and the true state (the first messages)."""
@@ -319,7 +338,10 @@ class SimRun:
                 if cfg.duration_steps:
                     nxt = min(nxt, live + cfg.duration_steps)
                 if not self.diverged:
-                    x = rk4_steps(self._k, self.x, self.u, cfg.dt_ns * 1e-9, nxt - j, tau)
+                    if self._stepper is None:
+                        x = rk4_steps(self._k, self.x, self.u, cfg.dt_ns * 1e-9, nxt - j, tau)
+                    else:
+                        x = self._stepper.advance(self.u, nxt - j, tau)
                     if all(math.isfinite(v) for v in x):
                         self.x = x
                         self._watch((nxt - live) * cfg.dt_ns * 1e-9)

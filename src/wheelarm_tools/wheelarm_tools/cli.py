@@ -4,7 +4,7 @@ Subcommands (``wheelarm <name> --help``)::
 
     wheelarm stability [--json]
     wheelarm simulate [--q3-0 DEG] [--c C] [--rate HZ] [--duration S] [--no-switch]
-                      [--out DIR] [--force] [--json]
+                      [--physics {model,mujoco,mujoco_ideal}] [--out DIR] [--force] [--json]
     wheelarm sweep [--json]
     wheelarm plot [--out DIR] [--force]
     wheelarm robustness [--n N] [--mismatch M] [--levels M1,M2] [--seed S] [--workers W]
@@ -18,6 +18,9 @@ Subcommands (``wheelarm <name> --help``)::
                   [--holdout-seed S] [--n-final N] [--mismatch M] [--no-noise]
                   [--duration S] [--param NAME=LO:HI[:log]] [--only-params] [--workers W]
                   [--engine {process,dask}] [--scheduler ADDRESS] [--force] [--json]
+    wheelarm mjcf --out FILE [--drives {paper,physical}] [--rolling {contact,constraint}]
+                  [--no-body-contact] [--no-front-contact] [--friction MU]
+                  [--body-friction MU] [--force]
 
 Every subcommand takes ``--robot PATH`` and ``--controller PATH`` (default: the
 installed ``config/robot.yaml`` and ``config/controller.yaml``). ``--json`` prints
@@ -60,7 +63,7 @@ import numpy as np
 
 from wheelarm_bag.tool import OneLineParser, run
 from wheelarm_control.errors import WheelarmError
-from wheelarm_control.files import write_atomic
+from wheelarm_control.files import write_atomic, write_text_atomic
 from wheelarm_control.metrics import EXIT_CODES_HELP
 from wheelarm_control.params import ControllerParams, RobotParams
 
@@ -88,7 +91,7 @@ from .cli_tune import add_tune, cmd_tune
 from .preflight import check_range
 
 if TYPE_CHECKING:
-    from wheelarm_control.supervisor import ControllerConfig
+    from wheelarm_control.controller_config import ControllerConfig
     from wheelarm_sim.closed_loop import SimResult
 
 __all__ = ["COMMANDS", "Command", "build_parser", "fault_of", "main"]
@@ -150,6 +153,13 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
     )
     add_duration(p, 10.0, "simulated time")
     p.add_argument("--no-switch", action="store_true", help="SMC only, no switch to LQR")
+    p.add_argument(
+        "--physics",
+        choices=("model", "mujoco", "mujoco_ideal"),
+        default="model",
+        help="the plant: RK4 of the model (default), MuJoCo on a floor with contacts, or "
+        "MuJoCo where the model holds (docs/MUJOCO.md)",
+    )
     add_out(p, "directory for the time series npz (default ./runs)", Path("runs"))
     add_json(p)
 
@@ -230,7 +240,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     robot, ctrl = load_robot_controller(args)
     ctrl = ctrl.replace(c=args.c, switch_enabled=not args.no_switch)
     cfg = supervisor.make_config(robot, ctrl)
+    if args.physics != "model" and rate is None:
+        raise WheelarmError("--rate 0 (continuous control): only with --physics model")
     name = f"simulate_q3_{args.q3_0:g}_c{args.c:g}_{args.rate:g}hz"
+    name += "" if args.physics == "model" else f"_{args.physics}"
     name += "_smc.npz" if args.no_switch else ".npz"
     outputs = plan_outputs(args, name)
     preflight.check_memory(
@@ -238,7 +251,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         simulate_bytes(args.duration),
     )
     x0 = plant.initial_state(math.radians(args.q3_0))
-    res = simulate(cfg, x0, args.duration, dt_s=SIMULATE_DT_S, rate_hz=rate)
+    if args.physics == "model":
+        res = simulate(cfg, x0, args.duration, dt_s=SIMULATE_DT_S, rate_hz=rate)
+    else:
+        res = _simulate_mujoco(cfg, x0, args.duration, rate, ideal=args.physics == "mujoco_ideal")
     finite = bool(np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.dq)))
     fault_t, fault_reason = fault_of(cfg, res)
     v = metrics.verdict(
@@ -287,6 +303,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def _num(v: float) -> float | None:
     return None if math.isnan(v) else float(v)
+
+
+def _simulate_mujoco(
+    cfg: ControllerConfig, x0: np.ndarray, duration_s: float, rate_hz: float, *, ideal: bool
+) -> SimResult:
+    """The run on the MuJoCo plant, the paper's drives and the controller's current limits."""
+    try:
+        from wheelarm_sim import mujoco_plant
+    except ImportError as err:
+        raise WheelarmError(f"--physics mujoco: needs the mujoco package: {err}") from None
+    from wheelarm_sim.mjcf import MjcfOptions
+
+    kw = {"timestep_s": SIMULATE_DT_S}
+    opts = MjcfOptions.idealised(**kw) if ideal else MjcfOptions(**kw)
+    return mujoco_plant.simulate(cfg, tuple(x0), duration_s, options=opts, rate_hz=rate_hz)
 
 
 # ------------------------------------------------------------------ sweep
@@ -374,6 +405,70 @@ def _plot(outputs: preflight.OutputPlan, robot: RobotParams, ctrl: ControllerPar
     return [fig4, fig5, fig6]
 
 
+# ------------------------------------------------------------------ mjcf
+
+
+def _add_mjcf(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--out", type=Path, required=True, metavar="FILE", help="the MJCF file to write (.xml)"
+    )
+    p.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    p.add_argument(
+        "--drives",
+        choices=("paper", "physical"),
+        default="paper",
+        help="E of Eq. (1) as printed, or each motor between the parts it joins (default paper)",
+    )
+    p.add_argument(
+        "--rolling",
+        choices=("contact", "constraint"),
+        default="contact",
+        help="rear wheels on the floor with friction, or exact rolling (default contact)",
+    )
+    p.add_argument(
+        "--no-body-contact", action="store_true", help="the body never touches the floor"
+    )
+    p.add_argument(
+        "--no-front-contact", action="store_true", help="the front wheels never touch the floor"
+    )
+    p.add_argument(
+        "--friction", type=float, default=1.0, metavar="MU", help="wheel friction (default 1)"
+    )
+    p.add_argument(
+        "--body-friction",
+        type=float,
+        default=None,
+        metavar="MU",
+        help="the body's friction on the floor (default: --friction; 0 = a free skid)",
+    )
+
+
+def cmd_mjcf(args: argparse.Namespace) -> int:
+    """The robot as MuJoCo MJCF (docs/MUJOCO.md); the current limits of --controller."""
+    from wheelarm_sim.mjcf import MjcfOptions, robot_mjcf
+
+    check_range("--friction", args.friction, 0.0, lo_open=True)
+    if args.body_friction is not None:
+        check_range("--body-friction", args.body_friction, 0.0)
+    robot, ctrl = load_robot_controller(args)
+    options = MjcfOptions.from_controller(
+        ctrl,
+        drives=args.drives,
+        rolling=args.rolling,
+        body_contact=not args.no_body_contact,
+        front_contact=not args.no_front_contact,
+        friction=args.friction,
+        body_friction=args.body_friction,
+    )
+    text = robot_mjcf(robot, options)
+    out = Path(args.out)
+    outputs = preflight.plan_outputs(out.parent, [out.name], force=args.force)
+    with outputs.writing():
+        path = write_text_atomic(outputs.path(out.name), text)
+    log(f"wrote {path}")
+    return 0
+
+
 # ------------------------------------------------------------------ parser, main
 
 
@@ -407,6 +502,7 @@ COMMANDS: list[Command] = [
     Command("roa", "region of attraction vs E", add_out_json, cmd_roa),
     Command("limits", "the 1801 starts under the current limits", add_limits, cmd_limits),
     Command("tune", "search the design for the best Monte Carlo outcome", add_tune, cmd_tune),
+    Command("mjcf", "the robot as MuJoCo MJCF (XML)", _add_mjcf, cmd_mjcf),
 ]
 
 
