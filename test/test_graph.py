@@ -7,22 +7,29 @@ import pytest
 from ros_helpers import PERIOD_NS, ScriptedRobot
 from test_node_controller import make_controller
 
-from wheelarm_control.startup_watch import clock_sources, other_commanders
+from wheelarm_control.startup_watch import clock_sources, co_publishers, other_commanders
 
 SMC, FAULT = 1, 3
 
 
 def test_other_commanders_rule():
-    assert other_commanders("/motor_command", ["/controller"], "/controller") == ""
-    line = other_commanders("/motor_command", ["/controller", "/r2/controller"], "/controller")
-    assert "/r2/controller" in line and "does not drive" in line
-    # the effort watchdog may publish zeros on the effort topic
+    me = "/controller"
+    assert other_commanders("/motor_command", co_publishers([(me, "01")], me), me) == ""
+    others = co_publishers([(me, "01"), ("/r2/controller", "02")], me)
+    line = other_commanders("/motor_command", others, me)
+    assert "/r2/controller (publisher 02)" in line and "does not drive" in line
+    # judged by GID, not by name: the effort watchdog's name is no pass (its zeros are:
+    # the start-up watch judges the effort topic by what it carries)
     topic = "/effort_controller/commands"
-    assert other_commanders(topic, ["/controller", "/effort_watchdog"], "/controller") == ""
+    assert co_publishers([(me, "01"), ("/effort_watchdog", "03")], me) == [
+        ("/effort_watchdog", "03")
+    ]
     # a publisher whose node the graph has not discovered yet is judged at the next check
     unknown = "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_"
-    assert other_commanders(topic, ["/controller", unknown], "/controller") == ""
-    line = other_commanders(topic, ["/controller", unknown, "/r2/controller"], "/controller")
+    assert co_publishers([(me, "01"), (unknown, "04")], me) == []
+    line = other_commanders(
+        topic, co_publishers([(me, "01"), (unknown, "04"), ("/r2/controller", "02")], me), me
+    )
     assert "/r2/controller" in line and "UNKNOWN" not in line
 
 

@@ -31,6 +31,7 @@
     sensor_timeout_periods: 8.0
     q1_limit_deg: 100.0
     gyro_rate_limit_deg_s: 2000.0
+    gyro_accel_limit_deg_s2: 100000.0
     arm_angle_limit_deg: 200.0
     wheel_angle_limit_turns: 100000.0
     joint_rate_limit_deg_s: 7200.0

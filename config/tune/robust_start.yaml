@@ -42,6 +42,7 @@
     q1_limit_deg: 100.0          # |q1| beyond this faults the controller
     # input plausibility: a sample beyond a bound is a sensor fault (FAULT, zero current)
     gyro_rate_limit_deg_s: 2000.0     # |dq1| from the rate gyro (a MEMS gyro's range)
+    gyro_accel_limit_deg_s2: 100000.0 # |change of dq1| per time between two gyro samples
     arm_angle_limit_deg: 200.0        # |arm encoder|; the arm works in [-180, 0] deg
     wheel_angle_limit_turns: 100000.0 # |wheel encoder|, far from float overflow
     joint_rate_limit_deg_s: 7200.0    # estimated |dq2|, |dq3| (20 turns/s)

@@ -16,6 +16,7 @@ deactivate, FAULT and shutdown always goes out.
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Any
 
 from rclpy.duration import Duration
@@ -27,7 +28,11 @@ from .conventions import set_stamp
 from .effort import EFFORT_TOPIC, EffortMap
 from .qos import COMMAND_QOS, no_events_pub
 
-__all__ = ["CommandOut"]
+__all__ = ["RECENT", "CommandOut"]
+
+#: How many of its last effort commands a CommandOut keeps (2.56 s at 100 Hz: any
+#: delivery back to this node comes far sooner).
+RECENT = 256
 
 
 class CommandOut:
@@ -39,13 +44,21 @@ class CommandOut:
         Creates (and at :meth:`destroy`, destroys) the publisher.
     interface : str
         ``motor_command`` or ``effort`` (validated beforehand).
+
+    Attributes
+    ----------
+    recent : deque of tuples
+        The last :data:`RECENT` effort commands this node sent (effort only) and not
+        yet seen back (:meth:`claim`): the start-up watch tells its own commands from
+        another commander's by them.
     """
 
-    __slots__ = ("_efforts", "_msg", "_node", "_pub", "interface", "topic")
+    __slots__ = ("_efforts", "_msg", "_node", "_pub", "interface", "recent", "topic")
 
     def __init__(self, node: Any, interface: str) -> None:
         self._node = node
         self.interface = interface
+        self.recent: deque[tuple[float, ...]] = deque(maxlen=RECENT)
         if interface == "effort":
             self._msg: Any = Float64MultiArray()
             self._msg.data = [0.0, 0.0, 0.0, 0.0]
@@ -71,13 +84,28 @@ class CommandOut:
             return
         msg = self._msg
         if self._efforts:
-            msg.data = emap.efforts(u1_a, u2_a, self._efforts)
+            efforts = emap.efforts(u1_a, u2_a, self._efforts)
+            if any(efforts):  # (zeros are nobody's command: the watch lets them be)
+                self.recent.append(tuple(efforts))  # before it can come back
+            msg.data = efforts
         else:
             set_stamp(msg.header.stamp, now_ns)
             msg.arm_current_a = u1_a
             msg.wheel_current_a = u2_a
             msg.mode = int(mode)
         pub.publish(msg)
+
+    def claim(self, values: tuple[float, ...]) -> bool:
+        """Whether ``values`` is an effort command this node sent and not claimed yet.
+
+        Each command sent is claimed once: a second copy (another controller that
+        computed the same efforts from the same sensors) is not this node's.
+        """
+        try:
+            self.recent.remove(values)
+        except ValueError:
+            return False
+        return True
 
     def send_zero(self, now_ns: int, mode: int, wait_acked_s: float = 0.0) -> bool:
         """Publish one zero command; with ``wait_acked_s`` > 0 wait for the acknowledgements.

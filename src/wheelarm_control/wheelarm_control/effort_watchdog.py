@@ -6,17 +6,23 @@ ros2_control's ``effort_controllers/JointGroupEffortController`` (a forward comm
 controller) holds the last command it received for ever: if the controller that
 publishes the commands dies, the robot keeps its last torque. This node subscribes to
 the effort commands (``std_msgs/Float64MultiArray`` on ``effort_controller/commands``,
-relative, so it remaps like the controller's), and when none has arrived for longer
-than ``timeout_s`` it publishes zeros (as many values as the last command had) to the
-same topic at ``rate_hz`` until commands resume. It logs when it engages (warning) and
-disengages (info).
+relative, so it remaps like the controller's), and when no valid command has arrived
+for longer than ``timeout_s`` it publishes ``joint_count`` zeros (the joints of the
+JointGroupEffortController, whatever the last message held) to the same topic at
+``rate_hz`` until valid commands resume. A message that is not a valid command counts
+as none: the wrong number of values, a NaN or infinite one, or one beyond
+``effort_limit_nm`` (a throttled warning names the first). It logs when it engages
+(warning) and disengages (info).
 
 Timing is wall time (the steady clock), whatever ``use_sim_time`` says: it guards a
 real robot. The zeros go out at the first check after the timeout, so within
 ``timeout_s + 1/rate_hz`` of the last command. Its own zeros carry the label of
 :attr:`EffortWatchdog.tag` in ``layout.dim[0]`` (the JointGroupEffortController reads
 only ``data``), so it never takes them for commands. It never engages before it has
-seen a command.
+seen a message on the topic (a stream of invalid ones arms it too).
+
+Every parameter has a range (:data:`SCHEMA`); a value outside it is refused at
+start-up with the reason (exit 1).
 
 Do not run it against the lockstep simulator: there every effort message advances the
 simulated clock.
@@ -24,9 +30,9 @@ simulated clock.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -35,28 +41,62 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .effort import EFFORT_TOPIC
-from .errors import ParamError
+from .log_text import values_text
+from .node_guard import guard_services
+from .param_schema import ParamSpec, check_value
 from .qos import COMMAND_QOS, no_events_pub, no_events_sub
 from .spin import run_node
 
-__all__ = ["DEFAULTS", "DESCRIPTIONS", "EffortWatchdog", "main"]
+__all__ = ["DEFAULTS", "DESCRIPTIONS", "SCHEMA", "EffortWatchdog", "command_problem", "main"]
 
-#: Parameters and their defaults.
-DEFAULTS: dict[str, float] = {"timeout_s": 0.1, "rate_hz": 50.0}
-
-#: ``ros2 param describe`` text of each parameter.
-DESCRIPTIONS: dict[str, str] = {
-    "timeout_s": "publish zeros when no effort command arrived for this long [s, wall], > 0",
-    "rate_hz": "rate of the check and of the zeros while engaged [Hz], > 0",
+#: The parameters: default, meaning and range (as the controller's schema rows).
+SCHEMA: dict[str, ParamSpec] = {
+    "timeout_s": ParamSpec(
+        0.1,
+        "publish zeros when no valid effort command arrived for this long [s, wall]",
+        0.005,
+        10.0,
+        hi_note="a watchdog that waits longer guards nothing",
+    ),
+    "rate_hz": ParamSpec(
+        50.0,
+        "rate of the check and of the zeros while engaged [Hz]",
+        1.0,
+        1000.0,
+        hi_note="a faster loop only busies the machine",
+    ),
+    "joint_count": ParamSpec(
+        4,
+        "the number of joints of the JointGroupEffortController: a valid command has that "
+        "many values, the zeros too",
+        1,
+        64,
+    ),
+    "effort_limit_nm": ParamSpec(
+        100.0,
+        "a command with a value beyond this [N m] is no valid command (the rated arm "
+        "drive gives n1 Kt1 20 A = 91 N m)",
+        0.0,
+        1e5,
+        lo_open=True,
+    ),
 }
 
+#: Parameters and their defaults.
+DEFAULTS: dict[str, float] = {k: spec.default for k, spec in SCHEMA.items()}
 
-def _positive(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParamError(f"effort_watchdog.{key} = {value!r}: must be a number")
-    if not (math.isfinite(value) and value > 0):
-        raise ParamError(f"effort_watchdog.{key} = {value!r}: must be finite and > 0")
-    return float(value)
+#: ``ros2 param describe`` text of each parameter.
+DESCRIPTIONS: dict[str, str] = {k: spec.describe() for k, spec in SCHEMA.items()}
+
+
+def command_problem(values: Sequence[float], joint_count: int, limit_nm: float) -> str:
+    """Why a message is no valid effort command ('' if it is one)."""
+    if len(values) != joint_count:
+        return f"{len(values)} values, not {joint_count}"
+    for i, v in enumerate(values):
+        if not abs(v) <= limit_nm:  # NaN fails too
+            return f"value {i} = {v:.4g} N m not finite or beyond {limit_nm:g}"
+    return ""
 
 
 class EffortWatchdog(Node):
@@ -71,21 +111,28 @@ class EffortWatchdog(Node):
     Raises
     ------
     ParamError
-        If ``timeout_s`` or ``rate_hz`` is not a positive number.
+        If a parameter is outside its range (:data:`SCHEMA`).
     """
 
     def __init__(self, node_name: str = "effort_watchdog", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        for name, default in DEFAULTS.items():
+        for name, spec in SCHEMA.items():
             self.declare_parameter(
                 name,
-                default,
+                spec.default,
                 ParameterDescriptor(
                     description=DESCRIPTIONS[name], read_only=True, dynamic_typing=True
                 ),
             )
-        self.timeout_s = _positive("timeout_s", self.get_parameter("timeout_s").value)
-        self.rate_hz = _positive("rate_hz", self.get_parameter("rate_hz").value)
+        value = {
+            name: check_value("effort_watchdog", name, spec, self.get_parameter(name).value)
+            for name, spec in SCHEMA.items()
+        }
+        self.timeout_s = float(value["timeout_s"])
+        self.rate_hz = float(value["rate_hz"])
+        self.joint_count = int(value["joint_count"])
+        self.effort_limit_nm = float(value["effort_limit_nm"])
+        self.invalid_commands = 0
         #: The label of layout.dim[0] in this node's own zero messages.
         self.tag = f"zeros from {self.get_fully_qualified_name()}"
         self.engaged = False
@@ -94,8 +141,11 @@ class EffortWatchdog(Node):
         self.commands_received = 0
         self._last_rx: float | None = None  # time.monotonic() of the last command
         self._last: list[float] = []
+        self._armed = False  # a message has been seen on the topic
+        n = self.joint_count
         self._zero = Float64MultiArray()
-        self._zero.layout.dim = [MultiArrayDimension(label=self.tag, size=0, stride=0)]
+        self._zero.layout.dim = [MultiArrayDimension(label=self.tag, size=n, stride=n)]
+        self._zero.data = [0.0] * n
         self._pub = self.create_publisher(
             Float64MultiArray, EFFORT_TOPIC, COMMAND_QOS, event_callbacks=no_events_pub()
         )
@@ -106,6 +156,7 @@ class EffortWatchdog(Node):
             COMMAND_QOS,
             event_callbacks=no_events_sub(),
         )
+        guard_services(self)  # every request answered, never fatal
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(1.0 / self.rate_hz, self._on_timer, clock=steady)
         self.get_logger().info(
@@ -127,17 +178,28 @@ class EffortWatchdog(Node):
             if self._own(msg):
                 return
             now = time.monotonic()
+            if not self._armed:  # it guards nothing before someone commands
+                self._armed = True
+                self._last_rx = now
+                self.get_logger().info(
+                    f"armed: first message on {self.topic}; zeros after "
+                    f"{self.timeout_s:g} s without a valid command"
+                )
+            problem = command_problem(msg.data, self.joint_count, self.effort_limit_nm)
+            if problem:  # counts as no command
+                self.invalid_commands += 1
+                self.get_logger().warn(
+                    f"not a valid effort command on {self.topic}: {problem} "
+                    f"{values_text(msg.data)} ({self.invalid_commands} so far)",
+                    throttle_duration_sec=1.0,
+                )
+                return
             self.commands_received += 1
             if self.engaged:
                 self.engaged = False
                 silent = now - (self._last_rx if self._last_rx is not None else now)
                 self.get_logger().info(
                     f"effort commands resumed after {silent:.3f} s: zeros stopped"
-                )
-            if self._last_rx is None:  # it guards nothing before the first command
-                self.get_logger().info(
-                    f"armed: first effort command on {self.topic}; zeros after "
-                    f"{self.timeout_s:g} s without one"
                 )
             self._last_rx = now
             self._last = list(msg.data)
@@ -154,23 +216,17 @@ class EffortWatchdog(Node):
             if not self.engaged:
                 self.engaged = True
                 self.engagements += 1
-                last = ", ".join(f"{v:.4g}" for v in self._last)
                 self.get_logger().warn(
-                    f"no effort command on {self.topic} for {silent:.3f} s "
-                    f"(last [{last}] N m): publishing zeros at {self.rate_hz:g} Hz"
+                    f"no valid effort command on {self.topic} for {silent:.3f} s "
+                    f"(last valid {values_text(self._last)} N m): publishing zeros "
+                    f"({self.joint_count} values) at {self.rate_hz:g} Hz"
                 )
             self._publish_zeros()
         except Exception as err:
             self.get_logger().error(f"watchdog failed: {err!r}", throttle_duration_sec=1.0)
 
     def _publish_zeros(self) -> None:
-        n = len(self._last)
-        msg = self._zero
-        if len(msg.data) != n:
-            msg.data = [0.0] * n
-            dim = msg.layout.dim[0]
-            dim.size = dim.stride = n
-        self._pub.publish(msg)
+        self._pub.publish(self._zero)  # always joint_count zeros
         self.zeros_published += 1
 
 

@@ -117,8 +117,10 @@ def estimate(
         sample = (q1, dq1, q2, q3, t_s)
         return _estimate_ext(prev, sample, tau_s, dq2_source == "gyro", q1_tau_s)
     t_prev = prev.t_s
+    # every field is kept (the wheel reading, its rate, q1), so that a run-time change
+    # of dq2_source or q1_tau_s goes on from this state instead of from NaN
     if math.isnan(t_prev):
-        new = EstimatorState(t_s, q2, q3, 0.0, 0.0)
+        new = EstimatorState(t_s, q2, q3, 0.0, 0.0, q2 - q1, -dq1, q1)
     elif not t_s > t_prev:
         return (q1, q2, q3, dq1, prev.dq2_rad_s, prev.dq3_rad_s), prev
     else:
@@ -129,7 +131,7 @@ def estimate(
             a = dt / (tau_s + dt)
             v2 = prev.dq2_rad_s + a * (v2 - prev.dq2_rad_s)
             v3 = prev.dq3_rad_s + a * (v3 - prev.dq3_rad_s)
-        new = EstimatorState(t_s, q2, q3, v2, v3)
+        new = EstimatorState(t_s, q2, q3, v2, v3, q2 - q1, v2 - dq1, q1)
     return (q1, q2, q3, dq1, new.dq2_rad_s, new.dq3_rad_s), new
 
 
@@ -148,7 +150,8 @@ def _estimate_ext(
     t_prev = prev.t_s
     wheel = q2 - q1  # what the wheel encoder read
     if math.isnan(t_prev):
-        new = EstimatorState(t_s, q2, q3, dq1 if gyro_dq2 else 0.0, 0.0, wheel, 0.0, q1)
+        dq2_0 = dq1 if gyro_dq2 else 0.0
+        new = EstimatorState(t_s, q2, q3, dq2_0, 0.0, wheel, dq2_0 - dq1, q1)
         return (q1, q2, q3, dq1, new.dq2_rad_s, 0.0), new
     if not t_s > t_prev:  # no new joint sample: nothing advances
         q1e = prev.q1_rad if q1_tau_s > 0.0 else q1
@@ -169,5 +172,5 @@ def _estimate_ext(
         vw = v_prev + a * (vw - v_prev)
         v3 = prev.dq3_rad_s + a * (v3 - prev.dq3_rad_s)
     dq2 = vw + dq1 if gyro_dq2 else vw
-    new = EstimatorState(t_s, q2e, q3, dq2, v3, wheel, vw if gyro_dq2 else 0.0, q1e)
+    new = EstimatorState(t_s, q2e, q3, dq2, v3, wheel, vw if gyro_dq2 else vw - dq1, q1e)
     return (q1e, q2e, q3, dq1, dq2, v3), new

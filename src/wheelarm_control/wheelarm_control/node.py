@@ -132,7 +132,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             self,
             SENSORS,
             self._startup_phase,
-            command_topic=lambda: self._cmd_out.publisher.topic_name if self._cmd_out else None,
+            command_out=lambda: self._cmd_out,
             refuse=lambda reason: self._samples.refuse(reason),
         )
 

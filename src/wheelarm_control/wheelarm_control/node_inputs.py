@@ -17,6 +17,7 @@ from typing import Any
 from sensor_msgs.msg import Imu, JointState
 
 from .conventions import imu_nonfinite, pitch_from_quaternion, stamp_ns, unit_quaternion_error
+from .tick import gyro_step_rule
 
 __all__ = ["SensorInputs"]
 
@@ -68,8 +69,11 @@ class SensorInputs:
         sm.imu_rx_ns = rx
         if rt.rate_from_imu:
             w = msg.angular_velocity
-            sm.dq1_rad_s = mount.body_rate_y(w.x, w.y, w.z)
+            dq1 = mount.body_rate_y(w.x, w.y, w.z)
+            bad = self._gyro_step(msg, rx, dq1)
+            sm.dq1_rad_s = dq1
             sm.gyro_rx_ns = rx
+            return bad
         return ""
 
     def _store_gyro(self, topic: str, msg: Imu) -> str:
@@ -79,10 +83,23 @@ class SensorInputs:
         if bad:
             return f"non-finite {bad}"
         rx = self._clock.now().nanoseconds
-        if self._accept_stamp(topic, msg, rx):
-            sm.dq1_rad_s = msg.angular_velocity.y  # a rate gyro along base_link's axes
-            sm.gyro_rx_ns = rx
-        return ""
+        if not self._accept_stamp(topic, msg, rx):
+            return ""
+        dq1 = msg.angular_velocity.y  # a rate gyro along base_link's axes
+        bad = self._gyro_step(msg, rx, dq1)
+        sm.dq1_rad_s = dq1
+        sm.gyro_rx_ns = rx
+        return bad
+
+    def _gyro_step(self, msg: Imu, rx_ns: int, dq1: float) -> str:
+        """The rate-of-change rule (tick.gyro_step_rule) on a new gyro sample; remember it."""
+        sm = self._samples
+        stamp = stamp_ns(msg.header.stamp)
+        t_ns = stamp if stamp > 0 else rx_ns
+        tc = self._rt.tick
+        bad = gyro_step_rule(sm.gyro_prev, t_ns, dq1, tc.limits.rate_change_rad_s2, tc.period_ns)
+        sm.gyro_prev = (t_ns, dq1)
+        return f"implausible rate: {bad}" if bad else ""
 
     def _store_joints(self, topic: str, msg: JointState) -> str:
         """Store the four encoder angles (by name), the stamp and the receive time."""

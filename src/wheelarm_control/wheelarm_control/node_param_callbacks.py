@@ -140,6 +140,8 @@ class ParameterCallbacks:
         try:
             values = self._values()
             for p in params:
+                if not p.name:  # rclpy would make a parameter of no name
+                    raise ParamError("a parameter name cannot be empty")
                 if p.name not in values:
                     continue  # use_sim_time and other Node parameters
                 if p.type_ == Parameter.Type.NOT_SET:

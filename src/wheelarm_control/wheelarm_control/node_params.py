@@ -37,6 +37,8 @@ from .supervisor import ControllerConfig, make_config
 from .tick import TickConfig, tick_config
 
 __all__ = [
+    "B_COND_MAX",
+    "B_SIGMA_MIN",
     "DESCRIPTIONS",
     "NODE_DEFAULTS",
     "NODE_SCHEMA",
@@ -45,6 +47,7 @@ __all__ = [
     "Runtime",
     "all_defaults",
     "build_runtime",
+    "check_input_matrix",
     "coerce_integers",
     "design_lines",
     "node_key_matches",
@@ -189,6 +192,44 @@ def _make_config(robot: RobotParams, ctrl: ControllerParams) -> ControllerConfig
         ) from None
 
 
+#: Largest condition number of B (Eq. 10) at q = 0 that configure accepts: beyond it
+#: u = B^-1 (...) loses more than half of a double's 16 digits, and the relative
+#: det B bound of the tick (DET_B_MIN_REL of det B at q = 0) means nothing. The
+#: reference robot has about 30.
+B_COND_MAX = 1e8
+#: Smallest singular value of B at q = 0 that configure accepts [rad/s^2 per A]: a
+#: B this small turns every command into the current limit. The reference robot's is
+#: about 0.7, six orders of magnitude above.
+B_SIGMA_MIN = 1e-6
+
+
+def check_input_matrix(robot: RobotParams, ctrl: ControllerParams, robot_file: str) -> None:
+    """Refuse drive constants (n1, Kt1, n2, Kt2) that make B of Eq. (10) singular at q = 0.
+
+    Raises
+    ------
+    ParamError
+        Naming the robot file, n Kt of each drive and the condition number.
+    """
+    from .smc import smc_terms
+
+    with np.errstate(all="ignore"):
+        terms = smc_terms(robot, ctrl, np.zeros(6))
+        b_mat, det = np.asarray(terms.B), float(terms.det_B)
+        finite = bool(np.all(np.isfinite(b_mat)))
+        sigma = np.linalg.svd(b_mat, compute_uv=False) if finite else np.array([0.0, 0.0])
+    cond = float(sigma[0] / sigma[-1]) if sigma[-1] > 0.0 else math.inf
+    if math.isfinite(det) and det != 0.0 and cond <= B_COND_MAX and sigma[-1] >= B_SIGMA_MIN:
+        return
+    raise ParamError(
+        f"robot {robot_file}: the drive constants (n1 Kt1 = {robot.n1 * robot.Kt1:.3g}, "
+        f"n2 Kt2 = {robot.n2 * robot.Kt2:.3g} N m/A) make B of Eq. (10) singular at q = 0 "
+        f"(det B = {det:.3g}, condition number {cond:.3g} (at most {B_COND_MAX:g}), "
+        f"smallest singular value {float(sigma[-1]):.3g} (at least {B_SIGMA_MIN:g})): "
+        "check n1, n2, Kt1, Kt2 and their units"
+    )
+
+
 def build_runtime(values: dict[str, Any]) -> Runtime:
     """Validate a complete set of the node's parameter values and precompute the gains.
 
@@ -210,6 +251,7 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
     robot_file = str(values["robot_params_file"]) or str(config_file("robot.yaml"))
     robot = _load_robot(robot_file)
     check_drive_limits(ctrl)
+    check_input_matrix(robot, ctrl, robot_file)
     cfg = _make_config(robot, ctrl)
     wheels = name_pair("controller", "wheel_joints", values["wheel_joints"])
     arms = name_pair("controller", "arm_joints", values["arm_joints"])
@@ -221,9 +263,16 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
     if not isinstance(values["autostart"], bool):
         raise ParamError(f"controller.autostart = {values['autostart']!r}: must be a bool")
     interface = check_command_interface("controller", values["command_interface"])
-    # command_joints is checked where it is used (a motor_command node with renamed
-    # joints needs no command_joints)
-    order = values["command_joints"] if interface == "effort" else names
+    # command_joints: 4 distinct names on either interface; on effort each configured
+    # joint once (EffortMap.make); a motor_command node with renamed joints may keep
+    # the default names
+    joints = check_value("controller", "command_joints", NODE_SCHEMA["command_joints"],
+                         plain(values["command_joints"]))  # fmt: skip
+    if len(set(joints)) != len(joints):
+        raise ParamError(
+            f"controller.command_joints = {list(joints)!r}: the {len(joints)} names must differ"
+        )
+    order = joints if interface == "effort" else names
     effort = EffortMap.make(robot, order, wheels, arms)
     sec = stability.section4(robot, ctrl)
     return Runtime(

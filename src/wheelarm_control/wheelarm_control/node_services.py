@@ -4,7 +4,9 @@
 that creates the three services and answers them. ``~/start`` configures and
 activates as needed, or restarts the transformation when active; ``~/stop``
 deactivates (zero current); ``~/reset`` clears a fault and restarts the estimator and
-supervisor. No handler raises: a failure is ``success = False`` with the reason.
+supervisor. No handler raises: a failure is ``success = False`` with the reason, and
+every service of the node (the lifecycle and parameter services too) is guarded by
+:func:`wheelarm_control.node_guard.guard_services`: a request is always answered.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ from typing import Any
 
 from rclpy.lifecycle import TransitionCallbackReturn
 from std_srvs.srv import Trigger
+
+from .node_guard import guard_services
 
 __all__ = ["TriggerServices"]
 
@@ -25,10 +29,11 @@ class TriggerServices:
     """
 
     def _create_services(self) -> None:
-        """Create ``~/start``, ``~/stop`` and ``~/reset``."""
+        """Create ``~/start``, ``~/stop`` and ``~/reset``; guard every service of the node."""
         self.create_service(Trigger, "~/start", self._srv_start)
         self.create_service(Trigger, "~/stop", self._srv_stop)
         self.create_service(Trigger, "~/reset", self._srv_reset)
+        guard_services(self)
 
     def _srv_start(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         """Configure and activate as needed; when active, restart the transformation."""
@@ -67,6 +72,10 @@ class TriggerServices:
     def _srv_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         """Clear a fault and restart the estimator and supervisor (fresh data required)."""
         try:
+            label = self.lifecycle_state()
+            if label == "finalized":
+                response.success, response.message = False, "cannot reset: the node is finalized"
+                return response
             reason = self._state.sup.fault_reason
             self._reset_run()
             response.success = True

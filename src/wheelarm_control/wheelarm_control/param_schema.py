@@ -265,6 +265,14 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
         1.0,
         1e5,
     ),
+    "gyro_accel_limit_deg_s2": ParamSpec(
+        1e5,
+        "a change of dq1 between two gyro samples faster than this is a sensor fault "
+        "[deg/s^2] (the time between them at least one control period); 1e5 = about 10 "
+        "times what the drives can give the body at their rated current",
+        1.0,
+        1e7,
+    ),
     "arm_angle_limit_deg": ParamSpec(
         200.0,
         "|arm encoder| beyond this is a sensor fault [deg]; the arm works in [-180, 0] "

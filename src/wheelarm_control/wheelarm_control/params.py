@@ -248,6 +248,8 @@ class ControllerParams:
     """Robust law: bound of each component of the estimated disturbance [rad/s^2], > 0."""
     reaching_i_frac: float = 0.0
     """Robust law: share of the current limits the reaching term may fill [-]; 0 = off."""
+    gyro_accel_limit_deg_s2: float = 1e5
+    """A change of dq1 between two gyro samples faster than this is a sensor fault [deg/s^2]."""
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> Self:
@@ -344,12 +346,14 @@ _SAME_UNIT_FIELDS = frozenset(
 
 
 def _read_yaml(path: str | Path) -> Any:
-    """Read a YAML file, turning I/O and syntax errors into ParamError."""
+    """Read a YAML file, turning I/O, encoding and syntax errors into ParamError."""
     try:
         with open(path, encoding="utf-8") as fh:
             return yaml.safe_load(fh)
     except OSError as err:
         raise ParamError(f"{path}: cannot read: {err.strerror}") from err
+    except UnicodeDecodeError:  # a binary file given for a YAML one
+        raise ParamError(f"{path}: not a text (UTF-8 YAML) file") from None
     except yaml.YAMLError as err:
         # one line: where and what (the full text spans several lines)
         mark = getattr(err, "problem_mark", None)

@@ -1,9 +1,17 @@
 """Why a controller idles or must not drive: the clock, the sensors, the graph.
 
-Also the graph: a second publisher on the controller's command topic (another
+Also the graph: a second commander on the controller's command topic (another
 controller, or anything else that commands the drives) makes this controller refuse
-to drive — the tick latches FAULT, zero current, naming the other node — and a second
-``/clock`` source is named (two simulators, or a player with ``--clock`` beside one).
+to drive — the tick latches FAULT, zero current, naming the other node and this one —
+and a second ``/clock`` source is named (two simulators, or a player with ``--clock``
+beside one). Commanders are told apart by their publishers' GIDs, not by their names:
+a second node of this controller's own name, or one named ``effort_watchdog``, is a
+commander like any other. On ``motor_command`` every other publisher is one. On the
+effort topic a co-publisher is judged by what it publishes: zeros only (the effort
+watchdog, an idle controller) are harmless; a non-zero effort that this controller did
+not send (:meth:`CommandOut.claim`: each of its commands once) makes it a commander.
+The content is watched only while the graph shows a co-publisher (a subscription made
+and dropped by the watch).
 
 A controller on wall time beside a lockstep simulator, or one on ``use_sim_time`` with
 nothing publishing ``/clock``, leaves the robot lying still without any error: the
@@ -26,24 +34,22 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 
 __all__ = [
-    "ALLOWED_CO_PUBLISHERS",
     "CHECK_PERIOD_S",
+    "FOREIGN_HOLD_S",
     "SILENCE_S",
     "UNKNOWN_NODE_NAME",
     "StartupWatch",
+    "all_zero",
     "clock_mismatch",
     "clock_sources",
+    "co_publishers",
+    "gid_text",
     "missing_sensors",
     "other_commanders",
 ]
 
-#: Nodes that may publish on the command topic beside the controller: the effort
-#: watchdog publishes zeros there when the controller has stopped.
-ALLOWED_CO_PUBLISHERS: frozenset[str] = frozenset({"effort_watchdog"})
-
 #: The name the ROS graph gives a publisher whose node it has not discovered yet (rmw's
-#: placeholder): not judged until the next check names it, as a node just starting (the
-#: effort watchdog beside the controller) would otherwise be a second commander.
+#: placeholder): not judged until the next check names it.
 UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 
 #: How often the watch looks [s, wall].
@@ -51,6 +57,9 @@ CHECK_PERIOD_S = 1.0
 #: How long ROS time may stand still under use_sim_time, or a sensor stay missing
 #: after activation, before it is named [s, wall].
 SILENCE_S = 3.0
+#: How long after another publisher's last non-zero effort it still counts as a
+#: commander [s, wall] (so that a ~/reset recovers once it has gone quiet).
+FOREIGN_HOLD_S = 2.0 * CHECK_PERIOD_S
 
 
 def clock_mismatch(
@@ -93,22 +102,49 @@ def clock_mismatch(
     return ""
 
 
-def other_commanders(topic: str, publishers: Sequence[str], me: str) -> str:
-    """Another node commanding on ``topic``: the line to log and fault with, or ''.
+def gid_text(gid: Sequence[int]) -> str:
+    """A publisher's GID as hex (its trailing zero bytes left out)."""
+    raw = bytes(gid).rstrip(b"\0")
+    return raw.hex() or "0"
 
-    ``publishers`` are the fully qualified names of the topic's publishers; ``me`` this
-    node's. The effort watchdog (:data:`ALLOWED_CO_PUBLISHERS`) is allowed, and a
-    publisher the graph cannot name yet (:data:`UNKNOWN_NODE_NAME`) waits for the next check.
+
+def co_publishers(publishers: Sequence[tuple[str, str]], me: str) -> list[tuple[str, str]]:
+    """The publishers of a command topic beside this node's own one.
+
+    ``publishers`` are (fully qualified node name, GID text) per publisher, ``me`` this
+    node's name. A second publisher of ``me`` is another node of the same name (which
+    of them is this one cannot be told: one is left out). A publisher the graph cannot
+    name yet (:data:`UNKNOWN_NODE_NAME`) waits for the next check.
     """
-    skip = ALLOWED_CO_PUBLISHERS | {UNKNOWN_NODE_NAME}
-    others = sorted({p for p in publishers if p != me and p.rsplit("/", 1)[-1] not in skip})
+    known = [p for p in publishers if p[0].rsplit("/", 1)[-1] != UNKNOWN_NODE_NAME]
+    mine = sorted(p for p in known if p[0] == me)
+    return sorted(p for p in known if p[0] != me) + mine[1:]
+
+
+def other_commanders(topic: str, others: Sequence[tuple[str, str]], me: str, what: str = "") -> str:
+    """Another commander on ``topic``: the line to log and fault with, or ''.
+
+    ``others`` are the co-publishers (:func:`co_publishers`), ``what`` what they did
+    (e.g. ``" (non-zero efforts)"``). Both this node and the others are named.
+    """
     if not others:
         return ""
-    return (
-        f"another commander on {topic}: {', '.join(others)}; this controller does not drive "
-        "(zero current) while it is not the only one: stop the other, or put each robot in "
-        "its own namespace, then ~/reset"
+    names = ", ".join(
+        f"{node} (a second node of this controller's name, publisher {gid})"
+        if node == me
+        else f"{node} (publisher {gid})"
+        for node, gid in others
     )
+    return (
+        f"another commander on {topic}{what}: {names}; this controller {me} does not drive "
+        "(zero current) while it is not the only one: stop the other, or put each robot "
+        "in its own namespace, then ~/reset"
+    )
+
+
+def all_zero(values: Sequence[float]) -> bool:
+    """Whether every value is 0 (NaN is not; an empty command is)."""
+    return all(v == 0.0 for v in values)
 
 
 def clock_sources(topic: str, publishers: Sequence[str]) -> str:
@@ -144,6 +180,11 @@ class StartupWatch:
     node : rclpy Node (the controller)
     sensors : sequence of str
         The sensor topics (relative names, resolved against the node).
+    command_out : callable
+        Returns the node's :class:`~wheelarm_control.command_out.CommandOut` (None
+        when unconfigured): its interface, publisher and recent commands.
+    refuse : callable
+        Called with the line when another commander is found (the tick faults).
     sample_state : callable
         Returns (phase, which sensors have arrived: a sequence of bool in ``sensors``
         order); phase is ``"off"`` (not active), ``"waiting"`` (active, in start-up:
@@ -160,15 +201,18 @@ class StartupWatch:
         sensors: Sequence[str],
         sample_state: Callable[[], tuple[bool, Sequence[bool]]],
         silence_s: float = SILENCE_S,
-        command_topic: Callable[[], str | None] = lambda: None,
+        command_out: Callable[[], Any] = lambda: None,
         refuse: Callable[[str], None] = lambda reason: None,
     ) -> None:
         self._node = node
         self._sensors = tuple(sensors)
         self._sample_state = sample_state
         self._silence_s = silence_s
-        self._command_topic = command_topic
+        self._command_out = command_out
         self._refuse = refuse
+        self._probe: Any = None  # the effort topic's content watch (while co-publishers exist)
+        self._others: list[tuple[str, str]] = []
+        self._foreign_at = -float("inf")  # time.monotonic() of the last foreign non-zero
         self._ros_ns: int | None = None
         self._ros_moved = time.monotonic()
         self._waiting_since: float | None = None
@@ -209,13 +253,10 @@ class StartupWatch:
         line = clock_sources(clock, _publisher_names(node, clock))
         if line:
             holds["clock sources"] = line
-        topic = self._command_topic()
-        if topic is not None:
-            me = node.get_fully_qualified_name()
-            line = other_commanders(topic, _publisher_names(node, topic), me)
-            if line:
-                holds["commanders"] = line
-                self._refuse(line)  # latched by the next tick: FAULT, zero current
+        line = self._check_commanders(now)
+        if line:
+            holds["commanders"] = line
+            self._refuse(line)  # latched by the next tick: FAULT, zero current
         phase, got = self._sample_state()
         if phase == "running" and self._phase != "running":
             node.get_logger().info(
@@ -240,10 +281,76 @@ class StartupWatch:
         self._named = holds
         return holds
 
+    def _check_commanders(self, now: float) -> str:
+        """Another commander on the command topic: the line, or ''."""
+        out = self._command_out()
+        pub = out.publisher if out is not None else None
+        if pub is None:
+            self._set_probe(None)
+            return ""
+        node = self._node
+        topic = pub.topic_name
+        me = node.get_fully_qualified_name()
+        self._others = others = co_publishers(_publisher_endpoints(node, topic), me)
+        if out.interface != "effort":  # motor_command: no other publisher may exist
+            return other_commanders(topic, others, me)
+        self._set_probe(topic if others else None)
+        if others and now - self._foreign_at <= FOREIGN_HOLD_S:
+            return other_commanders(topic, others, me, " (non-zero efforts not from this node)")
+        return ""
+
+    def _set_probe(self, topic: str | None) -> None:
+        """Watch what the effort topic carries (topic), or stop watching (None)."""
+        node = self._node
+        if self._probe is not None and (topic is None or self._probe.topic_name != topic):
+            node.destroy_subscription(self._probe)
+            self._probe = None
+        if topic is not None and self._probe is None:
+            from std_msgs.msg import Float64MultiArray
+
+            from .qos import COMMAND_QOS, no_events_sub
+
+            self._probe = node.create_subscription(
+                Float64MultiArray, topic, self._on_effort, COMMAND_QOS,
+                event_callbacks=no_events_sub(),
+            )  # fmt: skip
+
+    def _on_effort(self, msg: Any) -> None:
+        """An effort command seen on the topic: a non-zero one not ours refuses at once."""
+        try:
+            data = msg.data
+            if all_zero(data):
+                return
+            out = self._command_out()
+            if out is not None and out.claim(tuple(data)):
+                return  # this node's own command, seen back
+            self._foreign_at = time.monotonic()
+            if out is not None and out.publisher is not None:
+                node = self._node
+                self._refuse(
+                    other_commanders(
+                        out.publisher.topic_name,
+                        self._others or [("an unnamed node", "?")],
+                        node.get_fully_qualified_name(),
+                        " (non-zero efforts not from this node)",
+                    )
+                )
+        except Exception as err:  # a diagnostic aid must never take the node down
+            self._node.get_logger().warn(f"command watch failed: {err!r}", once=True)
+
     @property
     def holding(self) -> dict[str, str]:
         """What the last check found (condition -> line), for the diagnostics."""
         return dict(self._named)
+
+
+def _publisher_endpoints(node: Any, topic: str) -> list[tuple[str, str]]:
+    """(fully qualified node name, GID text) of each of a topic's publishers."""
+    out = []
+    for info in node.get_publishers_info_by_topic(topic):
+        ns = info.node_namespace.rstrip("/")
+        out.append((f"{ns}/{info.node_name}", gid_text(info.endpoint_gid)))
+    return out
 
 
 def _publisher_names(node: Any, topic: str) -> list[str]:

@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 from .conventions import JOINT_SLOTS, q2_from_wheel_encoders, q3_from_arm_encoders
 from .estimator import EstimatorState, estimate, initial_estimator_state
+from .log_text import cut
 from .supervisor import ControllerConfig, Mode, SupervisorState, fault, initial_state, step
 
 if TYPE_CHECKING:
@@ -47,6 +48,7 @@ __all__ = [
     "TickConfig",
     "TickOutput",
     "TickState",
+    "gyro_step_rule",
     "initial_tick_state",
     "stamp_rule",
     "tick",
@@ -95,14 +97,17 @@ class Samples:
     joint_stamp_ns: int = 0
     joint_rx_ns: int | None = None
     input_fault: str = ""
+    #: (time [ns], dq1 [rad/s]) of the last gyro sample (:func:`gyro_step_rule`)
+    gyro_prev: tuple[int, float] | None = None
     last_stamp_ns: dict[str, int] = field(default_factory=dict)
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SENSORS, 0))
     last_rejection: str = ""
 
     def refuse(self, reason: str) -> None:
-        """Remember the first refused input (the next tick latches it)."""
+        """Remember the first refused input (the next tick latches it), cut to a sane
+        length (a message of 1e5 joint names must not make a 1 MB fault reason)."""
         if not self.input_fault:
-            self.input_fault = reason
+            self.input_fault = cut(reason)
 
     def accept_stamp(self, topic: str, stamp_ns: int, rx_ns: int, future_tol_ns: int) -> bool:
         """Apply :func:`stamp_rule` to a sample of topic; count and remember a rejection."""
@@ -146,6 +151,9 @@ class InputLimits(NamedTuple):
         |estimated dq2|, |dq3| (joint_rate_limit_deg_s).
     stamp_future_s : float
         How far a stamp may be ahead of its receive time [s] (stamp_future_tol_s).
+    rate_change_rad_s2 : float
+        |change of dq1| over the time between two gyro samples
+        (gyro_accel_limit_deg_s2; :func:`gyro_step_rule`).
     """
 
     rate_rad_s: float
@@ -153,6 +161,7 @@ class InputLimits(NamedTuple):
     wheel_rad: float
     joint_rate_rad_s: float
     stamp_future_s: float
+    rate_change_rad_s2: float = math.inf
 
     @classmethod
     def from_params(cls, ctrl: ControllerParams) -> InputLimits:
@@ -163,7 +172,41 @@ class InputLimits(NamedTuple):
             2.0 * math.pi * ctrl.wheel_angle_limit_turns,
             math.radians(ctrl.joint_rate_limit_deg_s),
             ctrl.stamp_future_tol_s,
+            math.radians(ctrl.gyro_accel_limit_deg_s2),
         )
+
+
+def gyro_step_rule(
+    prev: tuple[int, float] | None, t_ns: int, dq1: float, limit_rad_s2: float, min_dt_ns: int
+) -> str:
+    """Why a gyro sample changes too fast from the previous one ('' if it does not).
+
+    Parameters
+    ----------
+    prev : (t_ns, dq1) or None
+        The previous sample: its time [ns] (stamp, else receive time) and rate [rad/s].
+    t_ns : int, ns
+    dq1 : float, rad/s
+    limit_rad_s2 : float, rad/s^2
+        The bound of |d dq1 / dt| (:attr:`InputLimits.rate_change_rad_s2`).
+    min_dt_ns : int, ns
+        The time between two samples is taken as at least this (the control period):
+        samples that arrive in a burst are not a fast change.
+
+    A rate that swings by +-30 rad/s from sample to sample passes the magnitude bound
+    but is no body's motion: the drives give the body some 200 rad/s^2 at most.
+    """
+    if prev is None:
+        return ""
+    t0, v0 = prev
+    dt_s = max(t_ns - t0, min_dt_ns) * 1e-9
+    change = abs(dq1 - v0)
+    if change <= limit_rad_s2 * dt_s:
+        return ""
+    return (
+        f"dq1 changed by {change:.4g} rad/s in {dt_s:.4g} s ({v0:.4g} -> {dq1:.4g}), faster "
+        f"than {limit_rad_s2:.4g} rad/s^2"
+    )
 
 
 class TickConfig(NamedTuple):

@@ -65,6 +65,8 @@ from std_msgs.msg import Float64MultiArray
 
 from wheelarm_control.conventions import ImuMount, pitch_quaternion, set_stamp, stamp_ns
 from wheelarm_control.effort import EFFORT_TOPIC
+from wheelarm_control.log_text import values_text
+from wheelarm_control.node_guard import guard_services
 from wheelarm_control.qos import (
     CLOCK_PUB_QOS,
     COMMAND_QOS,
@@ -194,6 +196,7 @@ class SimulatorNode(Node):
             event_callbacks=no_events_sub(),
         )
         drop_builtin_event_handlers(self)  # /parameter_events: fewer waitables per spin
+        guard_services(self)  # every request answered, never fatal
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if cfg.lockstep:
             t0_ns = 0
@@ -300,7 +303,8 @@ class SimulatorNode(Node):
             if u is None:
                 self.bad_commands += 1
                 self.get_logger().warn(
-                    f"bad effort command {list(msg.data)} (need 4 finite values): applying zero",
+                    f"bad effort command {values_text(msg.data)} (need 4 finite values): "
+                    "applying zero",
                     throttle_duration_sec=1.0,
                 )
                 u = (0.0, 0.0)

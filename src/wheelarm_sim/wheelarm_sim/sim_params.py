@@ -25,7 +25,14 @@ from wheelarm_control.params import ROBOT_KEYS
 
 from .sensors import SENSOR_KEYS, SensorParams
 
-__all__ = ["DESCRIPTIONS", "RATE_KEYS", "SIMULATOR_KEYS", "SimulatorParams"]
+__all__ = [
+    "DESCRIPTIONS",
+    "INITIAL_ANGLE_MAX_DEG",
+    "PUSH_TORQUE_MAX_NM",
+    "RATE_KEYS",
+    "SIMULATOR_KEYS",
+    "SimulatorParams",
+]
 
 _SEC = "simulator"
 
@@ -84,8 +91,8 @@ DESCRIPTIONS: dict[str, str] = {
     "gyro_rate_hz": "gyro/data rate [Hz]",
     "joint_states_rate_hz": "joint_states rate [Hz]",
     "true_state_rate_hz": "sim/true_state rate [Hz]",
-    "initial_q1_deg": "initial body pitch q1(0) [deg] (four-wheeled mode: 90)",
-    "initial_q3_deg": "initial arm angle q3(0) [deg]",
+    "initial_q1_deg": "initial body pitch q1(0) [deg] (four-wheeled mode: 90), in [-180, 180]",
+    "initial_q3_deg": "initial arm angle q3(0) [deg], in [-180, 180]",
     "duration_s": "stop after this plant time from the first command [s]; 0 = never",
     "command_timeout_s": "lockstep: wall time to wait for a command before reporting [s]",
     "command_timeout_action": "lockstep, after a timeout: zero (advance, zero current) | wait",
@@ -109,13 +116,20 @@ DESCRIPTIONS: dict[str, str] = {
     "gyro_latency_s": "gyro sample-to-delivery delay [s]",
     "joint_latency_s": "joint_states sample-to-delivery delay [s]",
     "drop_probability": "probability that a sensor message is lost, in [0, 1)",
-    "push_torque_nm": "external pitch torque on the body [N m] (a push)",
+    "push_torque_nm": "external pitch torque on the body [N m] (a push), in [-1000, 1000]",
     "push_start_s": "push start, plant time from the first command [s]",
     "push_duration_s": "push duration [s], 0 = no push",
     "plant_i_max_arm_a": "plant arm drive current limit [A], 0 = none",
     "plant_i_max_wheel_a": "plant wheel drive current limit [A], 0 = none",
     **{f"plant_scale.{k}": "plant/controller mismatch factor [-]" for k in ROBOT_KEYS},
 }
+
+#: Bound of |initial_q1_deg| and |initial_q3_deg| [deg]: one turn either way of the
+#: pose the model describes (beyond it an angle only adds whole turns).
+INITIAL_ANGLE_MAX_DEG = 180.0
+#: Bound of |push_torque_nm| [N m]: about 30 times the body's gravity torque
+#: m1 g l1 = 35 N m of the reference robot, far beyond any push that is a test.
+PUSH_TORQUE_MAX_NM = 1000.0
 
 _CLOCK_MODES = ("lockstep", "realtime")
 _JOINT_STYLES = ("minimal", "broadcaster")
@@ -245,6 +259,14 @@ class SimulatorParams:
         seed = v["seed"]
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ParamError(f"{_SEC}.seed = {seed!r}: must be an integer >= 0")
+        a_max = INITIAL_ANGLE_MAX_DEG
+        for key in ("initial_q1_deg", "initial_q3_deg"):
+            rule(key, abs(f[key]) <= a_max, f"must be in [-{a_max:g}, {a_max:g}] deg")
+        rule(
+            "push_torque_nm",
+            abs(f["push_torque_nm"]) <= PUSH_TORQUE_MAX_NM,
+            f"must be in [-{PUSH_TORQUE_MAX_NM:g}, {PUSH_TORQUE_MAX_NM:g}] N m",
+        )
         rule("push_duration_s", f["push_duration_s"] >= 0, "must be >= 0")
         for key in ("plant_i_max_arm_a", "plant_i_max_wheel_a"):
             rule(key, f[key] >= 0, "must be >= 0 (0 = no limit)")
@@ -295,15 +317,20 @@ class SimulatorParams:
 
 
 def _command_joints(value: Any, interface: str, names: tuple[str, ...]) -> tuple[str, ...]:
-    """command_joints as a tuple; on 'effort' each configured joint exactly once."""
+    """command_joints as a tuple of 4 distinct names; on 'effort' each configured joint
+    exactly once."""
     if isinstance(value, str | bytes) or not hasattr(value, "__len__"):
         raise ParamError(f"{_SEC}.command_joints = {value!r}: must be a list of joint names")
     joints = tuple(value)
-    if not all(isinstance(n, str) for n in joints):
+    if not all(isinstance(n, str) and n for n in joints):
         raise ParamError(f"{_SEC}.command_joints = {list(joints)!r}: must be joint names")
     if interface == "effort" and sorted(joints) != sorted(names):
         raise ParamError(
             f"{_SEC}.command_joints = {list(joints)!r}: must name each of the wheel and arm "
             f"joints {list(names)!r} once"
+        )
+    if len(joints) != 4 or len(set(joints)) != 4:
+        raise ParamError(
+            f"{_SEC}.command_joints = {list(joints)!r}: must be 4 different joint names"
         )
     return joints

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -33,6 +34,7 @@ __all__ = [
     "Progress",
     "add_json",
     "add_out",
+    "finite_or_null",
     "load_params",
     "load_robot_controller",
     "log",
@@ -77,8 +79,22 @@ def write_figure_and_text(
 
 
 def print_json(obj: dict[str, Any]) -> None:
-    """Exactly one JSON object on stdout."""
-    print(json.dumps(obj, allow_nan=False))
+    """Exactly one JSON object on stdout; a NaN or infinite number is ``null`` (valid
+    JSON, which has no such numbers: an absurd robot can make a margin or gamma NaN)."""
+    print(json.dumps(finite_or_null(obj), allow_nan=False))
+
+
+def finite_or_null(obj: Any) -> Any:
+    """``obj`` with every non-finite float (at any depth of dicts, lists, tuples) as None."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_or_null(v) for v in obj]
+    if hasattr(obj, "dtype") and hasattr(obj, "tolist"):  # numpy scalars and arrays
+        return finite_or_null(obj.tolist())
+    return obj
 
 
 def log(msg: str) -> None:
