@@ -13,7 +13,7 @@ from typing import Any
 __all__ = ["LOG_LINE_MAX", "cut", "values_text"]
 
 #: Longest log line or fault reason [characters] (a few lines of a terminal).
-LOG_LINE_MAX = 400
+LOG_LINE_MAX = 600
 
 
 def cut(text: str, limit: int = LOG_LINE_MAX) -> str:

@@ -46,6 +46,7 @@ from .controller_main import run
 from .conventions import JointMap, set_stamp
 from .diagnostics import controller_status
 from .errors import ParamError
+from .log_text import cut
 from .node_inputs import SensorInputs
 from .node_param_callbacks import ParameterCallbacks
 from .node_params import Runtime, build_runtime, design_lines, one_line
@@ -167,7 +168,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
     def _start_failed(self, what: str, err: Exception) -> TransitionCallbackReturn:
         """Log ``<what> failed: <reason>`` as one ERROR line; FAILURE."""
         reason = str(err) if isinstance(err, ParamError) else f"{type(err).__name__}: {err}"
-        self.start_failure = f"{what} failed: {one_line(reason)}"
+        self.start_failure = cut(f"{what} failed: {one_line(reason)}")
         self.get_logger().error(self.start_failure)
         return TransitionCallbackReturn.FAILURE
 
