@@ -140,6 +140,8 @@ class ParameterCallbacks:
         try:
             values = self._values()
             for p in params:
+                if not p.name:  # rclpy would make a parameter of no name
+                    raise ParamError("a parameter name cannot be empty")
                 if (
                     p.name == "use_sim_time"
                     and self.lifecycle_state() == "active"
