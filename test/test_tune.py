@@ -332,3 +332,101 @@ def test_a_user_error_as_a_process_is_one_line_and_no_traceback(tmp_path):
         "(--force replaces it)"
     ], err
     assert snapshot(tmp_path) == before
+
+
+def test_every_argument_error_is_reported_at_once(tmp_path, capsys):
+    """Four bad arguments: one line that names all four, exit 1, nothing run or made."""
+    before = snapshot(tmp_path)
+    args = [*TINY, "--n", "0", "--popsize", "3", "--param", "lambda2=1:5", "--seed", "0"]
+    assert cli.main(args) == 1
+    cap = capsys.readouterr()
+    assert cap.out == "" and len(cap.err.splitlines()) == 1, cap.err
+    line = cap.err
+    assert line.startswith("wheelarm tune: error: 5 problems: "), line
+    for why in (
+        "--n 0: must be >= 1",
+        "--popsize 3: must be >= 5",
+        "--param lambda2=1:5: bound 1 outside",
+        "--holdout-seed 0: must differ from --seed",
+        "--out DIR: needed",
+    ):
+        assert why in line, line
+    assert snapshot(tmp_path) == before
+
+
+def test_an_existing_output_is_listed_with_the_other_argument_errors(tmp_path, capsys):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "tune.json").write_text("{}\n")
+    assert cli.main([*TINY, "--iterations", "0", "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "2 problems: --iterations 0: must be >= 1; " in err, err
+    assert "tune.json: exists already" in err, err
+
+
+#: A search that can only make the design worse: k1 (the first reaching gain, 2 in the
+#: paper's design) confined to [0.001, 0.002], where the reaching phase is far too slow
+#: to stand up by the deadline: 1 of the 24 held-out runs against 7 for the start.
+WORSE = [
+    "tune",
+    *CONFIG_ARGS,
+    "--n", "2", "--iterations", "1", "--popsize", "5", "--n-final", "24",
+    "--duration", "8", "--workers", "1",
+    "--only-params", "--param", "k1=0.001:0.002",
+]  # fmt: skip
+
+
+def test_a_worse_tuned_design_is_said_in_one_line_and_not_written(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = cli.main([*WORSE, "--out", str(out)])
+    cap = capsys.readouterr()
+    assert code == 3, cap.err
+    worse = [ln for ln in cap.err.splitlines() if "WORSE" in ln]
+    assert len(worse) == 1, cap.err
+    assert worse[0].startswith("wheelarm tune: WORSE: the tuned design succeeds in "), worse
+    assert "controller_tuned.yaml not written (--keep-worse writes it)" in worse[0]
+    assert sorted(p.name for p in out.iterdir()) == ["tune.json", "tune.md", "tune.png"]
+    report = json.loads((out / "tune.json").read_text())
+    fin = report["final"]
+    assert fin["worse_than_start"] is True and report["params_file_written"] is False
+    # the start stands up in about a third of the runs, the confined design in hardly any
+    assert fin["start"]["successes"] >= fin["tuned"]["successes"] + 3, fin
+    assert "Worse than the start" in (out / "tune.md").read_text()
+    assert "start: " in cap.out and "tuned: " in cap.out  # the figures are still printed
+
+    code = cli.main([*WORSE, "--out", str(out), "--force", "--keep-worse", "--json"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    assert "controller_tuned.yaml written all the same (--keep-worse)" in cap.err
+    assert json.loads(cap.out)["params_file_written"] is True
+    tuned = load_controller_params(out / "controller_tuned.yaml")
+    assert 0.001 <= tuned.k1 <= 0.002
+
+
+def test_a_tuned_design_not_worse_exits_0_and_writes_its_file(tmp_path, capsys):
+    # the tiny run's deadline of 1 s: no design stands up, so start and tuned are equal
+    _, err = run_tiny(tmp_path, capsys)
+    assert "WORSE" not in err
+    assert json.loads((tmp_path / "tune.json").read_text())["final"]["worse_than_start"] is False
+    assert (tmp_path / "controller_tuned.yaml").is_file()
+
+
+def test_the_help_says_what_n_final_and_keep_worse_do(capsys):
+    assert cli.main(["tune", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--keep-worse" in text and "exit 3" in text
+    assert "the tuned design (1000); these 2 x N runs come after the search" in text
+    assert "smallest useful search" in text
+
+
+@pytest.mark.parametrize(
+    "rates",
+    [[0.0, 0.0, 0.0], [100.0, 100.0], [94.5, 95.5, 99.0], [12.0, 60.0, 44.6], [50.0]],
+)
+def test_the_success_axis_of_tune_png_is_a_sensible_percent_range(rates):
+    from wheelarm_tools.plots import rate_limits
+
+    lo, hi = rate_limits(rates)
+    assert lo >= -2.0 and hi <= 102.0  # percent, never the +/- 0.04 of a flat line
+    assert hi - lo >= 10.0 - 1e-9  # at least ten percentage points
+    assert lo < min(rates) and max(rates) < hi  # every point inside, none on the edge
+    assert lo > min(rates) - 10.0  # a search from 95 % to 99 % is not flattened into 0...100

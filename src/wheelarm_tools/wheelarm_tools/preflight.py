@@ -31,15 +31,19 @@ from __future__ import annotations
 import math
 import os
 import shutil
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, TypeVar
 
 from wheelarm_control.errors import WheelarmError
 
+T = TypeVar("T")
+
 __all__ = [
     "OutputPlan",
+    "Problems",
     "available_memory_bytes",
     "check_disk",
     "check_memory",
@@ -82,6 +86,38 @@ def check_range(
     if not ok:
         raise WheelarmError(f"{option} {value:g}: must be {rule}{f' {unit}' if unit else ''}")
     return value
+
+
+class Problems:
+    """The argument errors of a command, collected so that all are reported at once.
+
+    ``problems.check(check_range, "--n", 0, 1)`` runs a check and keeps its
+    WheelarmError's line instead of raising; :meth:`raise_any` then raises one
+    WheelarmError whose one line lists them all (``3 problems: A; B; C``), so a user
+    fixes every argument in one go, not one per attempt.
+    """
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def check(self, check: Callable[..., T], *args: Any, **kwargs: Any) -> T | None:
+        """``check(*args, **kwargs)``, or None with its error line kept."""
+        try:
+            return check(*args, **kwargs)
+        except WheelarmError as err:
+            self.lines.append(str(err))
+            return None
+
+    def add(self, line: str) -> None:
+        """Keep one problem, as its line."""
+        self.lines.append(line)
+
+    def raise_any(self) -> None:
+        """Raise one WheelarmError listing every problem kept (none: return)."""
+        if len(self.lines) == 1:
+            raise WheelarmError(self.lines[0])
+        if self.lines:
+            raise WheelarmError(f"{len(self.lines)} problems: " + "; ".join(self.lines))
 
 
 # ------------------------------------------------------------------ outputs

@@ -323,6 +323,16 @@ class TuneResult:
     final_tuned: StudyResult
     wall_s: float
 
+    @property
+    def worse_than_start(self) -> bool:
+        """The tuned design succeeds in fewer held-out runs than the start (same runs).
+
+        The search keeps the start if nothing beats it on the tuning seed, but a design
+        that beat it there can still lose on the held-out seed: with few runs per
+        evaluation (``--n``) the tuner fits that seed's noise.
+        """
+        return self.final_tuned.n_success < self.final_start.n_success
+
 
 def run_tune(
     robot: RobotParams,

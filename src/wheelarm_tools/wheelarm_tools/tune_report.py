@@ -90,8 +90,12 @@ def params_file_text(source: Any, result: TuneResult, start_name: str) -> str:
     return "\n".join(header) + "\n" + body
 
 
-def summary(result: TuneResult) -> dict[str, Any]:
-    """``tune.json``: settings, space, the objective per iteration, the final figures."""
+def summary(result: TuneResult, *, params_file_written: bool = True) -> dict[str, Any]:
+    """``tune.json``: settings, space, the objective per iteration, the final figures.
+
+    ``final.worse_than_start``: the tuned design did worse on the held-out seed;
+    ``params_file_written``: whether controller_tuned.yaml was written (see cli_tune).
+    """
     s = result.settings
     search = result.search
     return {
@@ -143,7 +147,9 @@ def summary(result: TuneResult) -> dict[str, Any]:
             "runs": s.n_final,
             "start": final_json(result.final_start),
             "tuned": final_json(result.final_tuned),
+            "worse_than_start": result.worse_than_start,
         },
+        "params_file_written": params_file_written,
         "changes": result.changes,
         "engine": result.final_tuned.engine,
         "workers": result.final_tuned.workers,
@@ -188,6 +194,11 @@ def markdown(result: TuneResult) -> str:
         "",
     ]
     tail = ["", f"Objective: {summary(result)['objective']['formula']}."]
+    if result.worse_than_start:
+        tail.append(
+            "**Worse than the start on the held-out seed**: the search fitted the noise of "
+            "the tuning seed (raise --n and --iterations); keep the starting design."
+        )
     if not math.isfinite(result.search.objective):
         tail.append("No design was valid.")
     return "\n".join(head + rows + params + tail) + "\n"
