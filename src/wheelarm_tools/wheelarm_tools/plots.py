@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import matplotlib
 
@@ -29,7 +29,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import MaxNLocator, PercentFormatter
 from numpy.typing import ArrayLike, NDArray
 
 from wheelarm_control.files import write_atomic
@@ -37,7 +37,6 @@ from wheelarm_control.stability import SectionIV
 
 if TYPE_CHECKING:
     from .robustness import StudyResult
-    from .tune import TuneResult
 
 __all__ = [
     "TransformationSeries",
@@ -45,6 +44,7 @@ __all__ = [
     "plot_robustness",
     "plot_transformation",
     "plot_tune",
+    "rate_limits",
     "region_e_boundary",
     "save_png",
 ]
@@ -234,10 +234,18 @@ def plot_region_e(
     return save_png(fig, out_path)
 
 
+#: The level-1 laws by the name a study figure gives them.
+_LAW_NAMES = {"smc": "paper's SMC", "robust": "robust SMC", "baseline": "baseline"}
+
+
 def plot_robustness(
     main: StudyResult, levels: Sequence[StudyResult], path: str | os.PathLike[str]
 ) -> Path:
     """Success rate against mismatch (95 % Wilson bars) and failure rate per parameter.
+
+    Every label is legible: the rate labels alternate above and below their points (two
+    levels 2 % apart would overlap), the axes leave room for the outermost ones, and
+    the legend sits below the bars, not over them.
 
     Parameters
     ----------
@@ -253,7 +261,7 @@ def plot_robustness(
     pathlib.Path
     """
     fig, (ax1, ax2) = plt.subplots(
-        1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.0, 1.5]}
+        1, 2, figsize=(11.0, 4.6), gridspec_kw={"width_ratios": [1.0, 1.5]}, layout="constrained"
     )
     pts = sorted([*levels, main], key=lambda r: r.spec.mismatch)
     seen: dict[float, StudyResult] = {r.spec.mismatch: r for r in pts}
@@ -269,20 +277,30 @@ def plot_robustness(
         capsize=4,
         lw=1.6,
     )
-    for v, r in zip(m, rate, strict=True):
+    for k, (v, r) in enumerate(zip(m, rate, strict=True)):
+        above = k % 2 == 0
         ax1.annotate(
             f"{100 * r:.0f} %",
-            (100 * v, 100 * r),
-            xytext=(6, 4),
+            (100 * v, 100 * (ci[k, 1] if above else ci[k, 0])),
+            xytext=(0, 3 if above else -3),
             textcoords="offset points",
+            ha="center",
+            va="bottom" if above else "top",
             fontsize=8,
         )
-    ax1.set_xlabel("plant parameter mismatch, +/- [%] (uniform, each parameter)")
-    ax1.set_ylabel("success rate [%]  (95 % Wilson CI)")
-    ax1.set_ylim(-3, 105)
+    span = 100 * float(m[-1] - m[0]) if m.size > 1 else 10.0
+    ax1.set_xlim(100 * m[0] - 0.08 * span, 100 * m[-1] + 0.08 * span)
+    ax1.set_xlabel("plant parameter mismatch +/- [%]\n(uniform, each parameter)")
+    ax1.set_ylabel("success rate (95 % Wilson CI)")
+    ax1.yaxis.set_major_formatter(PercentFormatter(decimals=0))
+    ax1.set_ylim(-6, 108)
     ax1.grid(alpha=0.3)
+    law = main.spec.controller or main.spec.ctrl.level1_law
     n = main.spec.n_runs
-    ax1.set_title(f"SMC + LQR, N = {n} per level, q3(0) ~ U(-130, -110) deg", fontsize=9.5)
+    ax1.set_title(
+        f"{_LAW_NAMES.get(law, law)} + LQR, N = {n} per level,\nq3(0) ~ U(-130, -110) deg",
+        fontsize=9.5,
+    )
 
     sens = main.sensitivity()
     keys = [d["param"] for d in sens]
@@ -293,25 +311,46 @@ def plot_robustness(
     ax2.barh(y + 0.2, 100 * hi, 0.4, color="#ff7f00", label="factor > 1 (plant larger)")
     ax2.set_yticks(y, keys)
     ax2.invert_yaxis()
-    ax2.set_xlabel("failure rate [%]")
-    ax2.legend(fontsize=8, loc="lower right")
+    ax2.set_xlabel("failure rate [%] of the runs with the parameter's factor below / above 1")
+    ax2.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False)
     ax2.grid(axis="x", alpha=0.3)
     ax2.set_title(
-        f"Which parameter: failures at +/- {100 * main.spec.mismatch:.0f} % "
+        f"Which parameter: failures at +/- {100 * main.spec.mismatch:.0f} %\n"
         f"({main.spec.n_runs - main.n_success}/{main.spec.n_runs} runs failed)",
         fontsize=9.5,
     )
-    fig.tight_layout()
     return save_png(fig, path, dpi=110)
 
 
-def plot_tune(result: TuneResult, path: str | os.PathLike[str]) -> Path:
+def rate_limits(rates_pct: ArrayLike, min_span: float = 10.0) -> tuple[float, float]:
+    """Axis limits [%] for success rates: the data with a margin, at least ``min_span``
+    percentage points wide, never beyond -2 % ... 102 %.
+
+    A flat 0 % line would otherwise get matplotlib's +/- 0.04 around it, and a rate
+    axis from 0 to 100 would flatten a search that moved from 95 % to 99 %.
+    """
+    r = np.asarray(rates_pct, dtype=float)
+    lo, hi = float(np.min(r)), float(np.max(r))
+    pad = max(0.08 * (hi - lo), 0.5 * max(0.0, min_span - (hi - lo)))
+    lo, hi = lo - pad, hi + pad
+    if lo < -2.0:
+        lo, hi = -2.0, max(hi, min_span - 2.0)
+    if hi > 102.0:
+        lo, hi = min(lo, 102.0 - min_span), 102.0
+    return lo, hi
+
+
+def plot_tune(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
     """``wheelarm tune``: the best objective and its success rate per iteration, and the
     held-out success rate (95 % Wilson CI) of the starting and the tuned design.
 
+    Drawn from ``tune.json`` alone (:func:`wheelarm_tools.tune_report.summary`), so a
+    committed report's figure can be drawn again from its JSON.
+
     Parameters
     ----------
-    result : wheelarm_tools.tune.TuneResult
+    summary : mapping
+        The ``tune.json`` object.
     path : path-like
         PNG, written through a temporary file and renamed.
 
@@ -319,53 +358,65 @@ def plot_tune(result: TuneResult, path: str | os.PathLike[str]) -> Path:
     -------
     pathlib.Path
     """
-    s = result.settings
-    it = np.array([h.iteration for h in result.search.history])
-    obj = np.array([t.objective for t in result.history_terms])
-    rate = np.array([t.success_rate for t in result.history_terms])
+    s = summary["settings"]
+    history = summary["iterations"]
+    it = np.array([h["iteration"] for h in history])
+    obj = np.array([h["objective"] for h in history])
+    rate = 100 * np.array([h["success_rate"] for h in history])
+    start_rate = 100 * summary["start_tuning_seed"]["success_rate"]
     fig, (ax1, ax2) = plt.subplots(
-        1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.6, 1.0]}
+        1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.6, 1.0]}, layout="constrained"
     )
     ax1.plot(it, obj, "o-", color="#e41a1c", ms=3, lw=1.4, label="best objective")
     ax1.set_xlabel("iteration (generation; 0 = initial population)")
     ax1.set_ylabel("objective (lower is better)", color="#e41a1c")
     ax1.grid(alpha=0.3)
     twin = ax1.twinx()
-    twin.plot(it, 100 * rate, "s-", color="#377eb8", ms=3, lw=1.2)
-    twin.axhline(100 * result.start_terms.success_rate, color="#377eb8", ls=":", lw=1.0)
+    twin.plot(it, rate, "s-", color="#377eb8", ms=3, lw=1.2)
+    twin.axhline(start_rate, color="#377eb8", ls=":", lw=1.0)
     twin.annotate(
         "start design",
-        (it[0], 100 * result.start_terms.success_rate),
-        xytext=(4, -10),
+        (it[0], start_rate),
+        xytext=(4, 3),
         textcoords="offset points",
         ha="left",
+        va="bottom",
         fontsize=8,
         color="#377eb8",
     )
     ax1.xaxis.set_major_locator(MaxNLocator(integer=True))
-    twin.set_ylabel(f"its success rate [%] (tuning seed {s.seed}, N = {s.n})", color="#377eb8")
+    twin.set_ylim(*rate_limits([*rate, start_rate]))
+    twin.yaxis.set_major_formatter(PercentFormatter(decimals=0))
+    twin.set_ylabel(
+        f"its success rate (tuning seed {s['seed']}, N = {s['runs_per_evaluation']})",
+        color="#377eb8",
+    )
     ax1.set_title(
-        f"Search: {s.popsize} designs per iteration, mismatch +/- {100 * s.mismatch:.0f} %",
+        f"Search: {s['popsize']} designs per iteration, mismatch +/- {100 * s['mismatch']:.0f} %",
         fontsize=9.5,
     )
+    final = summary["final"]
     names = ("start", "tuned")
-    finals = (result.final_start, result.final_tuned)
-    r = np.array([f.n_success / f.spec.n_runs for f in finals])
-    ci = np.array([f.interval() for f in finals])
-    ax2.bar(names, 100 * r, color=["#999999", "#4daf4a"], width=0.55)
-    ax2.errorbar(names, 100 * r, yerr=100 * np.abs(ci.T - r), fmt="none", ecolor="k", capsize=5)
+    r = 100 * np.array([final[k]["success_rate"] for k in names])
+    ci = 100 * np.array([final[k]["ci95_wilson"] for k in names])
+    worse = r[1] < r[0]
+    colours = ["#999999", "#e41a1c" if worse else "#4daf4a"]
+    ax2.bar(names, r, color=colours, width=0.55)
+    ax2.errorbar(names, r, yerr=np.abs(ci.T - r), fmt="none", ecolor="k", capsize=5)
     for k, v in enumerate(r):
         ax2.annotate(
-            f"{100 * v:.1f} %",
-            (k, 100 * ci[k, 1]),
-            xytext=(0, 6),
+            f"{v:.1f} %",
+            (k, ci[k, 1]),
+            xytext=(0, 4),
             textcoords="offset points",
             ha="center",
+            va="bottom",
             fontsize=9,
         )
-    ax2.set_ylim(0, 108)
-    ax2.set_ylabel("success rate [%]  (95 % Wilson CI)")
+    ax2.set_ylim(0, 112)
+    ax2.yaxis.set_major_formatter(PercentFormatter(decimals=0))
+    ax2.set_ylabel("success rate (95 % Wilson CI)")
     ax2.grid(axis="y", alpha=0.3)
-    ax2.set_title(f"Held out: seed {s.holdout_seed}, N = {s.n_final}", fontsize=9.5)
-    fig.tight_layout()
+    held = f"Held out: seed {final['holdout_seed']}, N = {final['runs']}"
+    ax2.set_title(held + ("\nWORSE than the start" if worse else ""), fontsize=9.5)
     return save_png(fig, path, dpi=110)
