@@ -79,3 +79,68 @@ def test_errors_exit_1_with_message(capsys, tmp_path: Path) -> None:
 def test_usage_errors_exit_2(capsys) -> None:
     assert main(["simulate", "--bogus"]) == 2
     assert main([]) == 2
+
+
+# -- report: the figure's window ----------------------------------------------------------
+
+
+def _report_series(t, q, dq, mode):
+    from wheelarm_tools.report import ReportSeries
+
+    n = t.size
+    return ReportSeries(t, q, dq, np.zeros((n, 2)), np.zeros((n, 2)), q[:, 0], mode, "test")
+
+
+def test_report_default_window_is_the_transformation_not_the_whole_run(cfg):
+    """A 60 s run of the nominal transformation: the window ends a little after it settles."""
+    from wheelarm_control import metrics
+    from wheelarm_sim.closed_loop import simulate
+    from wheelarm_sim.plant import initial_state
+    from wheelarm_tools.report import default_window
+
+    res = simulate(cfg, initial_state(math.radians(-120.0)), 60.0, record_every=10)
+    series = _report_series(res.t, res.q, res.dq, res.mode)
+    m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=0.2)
+    settle = m.settle_time_s
+    assert 3.0 < settle < 10.0
+    start, end = default_window(series)
+    assert start == 0.0
+    assert end == pytest.approx(settle + max(1.0, 0.2 * settle), abs=0.011)
+
+
+def test_report_default_window_of_a_run_that_never_settles_ends_after_the_fault():
+    """It falls (FAULT at 8 s) and comes to rest at 10 s on its side, then 50 s of nothing."""
+    from wheelarm_control.supervisor import Mode
+    from wheelarm_tools.report import default_window
+
+    t = np.arange(0.0, 60.0, 0.01)
+    q = np.zeros((t.size, 3))
+    q[:, 0] = math.radians(95.0)  # on its side: never upright
+    dq = np.zeros((t.size, 3))
+    dq[t < 10.0, 0] = 1.0  # moving until 10 s
+    mode = np.where(t < 8.0, int(Mode.SMC), int(Mode.FAULT))
+    start, end = default_window(_report_series(t, q, dq, mode))
+    assert start == 0.0 and end == pytest.approx(1.2 * 9.99)  # the last moving sample + 20 %
+
+
+def test_report_figure_shows_the_window_and_says_the_summary_is_the_whole_run(
+    tmp_path, monkeypatch
+):
+    from wheelarm_tools import plots, report
+
+    t = np.arange(0.0, 60.0, 0.01)
+    q = np.zeros((t.size, 3))
+    series = _report_series(t, q, np.zeros_like(q), np.full(t.size, 1))
+    drawn = {}
+
+    def fake(runs, out_path, *, title=None):
+        drawn["t"], drawn["title"] = runs[0][1].t, title
+        Path(out_path).write_bytes(b"png")
+        return Path(out_path)
+
+    monkeypatch.setattr(plots, "plot_transformation", fake)
+    monkeypatch.setattr(report, "markdown", lambda summary, title: "")
+    report.write_report(series, {"x": 1}, tmp_path, "run", figure_window_s=(2.0, 7.5))
+    assert drawn["t"][0] == pytest.approx(2.0) and drawn["t"][-1] == pytest.approx(7.5)
+    assert "shown: 2.00 to 7.50 s of 59.99 s" in drawn["title"]
+    assert "the summary numbers cover the whole run" in drawn["title"]

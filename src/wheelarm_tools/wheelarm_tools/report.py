@@ -3,7 +3,9 @@
 ``summarize(state, true, r_m)`` takes the decoded series of ``series.load_run`` (no
 bag, no ROS) and returns a JSON-able dict; ``markdown(summary)`` renders it;
 ``write_report`` adds the Fig. 5/6-style figure (``wheelarm_tools.plots``) and
-writes the three files (each via a temporary file and rename).
+writes the three files (each via a temporary file and rename). The figure shows a
+window of the run (:func:`window`: ``--start``/``--end``, by default the
+transformation and a little after it); the summary always covers the whole run.
 
 The transformation starts at the first control tick whose mode is not IDLE (the
 simulator holds the plant until that first command), so times are counted from
@@ -24,8 +26,11 @@ import numpy as np
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.series import StateSeries, TrueSeries
 from wheelarm_control import metrics
+from wheelarm_control.errors import WheelarmError
 from wheelarm_control.files import write_text_atomic
 from wheelarm_control.supervisor import Mode
+
+from .preflight import Problems
 
 _HALF_DEG = math.radians(0.5)
 
@@ -75,6 +80,79 @@ def report_series(state: StateSeries, true: TrueSeries | None) -> ReportSeries:
         mode=state.mode[k0:],
         source=source,
     )
+
+
+#: A run counts as moving while some |dq_i| is above this [rad/s] (1 deg/s).
+MOVING_RAD_S = math.radians(1.0)
+#: The default window ends this long after the transformation: max(1 s, 20 % of it).
+WINDOW_MARGIN_S = 1.0
+WINDOW_MARGIN_FRACTION = 0.2
+
+
+def default_window(series: ReportSeries) -> tuple[float, float]:
+    """The figure's default window [s]: from the start of SMC to a little after the
+    transformation, not the whole recording (a 65 s run would squeeze it to the left).
+
+    The transformation ends when the run settles (q1, q3 within 0.5 deg, dq2 within
+    0.5 deg/s, :func:`wheelarm_control.metrics.transformation_metrics`), or, if it never
+    does, at the later of the last mode change (a FAULT) and the end of motion (every
+    |dq_i| below 1 deg/s from then on). The window ends max(1 s, 20 %) after that,
+    at most at the end of the run.
+    """
+    t = series.t
+    m = metrics.transformation_metrics(t, series.q, series.dq, series.u, series.mode, r_m=1.0)
+    end = m.settle_time_s
+    if not math.isfinite(end):
+        moving = np.flatnonzero(np.max(np.abs(series.dq), axis=1) > MOVING_RAD_S)
+        switches = np.flatnonzero(series.mode[1:] != series.mode[:-1]) + 1
+        last = [t[moving[-1]]] if moving.size else []
+        last += [t[switches[-1]]] if switches.size else []
+        end = max(last, default=float(t[-1]))
+    end += max(WINDOW_MARGIN_S, WINDOW_MARGIN_FRACTION * end)
+    return float(t[0]), float(min(end, t[-1]))
+
+
+def window(
+    series: ReportSeries, start_s: float | None = None, end_s: float | None = None
+) -> tuple[float, float]:
+    """The figure's window [s]: ``--start``/``--end`` (None: :func:`default_window`'s).
+
+    Raises
+    ------
+    WheelarmError
+        A bound outside the run (0 to its duration, from the first command) or a
+        start not before the end; every problem in one line.
+    """
+    duration = float(series.t[-1])
+    default_end = default_window(series)[1]
+    problems = Problems()
+    for option, v in (("--start", start_s), ("--end", end_s)):
+        if v is not None and not 0.0 <= v <= duration:
+            problems.add(
+                f"{option} {v:g}: outside the run, which lasts {duration:.2f} s from the "
+                "first command"
+            )
+    problems.raise_any()
+    start = start_s if start_s is not None else 0.0
+    if end_s is not None:
+        end = end_s
+    elif default_end > start:
+        end = default_end
+    else:  # a --start after the transformation: up to the end of the run
+        end = duration
+    if not start < end:
+        raise WheelarmError(f"--start {start:g} --end {end:g}: the start must be before the end")
+    return start, end
+
+
+def crop(series: ReportSeries, start_s: float, end_s: float) -> ReportSeries:
+    """The samples of ``series`` with start_s <= t <= end_s (times unchanged)."""
+    keep = (series.t >= start_s) & (series.t <= end_s)
+    if np.count_nonzero(keep) < 2:
+        raise WheelarmError(
+            f"--start {start_s:g} --end {end_s:g}: fewer than two control periods in the window"
+        )
+    return ReportSeries(*(a[keep] for a in series[:-1]), source=series.source)
 
 
 def _num(v: float) -> float | None:
@@ -190,13 +268,29 @@ def markdown(summary: dict[str, Any], title: str = "wheelarm run") -> str:
 
 
 def write_report(
-    series: ReportSeries, summary: dict[str, Any], out_dir: Path | str, title: str = "wheelarm run"
+    series: ReportSeries,
+    summary: dict[str, Any],
+    out_dir: Path | str,
+    title: str = "wheelarm run",
+    figure_window_s: tuple[float, float] | None = None,
 ) -> dict[str, Path]:
-    """Write ``transformation.png``, ``summary.json`` and ``summary.md`` into ``out_dir``."""
+    """Write ``transformation.png``, ``summary.json`` and ``summary.md`` into ``out_dir``.
+
+    The figure shows ``figure_window_s`` (default: :func:`default_window`) and says
+    so; the summary covers the whole run.
+    """
     from .plots import plot_transformation
 
     out = Path(out_dir)
-    png = plot_transformation([(series.source, series)], out / "transformation.png", title=title)
+    start, end = figure_window_s or default_window(series)
+    shown = crop(series, start, end)
+    duration = float(series.t[-1])
+    if (start, end) != (float(series.t[0]), duration):
+        title += (
+            f"\nshown: {start:.2f} to {end:.2f} s of {duration:.2f} s (--start/--end); "
+            "the summary numbers cover the whole run"
+        )
+    png = plot_transformation([(series.source, shown)], out / "transformation.png", title=title)
     js = write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     md = write_text_atomic(out / "summary.md", markdown(summary, title))
     return {"figure": png, "json": js, "markdown": md}
