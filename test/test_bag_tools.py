@@ -4,6 +4,7 @@ every bad input is one line on stderr, a non-zero exit, no traceback, nothing le
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import signal
@@ -281,3 +282,39 @@ def test_force_replaces_an_old_bag_a_file_or_an_empty_dir(tmp_path, old):
     assert rc == 0, err
     assert {p.name for p in out.iterdir()} == {"metadata.yaml", f"{out.name}_0.mcap"}
     assert [p.name for p in tmp_path.iterdir() if "replaced" in p.name] == []
+
+
+# -- rerun --set: the values ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "item, value",
+    [
+        ("c=1e4", 10000.0),  # YAML 1.1 (PyYAML) would give the string "1e4"
+        ("c=1E+2", 100.0),
+        ("k1=-2.5e-1", -0.25),
+        ("lambda1=3", 3),
+        ("c=.inf", math.inf),
+        ("q_lq=[1e4, 8, 3, 5, 1, 1]", [10000.0, 8, 3, 5, 1, 1]),
+        ("switch_enabled=false", False),
+        ("level1_law=robust", "robust"),
+    ],
+)
+def test_rerun_set_values_are_yaml_with_yaml_1_2_numbers(item, value):
+    from wheelarm_bag.rerun import parse_set
+
+    ((key, got),) = parse_set([item]).items()
+    assert key == item.partition("=")[0]
+    assert got == value and type(got) is type(value)
+
+
+def test_rerun_set_suggests_the_nearest_parameter():
+    from wheelarm_bag.errors import BagError
+    from wheelarm_bag.rerun import parse_set
+
+    with pytest.raises(
+        BagError, match=r"'lamda1' is not a controller parameter; did you mean 'lambda1'\?"
+    ):
+        parse_set(["lamda1=3"])
+    with pytest.raises(BagError, match="did you mean 'switch_q3_deg'"):
+        parse_set(["switch_q3=5"])

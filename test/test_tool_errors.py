@@ -211,6 +211,16 @@ REPORT: dict[str, Case] = {
     ),
     "no-bag": ("report", nothing, [], "required"),
     "unknown-option": ("report", good_bag, ["bag", "--bogus"], "--bogus"),
+    # the window is checked before the bag is read (good_bag is no real run)
+    "start-negative": ("report", good_bag, ["bag", "--start=-1"], "--start -1: must be >= 0 s"),
+    "end-before-start": (
+        "report", good_bag, ["bag", "--start", "5", "--end", "2"], "start must be before the end"
+    ),
+    "start-and-end-bad": (
+        "report", good_bag, ["bag", "--start=-1", "--end", "nan"],
+        "2 problems: --start -1: must be >= 0 s; --end nan: must be >= 0 s",
+    ),
+    "end-not-a-number": ("report", good_bag, ["bag", "--end", "soon"], "invalid float value"),
 }  # fmt: skip
 
 RERUN: dict[str, Case] = {
@@ -219,6 +229,10 @@ RERUN: dict[str, Case] = {
     "set-unknown-key": ("rerun", good_bag, ["bag", "--set", "bogus=1"], "KEY=VALUE"),
     "set-no-value": ("rerun", good_bag, ["bag", "--set", "k1"], "KEY=VALUE"),
     "set-bad-yaml": ("rerun", good_bag, ["bag", "--set", "k1=["], "not a YAML"),
+    "set-misspelt-key": (
+        "rerun", good_bag, ["bag", "--set", "lamda1=3"],
+        "'lamda1' is not a controller parameter; did you mean 'lambda1'?",
+    ),
     "tolerance-negative": ("rerun", good_bag, ["bag", "--tolerance-a=-1"], ">= 0"),
     "no-bag": ("rerun", nothing, [], "required"),
 }  # fmt: skip
@@ -499,6 +513,57 @@ def test_report_force_replaces_an_old_report(tmp_path, recorded_bag):
         "notes.txt", "summary.json", "summary.md", "transformation.png",
     ]  # fmt: skip
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["samples"] > 100
+
+
+def test_report_start_end_window_the_figure_and_the_summary_covers_the_run(tmp_path, recorded_bag):
+    proc = run_tool(
+        "report", [str(recorded_bag), "-o", "w", "--start", "0.5", "--end", "1.5"], tmp_path
+    )
+    assert proc.returncode == 0, proc.stderr.decode()
+    whole = json.loads((tmp_path / "w" / "summary.json").read_text())
+    assert whole["figure_window_s"] == [0.5, 1.5]
+    assert whole["duration_s"] > 1.9  # the summary: the whole 2 s run, not the window
+    assert run_tool("report", [str(recorded_bag), "-o", "d"], tmp_path).returncode == 0
+    default = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert default["figure_window_s"][0] == 0.0
+    assert {k: v for k, v in default.items() if k not in ("bag", "figure_window_s")} == {
+        k: v for k, v in whole.items() if k not in ("bag", "figure_window_s")
+    }
+
+
+@pytest.mark.parametrize(
+    "args, why",
+    [
+        (["--start", "100"], "--start 100: outside the run, which lasts "),
+        (["--start", "100", "--end", "200"], "2 problems: --start 100: outside the run"),
+        (["--start", "1.0", "--end", "1.005"], "fewer than two control periods"),
+    ],
+)
+def test_report_a_window_outside_the_run_is_one_line(tmp_path, recorded_bag, args, why):
+    proc = run_tool("report", [str(recorded_bag), "-o", "out", *args], tmp_path)
+    line = assert_one_line_error(proc, "report")
+    assert why in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_rerun_prints_a_few_lines_and_json_only_when_asked(tmp_path, recorded_bag):
+    proc = run_tool("rerun", [str(recorded_bag), "--set", "lambda1=3", "--closed-loop"], tmp_path)
+    assert proc.returncode == 0, proc.stderr.decode()
+    lines = proc.stdout.decode().splitlines()
+    assert 4 <= len(lines) <= 7, lines
+    assert lines[0].startswith("deterministic: yes (recorded sensors -> commands: max |du| ")
+    assert lines[1].startswith("switch to LQR: recorded ")
+    assert lines[2].startswith("what-if lambda1=3 (open loop, along the recorded trajectory)")
+    assert lines[-1] == "(--json prints every number)"
+    proc = run_tool("rerun", [str(recorded_bag), "--json"], tmp_path)
+    assert proc.returncode == 0 and proc.stdout.count(b"\n") == 1, proc.stdout
+    assert json.loads(proc.stdout)["deterministic"] is True
+
+
+def test_rerun_set_reads_1e4_as_the_number_yaml_1_2_makes_it(tmp_path, recorded_bag):
+    proc = run_tool("rerun", [str(recorded_bag), "--set", "c=1e4", "--json"], tmp_path)
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert json.loads(proc.stdout)["what_if"]["changes"] == {"c": 10000.0}
 
 
 def test_the_run_directory_holds_what_the_readme_says(recorded_bag):

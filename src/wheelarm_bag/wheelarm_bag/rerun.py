@@ -2,6 +2,9 @@
 
 ``rerun BAG [--set lambda1=3 --set k1=4 ...] [--closed-loop] [--json]``
 
+It prints a few lines (deterministic or not, the switch times, the what-if, the
+closed loop); ``--json`` prints every number as one JSON object.
+
 The node's own tick (:func:`wheelarm_control.tick.tick`: start-up gating, the
 estimator, the mode machine) runs once per recorded ``controller/state``
 tick, on the latest sensor sample whose stamp is at or before the tick (in
@@ -31,8 +34,10 @@ nothing but its result on stdout.
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -199,17 +204,61 @@ def run_params(run: BagRun) -> tuple[ControllerParams, dict[str, Any]]:
     return ControllerParams.from_mapping(values), extra
 
 
+#: A number as YAML 1.2 (the core schema) reads it. PyYAML follows YAML 1.1, whose float
+#: needs a dot, so ``1e4`` would be the string "1e4" and ``c=1e4`` a type error.
+_YAML12_INT = re.compile(r"[-+]?[0-9]+")
+_YAML12_FLOAT = re.compile(
+    r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?|[-+]?\.(inf|Inf|INF)|\.(nan|NaN|NAN)"
+)
+
+
+def _yaml12_number(v: Any) -> Any:
+    """A string that YAML 1.2 reads as a number, as that number (lists element-wise)."""
+    if isinstance(v, list):
+        return [_yaml12_number(x) for x in v]
+    if not isinstance(v, str):
+        return v
+    text = v.strip()
+    if _YAML12_INT.fullmatch(text):
+        return int(text)
+    if _YAML12_FLOAT.fullmatch(text):
+        special = "inf" in text.lower() or "nan" in text.lower()
+        return float(text.replace(".", "", 1) if special else text)  # ".inf" -> "inf"
+    return v
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: a YAML scalar or list, numbers read as YAML 1.2 reads them.
+
+    Raises
+    ------
+    yaml.YAMLError
+        Not valid YAML.
+    """
+    return _yaml12_number(yaml.safe_load(text))
+
+
 def parse_set(items: list[str]) -> dict[str, Any]:
-    """``["lambda1=3", "k1=4"]`` -> {"lambda1": 3.0, "k1": 4.0} (values parsed as YAML)."""
+    """``["lambda1=3", "c=1e4"]`` -> {"lambda1": 3, "c": 10000.0}.
+
+    Values are YAML, with YAML 1.2's numbers (:func:`parse_value`). An unknown key is
+    refused with the nearest known one (``lamda1``: did you mean 'lambda1'?).
+    """
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
-        if not sep or key not in CONTROLLER_KEYS:
-            raise BagError(
-                f"--set {item!r}: expected KEY=VALUE with KEY one of {', '.join(CONTROLLER_KEYS)}"
+        if not sep:
+            raise BagError(f"--set {item!r}: expected KEY=VALUE, e.g. lambda1=3")
+        if key not in CONTROLLER_KEYS:
+            near = difflib.get_close_matches(key, CONTROLLER_KEYS, n=1)
+            hint = (
+                f"did you mean '{near[0]}'?"
+                if near
+                else f"expected KEY=VALUE with KEY one of {', '.join(CONTROLLER_KEYS)}"
             )
+            raise BagError(f"--set {item!r}: {key!r} is not a controller parameter; {hint}")
         try:
-            out[key] = yaml.safe_load(value)
+            out[key] = parse_value(value)
         except yaml.YAMLError:
             raise BagError(f"--set {item!r}: the value is not a YAML scalar or list") from None
     return out
@@ -297,7 +346,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--closed-loop", action="store_true", help="also simulate old vs new gains")
     p.add_argument("--tolerance-a", type=float, default=1e-6, help="pipeline check: max |du| [A]")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object (default: a short summary)"
+    )
     args = p.parse_args(argv)
     return run(PROG, lambda: _main(args))
 
@@ -314,8 +365,49 @@ def _main(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result))
     else:
-        print(json.dumps(result, indent=2))
+        print("\n".join(summary_lines(result, args.tolerance_a)))
     return 0
+
+
+def _s(v: float | None) -> str:
+    return "none" if v is None else f"{v:.2f} s"
+
+
+def _du(c: dict[str, Any]) -> str:
+    return f"max |du| arm {c['max_abs_du_arm_a']:.3g} A, wheel {c['max_abs_du_wheel_a']:.3g} A"
+
+
+def summary_lines(result: dict[str, Any], tolerance_a: float) -> list[str]:
+    """The result of :func:`analyse` for a person: a few lines (``--json`` has it all)."""
+    pipe, sup = result["pipeline"], result["supervisor"]
+    verdict = "yes" if result["deterministic"] else "NO"
+    lines = [
+        f"deterministic: {verdict} (recorded sensors -> commands: {_du(pipe)} over "
+        f"{pipe['ticks']} ticks, tolerance {tolerance_a:g} A; recorded estimate -> "
+        f"command: {_du(sup)})",
+        f"switch to LQR: recorded {_s(result['recorded_switch_time_s'])}, "
+        f"re-run {_s(result['rerun_switch_time_s'])}",
+    ]
+    if (w := result.get("what_if")) is not None:
+        changes = ", ".join(f"{k}={v}" for k, v in w["changes"].items())
+        rms = w["s1_rms_rad_s"]
+        lines += [
+            f"what-if {changes} (open loop, along the recorded trajectory): {_du(w)}, "
+            f"{w['ticks_differing']} of {w['ticks']} ticks differ, "
+            f"switch {_s(w['switch_time_s'])}, "
+            f"rms s1 {rms['recorded_gains']:.3g} -> {rms['new_gains']:.3g} rad/s",
+        ]
+    if (c := result.get("closed_loop")) is not None:
+        for name in ("recorded_gains", "new_gains"):
+            m = c[name]
+            lines.append(
+                f"closed loop ({name.replace('_', ' ')}, simulated {c['duration_s']:g} s): "
+                f"largest wheel angle {m['max_wheel_angle_deg']:.1f} deg, peak arm / wheel "
+                f"{m['peak_arm_current_a']:.2f} / {m['peak_wheel_current_a']:.2f} A, "
+                f"switch {_s(m['switch_time_s'])}"
+            )
+    lines.append("(--json prints every number)")
+    return lines
 
 
 if __name__ == "__main__":
