@@ -430,3 +430,53 @@ def test_the_success_axis_of_tune_png_is_a_sensible_percent_range(rates):
     assert hi - lo >= 10.0 - 1e-9  # at least ten percentage points
     assert lo < min(rates) and max(rates) < hi  # every point inside, none on the edge
     assert lo > min(rates) - 10.0  # a search from 95 % to 99 % is not flattened into 0...100
+
+
+def _fake_result(start_ok: int, tuned_ok: int, start_objective: float):
+    from types import SimpleNamespace
+
+    from wheelarm_tools.tune import TuneResult
+
+    def study(k):
+        return SimpleNamespace(n_success=k, spec=SimpleNamespace(n_runs=1000))
+
+    r = SimpleNamespace(
+        settings=TuneSettings(n=1, iterations=1, popsize=5),
+        final_start=study(start_ok),
+        final_tuned=study(tuned_ok),
+        start_terms=SimpleNamespace(objective=start_objective),
+    )
+    r.worse_than_start = TuneResult.worse_than_start.fget(r)
+    r.start_refused = TuneResult.start_refused.fget(r)
+    return r
+
+
+def test_worse_means_fewer_held_out_successes_and_a_refused_start_is_no_fallback():
+    from wheelarm_tools.cli_tune import worse_line
+    from wheelarm_tools.tune import INVALID_OBJECTIVE
+
+    user = _fake_result(446, 184, 0.6)  # the new user's run: 44.6 % -> 18.4 %
+    assert user.worse_than_start and not user.start_refused
+    line = worse_line(user, params_written=False, kept_old=True)
+    assert line.startswith(
+        "wheelarm tune: WORSE: the tuned design succeeds in 18.4 % of the held-out runs "
+        "(seed 0, N = 1000), the start in 44.6 %; controller_tuned.yaml not written"
+    ), line
+    assert "the one already in --out is left as it was" in line and "(--n 1)" in line
+    assert not _fake_result(446, 446, 0.6).worse_than_start  # equal is not worse
+    # stage 2 of the robust design: its start breaks --max-nominal-wheel-deg
+    stage2 = _fake_result(975, 974, INVALID_OBJECTIVE)
+    assert stage2.worse_than_start and stage2.start_refused
+    note = worse_line(stage2, params_written=True, kept_old=False)
+    assert note.startswith("wheelarm tune: note: ") and "is written" in note, note
+
+
+def test_the_committed_tune_figures_draw_from_their_json(tmp_path):
+    from conftest import REPO_ROOT
+    from wheelarm_tools.plots import plot_tune
+
+    for stage in ("stage1", "stage2"):
+        summary = json.loads(
+            (REPO_ROOT / "docs" / "results" / "tune" / f"{stage}.json").read_text()
+        )
+        assert plot_tune(summary, tmp_path / f"{stage}.png").stat().st_size > 10_000

@@ -58,11 +58,14 @@ The held-out check: after the search the start and the tuned design are both run
 --n-final times on --holdout-seed. If the tuned design succeeds less often, one line
 says so (WORSE: ...), controller_tuned.yaml is not written (tune.json, tune.md and
 tune.png are) and the exit code is {EXIT_WORSE}; --keep-worse writes it and exits 0.
+A start that breaks --max-nominal-wheel-deg is no design to fall back on: then the
+line is a note and the file is written.
 
 Cost: (--iterations + 1) x --popsize evaluations of --n runs each, then 2 x --n-final
 runs; the first line printed is the estimate. The smallest useful search is about
---n 50 --iterations 5 --popsize 8 --n-final 200; --n below about 50 mostly fits the
-noise of the tuning seed (the held-out figure then often comes out worse).
+--n 50 --iterations 5 --popsize 8 --n-final 200 (the paper's design: 43 % -> 63 %
+held out); --n 1 --iterations 1 --popsize 5 fits the tuning seed's noise (44.7 % ->
+18.5 %), and its default --n-final 1000 is then most of the wall time.
 """
 
 
@@ -193,6 +196,13 @@ def _rate(res) -> str:
 def worse_line(result, params_written: bool, kept_old: bool) -> str:
     """The one line that says the tuned design lost to the start on the held-out seed."""
     s = result.settings
+    if result.start_refused:
+        return (
+            f"wheelarm tune: note: the tuned design succeeds in {_rate(result.final_tuned)} of "
+            f"the held-out runs (seed {s.holdout_seed}, N = {s.n_final}), the start in "
+            f"{_rate(result.final_start)}, but the start breaks the search's rules "
+            "(--max-nominal-wheel-deg), so controller_tuned.yaml is written"
+        )
     if params_written:
         what = "controller_tuned.yaml written all the same (--keep-worse)"
     else:
@@ -250,7 +260,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     with tune.ChunkRunner(args.engine, workers, args.scheduler) as runner:
         result = tune.run_tune(robot, ctrl, space, settings, runner, progress)
     worse = result.worse_than_start
-    params_written = not worse or args.keep_worse
+    # a start outside the rules (the travel bound) is no design to fall back on
+    params_written = not worse or result.start_refused or args.keep_worse
     summary = tune_report.summary(result, params_file_written=params_written)
     with outputs.writing():
         from .plots import plot_tune  # matplotlib only when a figure is drawn
@@ -268,7 +279,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         log(f"wrote {w}")
     if worse:
         log(worse_line(result, params_written, "controller_tuned.yaml" in outputs.replaced))
-    code = EXIT_WORSE if worse and not args.keep_worse else 0
+    code = 0 if params_written else EXIT_WORSE
     if args.json:
         print_json(summary)
         return code

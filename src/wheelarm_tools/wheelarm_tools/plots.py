@@ -312,7 +312,7 @@ def plot_robustness(
     ax2.set_yticks(y, keys)
     ax2.invert_yaxis()
     ax2.set_xlabel("failure rate [%] of the runs with the parameter's factor below / above 1")
-    ax2.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False)
+    ax2.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
     ax2.grid(axis="x", alpha=0.3)
     ax2.set_title(
         f"Which parameter: failures at +/- {100 * main.spec.mismatch:.0f} %\n"
@@ -363,7 +363,11 @@ def plot_tune(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
     it = np.array([h["iteration"] for h in history])
     obj = np.array([h["objective"] for h in history])
     rate = 100 * np.array([h["success_rate"] for h in history])
-    start_rate = 100 * summary["start_tuning_seed"]["success_rate"]
+    from .tune import INVALID_OBJECTIVE
+
+    # a start the search's rules refuse (the travel bound) has no success rate to show
+    start = summary["start_tuning_seed"]
+    start_rate = None if start["objective"] >= INVALID_OBJECTIVE else 100 * start["success_rate"]
     fig, (ax1, ax2) = plt.subplots(
         1, 2, figsize=(10.5, 4.0), gridspec_kw={"width_ratios": [1.6, 1.0]}, layout="constrained"
     )
@@ -373,19 +377,32 @@ def plot_tune(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
     ax1.grid(alpha=0.3)
     twin = ax1.twinx()
     twin.plot(it, rate, "s-", color="#377eb8", ms=3, lw=1.2)
-    twin.axhline(start_rate, color="#377eb8", ls=":", lw=1.0)
-    twin.annotate(
-        "start design",
-        (it[0], start_rate),
-        xytext=(4, 3),
-        textcoords="offset points",
-        ha="left",
-        va="bottom",
-        fontsize=8,
-        color="#377eb8",
-    )
+    if start_rate is not None:
+        twin.axhline(start_rate, color="#377eb8", ls=":", lw=1.0)
+    if start_rate is not None:
+        twin.annotate(
+            "start design",
+            (it[0], start_rate),
+            xytext=(4, 3),
+            textcoords="offset points",
+            ha="left",
+            va="bottom",
+            fontsize=8,
+            color="#377eb8",
+        )
+    else:  # at the right end, clear of the objective's first drop
+        twin.annotate(
+            "start design: refused by the search's rules",
+            (it[-1], rate[-1]),
+            xytext=(0, -5),
+            textcoords="offset points",
+            ha="right",
+            va="top",
+            fontsize=8,
+            color="#377eb8",
+        )
     ax1.xaxis.set_major_locator(MaxNLocator(integer=True))
-    twin.set_ylim(*rate_limits([*rate, start_rate]))
+    twin.set_ylim(*rate_limits([*rate] + ([] if start_rate is None else [start_rate])))
     twin.yaxis.set_major_formatter(PercentFormatter(decimals=0))
     twin.set_ylabel(
         f"its success rate (tuning seed {s['seed']}, N = {s['runs_per_evaluation']})",
@@ -399,7 +416,7 @@ def plot_tune(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
     names = ("start", "tuned")
     r = 100 * np.array([final[k]["success_rate"] for k in names])
     ci = 100 * np.array([final[k]["ci95_wilson"] for k in names])
-    worse = r[1] < r[0]
+    worse = r[1] < r[0] and start_rate is not None
     colours = ["#999999", "#e41a1c" if worse else "#4daf4a"]
     ax2.bar(names, r, color=colours, width=0.55)
     ax2.errorbar(names, r, yerr=np.abs(ci.T - r), fmt="none", ecolor="k", capsize=5)

@@ -333,6 +333,12 @@ class TuneResult:
         """
         return self.final_tuned.n_success < self.final_start.n_success
 
+    @property
+    def start_refused(self) -> bool:
+        """The start itself breaks the search's rules (say ``max_nominal_wheel_deg``), so
+        a tuned design that succeeds less often is the price of the rule, not a loss."""
+        return self.start_terms.objective >= INVALID_OBJECTIVE
+
 
 def run_tune(
     robot: RobotParams,

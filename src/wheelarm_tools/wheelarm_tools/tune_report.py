@@ -94,6 +94,7 @@ def summary(result: TuneResult, *, params_file_written: bool = True) -> dict[str
     """``tune.json``: settings, space, the objective per iteration, the final figures.
 
     ``final.worse_than_start``: the tuned design did worse on the held-out seed;
+    ``final.start_refused``: the start breaks the search's rules (then that is no loss);
     ``params_file_written``: whether controller_tuned.yaml was written (see cli_tune).
     """
     s = result.settings
@@ -148,6 +149,7 @@ def summary(result: TuneResult, *, params_file_written: bool = True) -> dict[str
             "start": final_json(result.final_start),
             "tuned": final_json(result.final_tuned),
             "worse_than_start": result.worse_than_start,
+            "start_refused": result.start_refused,
         },
         "params_file_written": params_file_written,
         "changes": result.changes,
@@ -194,7 +196,7 @@ def markdown(result: TuneResult) -> str:
         "",
     ]
     tail = ["", f"Objective: {summary(result)['objective']['formula']}."]
-    if result.worse_than_start:
+    if result.worse_than_start and not result.start_refused:
         tail.append(
             "**Worse than the start on the held-out seed**: the search fitted the noise of "
             "the tuning seed (raise --n and --iterations); keep the starting design."
