@@ -323,6 +323,22 @@ class TuneResult:
     final_tuned: StudyResult
     wall_s: float
 
+    @property
+    def worse_than_start(self) -> bool:
+        """The tuned design succeeds in fewer held-out runs than the start (same runs).
+
+        The search keeps the start if nothing beats it on the tuning seed, but a design
+        that beat it there can still lose on the held-out seed: with few runs per
+        evaluation (``--n``) the tuner fits that seed's noise.
+        """
+        return self.final_tuned.n_success < self.final_start.n_success
+
+    @property
+    def start_refused(self) -> bool:
+        """The start itself breaks the search's rules (say ``max_nominal_wheel_deg``), so
+        a tuned design that succeeds less often is the price of the rule, not a loss."""
+        return self.start_terms.objective >= INVALID_OBJECTIVE
+
 
 def run_tune(
     robot: RobotParams,
