@@ -1,16 +1,24 @@
-"""Reading a bag: raw records only; decoding is a separate step (``decode``)."""
+"""Reading a bag: raw records only; decoding is a separate step (``decode``).
+
+Every read first checks the bag: ``metadata.yaml`` must be rosbag2 metadata, and each MCAP
+file it lists must pass its CRCs (:mod:`wheelarm_bag.integrity`); a damaged bag is a
+``BagError`` that names the damaged chunk (time range, topics, messages) and ``recover``.
+"""
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from rosbags.rosbag2 import Reader, ReaderError
+from rosbags.serde import SerdeError
 from rosbags.typesys.store import Typestore
 
 from .errors import BagError
-from .metadata import METADATA_NAME
+from .integrity import check_bag, damage_summary
+from .metadata import METADATA_NAME, read_metadata
 from .typestore import make_typestore
 
 
@@ -42,6 +50,30 @@ def check_bag_dir(bag: Path | str) -> Path:
     return path
 
 
+def check_bag_intact(bag: Path | str) -> Path:
+    """:func:`check_bag_dir`, then the bag's metadata and CRCs; a BagError names the damage."""
+    path = check_bag_dir(bag)
+    data = read_metadata(path)
+    info = data.get("rosbag2_bagfile_information") if data is not None else None
+    if not isinstance(info, dict):
+        raise BagError(
+            f"{bag}: its {METADATA_NAME} is not rosbag2 metadata (not YAML with a "
+            f"rosbag2_bagfile_information mapping); `recover {bag}` rebuilds it from the files"
+        )
+    files = info.get("relative_file_paths")
+    names = [Path(f).name for f in files if isinstance(f, str)] if isinstance(files, list) else []
+    start = info.get("starting_time")
+    origin = start.get("nanoseconds_since_epoch") if isinstance(start, dict) else 0
+    damage = check_bag(path, names)
+    if damage:
+        origin = origin if isinstance(origin, int) else 0
+        raise BagError(
+            f"{bag}: damaged, not read: {damage_summary(damage, origin)} "
+            f"(times from the bag's start); `recover {bag}` keeps the intact rest"
+        )
+    return path
+
+
 def _bag_error(bag: Path | str, err: BaseException) -> BagError:
     """A BagError for anything rosbags raised reading ``bag`` (its errors, or the
     KeyError/TypeError/struct.error a malformed file gives it)."""
@@ -53,7 +85,7 @@ def _bag_error(bag: Path | str, err: BaseException) -> BagError:
 
 def topic_types(bag: Path | str) -> dict[str, str]:
     """Topic -> message type of every topic in ``bag``."""
-    path = check_bag_dir(bag)
+    path = check_bag_intact(bag)
     try:
         with Reader(path) as reader:
             return {c.topic: c.msgtype for c in reader.connections}
@@ -74,7 +106,7 @@ def iter_raw(bag: Path | str, topics: Iterable[str] | None = None) -> Iterator[R
         (``recover`` repairs a bag left by a killed recorder).
     """
     wanted = None if topics is None else {_norm(t) for t in topics}
-    path = check_bag_dir(bag)
+    path = check_bag_intact(bag)
     try:
         with Reader(path) as reader:
             conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
@@ -98,5 +130,13 @@ def read_messages(
     ts = typestore if typestore is not None else make_typestore(tuple(topic_types(bag).values()))
     out: dict[str, list[tuple[int, Any]]] = {}
     for rec in iter_raw(bag, topics):
-        out.setdefault(rec.topic, []).append((rec.timestamp_ns, decode(ts, rec)))
+        try:
+            msg = decode(ts, rec)
+        except (SerdeError, ValueError, IndexError, struct.error) as err:
+            # a bag without CRCs (written before them) can hide a damaged message
+            raise BagError(
+                f"{bag}: a {rec.topic} message at {rec.timestamp_ns} ns cannot be decoded "
+                f"({type(err).__name__}): the bag is damaged; `recover {bag}` checks it"
+            ) from None
+        out.setdefault(rec.topic, []).append((rec.timestamp_ns, msg))
     return out

@@ -14,6 +14,9 @@ Three changes to ``rosbags.rosbag2.storage_mcap.McapWriter`` and ``Sqlite3Writer
   otherwise commits only on close). ``finish_at_checkpoint()`` closes the file as it
   was at the last checkpoint (for a full disk: what did not fit is cut off, the rest
   gets its summary and footer).
+* **CRCs.** rosbags writes 0 ("not computed") in every MCAP CRC, so a flipped bit
+  passed unnoticed. Each chunk gets its ``uncompressed_crc`` as it is written, and a
+  closed file its data-section and summary CRCs (:mod:`wheelarm_bag.integrity`).
 * **MCAP channel metadata as rosbag2 writes it:** ``offered_qos_profiles`` and
   ``topic_type_hash`` (rosbags writes only the first). Schemas and channels are written
   as top-level records (allowed by the MCAP spec) rather than into the pending chunk,
@@ -23,6 +26,8 @@ Three changes to ``rosbags.rosbag2.storage_mcap.McapWriter`` and ``Sqlite3Writer
 from __future__ import annotations
 
 import sqlite3
+import struct
+import zlib
 from collections import defaultdict
 from contextlib import suppress
 from dataclasses import dataclass
@@ -43,6 +48,8 @@ from rosbags.rosbag2.storage_mcap import (
     write_string,
 )
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+
+from .integrity import CHUNK_CRC_OFFSET, seal_crcs
 
 __all__ = ["McapStorage", "RosbagWriter", "Sqlite3Storage", "storage_file_of"]
 
@@ -116,6 +123,24 @@ class McapStorage(McapWriter):
         )
         self.channel_stats[connection.id] = 0
         write_channel(self.bio, self.channels[-1], self.schemas)
+
+    def close_chunk(self) -> None:
+        """Write the pending chunk (rosbags), then put its CRC in place of rosbags' 0."""
+        crc = zlib.crc32(self.chunk.bio.getvalue())
+        start = self.bio.tell()
+        super().close_chunk()
+        end = self.bio.tell()
+        self.bio.seek(start + CHUNK_CRC_OFFSET)
+        self.bio.write(struct.pack("<I", crc))
+        self.bio.seek(end)
+
+    def close(self, version: int, metadata: str) -> None:
+        """Write the summary and footer (rosbags), then the data-section and summary CRCs."""
+        super().close(version, metadata)
+        try:
+            seal_crcs(self.path)
+        except ValueError as err:  # rosbags laid the file out otherwise: a bug here
+            raise WriterError(str(err)) from None
 
     def checkpoint(self) -> None:
         """Write the pending chunk and flush: what was written so far survives a SIGKILL."""
