@@ -222,7 +222,12 @@ def test_one_file_layout_metadata_and_rosbags_anyreader(tmp_path):
     assert meta["message_count"] == 250 * N_TOPICS
     assert meta["files"][0]["message_count"] == 250 * N_TOPICS
     assert meta["duration"]["nanoseconds"] == 249 * 10_000_000
-    assert meta["custom_data"] == {"wheelarm.test": "yes"}
+    # the caller's entries, and the writer's own record for recover's bound on a kill
+    assert meta["custom_data"] == {
+        "wheelarm.test": "yes",
+        "wheelarm.flush_period_s": "0.5",
+        "wheelarm.max_checkpoint_messages": str(50 * N_TOPICS + 1),  # 0.5 s at 100 Hz
+    }
     ts = make_typestore()
     for t in meta["topics_with_message_count"]:
         tm = t["topic_metadata"]
@@ -569,7 +574,10 @@ def test_disk_full_closes_the_bag_at_its_last_checkpoint(tmp_path, monkeypatch):
     assert assert_prefix(bag) == 150
     with AnyReader([bag]) as reader:
         assert sum(1 for _ in reader.messages()) == kept
-    assert not recover(bag).data_lost  # nothing the bag claims is missing
+    # recover agrees with the writer's own count of what it could not store
+    result = recover(bag)
+    assert result.data_lost and result.dropped_messages == writer.dropped
+    assert result.lost_messages == writer.dropped and result.message_count == kept
 
 
 @contextmanager

@@ -76,9 +76,10 @@ class Damage(NamedTuple):
     messages: int | None
     detail: str
 
-    def describe(self, origin_ns: int) -> str:
+    def describe(self, origin_ns: int, *, with_file: bool = True) -> str:
         """One phrase: where, what, which messages (times in s from ``origin_ns``)."""
-        text = f"{self.file}: damaged {self.region} at byte {self.offset}"
+        text = f"{self.file}: " if with_file else ""
+        text += f"damaged {self.region} at byte {self.offset}"
         a, b = (self.start_ns - origin_ns) * _NS, (self.end_ns - origin_ns) * _NS
         if self.end_ns:
             text += f", {a:.2f}-{b:.2f} s"
@@ -185,10 +186,10 @@ def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
     """Records of the MCAP file ``path`` in order, the messages of intact chunks only.
 
     Each damaged region found is appended to ``damage`` (a chunk whose CRC does not match
-    is skipped and reading goes on). A file that ends early (no footer: a killed
-    recorder) ends the records quietly; a file whose records break off before its
-    footer is a ``structure`` damage. Chunks with CRC 0 (files written before CRCs were
-    written) cannot be checked and count as intact.
+    is skipped and reading goes on). The records of a file without its footer (a killed
+    recorder) end quietly where they break off; those of a closed file (a footer at its
+    end) breaking off before the footer are a ``structure`` damage. Chunks with CRC 0
+    (files written before CRCs were) cannot be checked and count as intact.
     """
     name = path.name
     with path.open("rb") as f:
@@ -208,10 +209,10 @@ def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
                 if pending is not None and pending.damaged:
                     damage.append(_chunk_damage(name, pending, topics, None))
                 return
-            except _READ_ERRORS as err:
+            except _READ_ERRORS as err:  # the records break off here
                 if pending is not None and pending.damaged:
                     damage.append(_chunk_damage(name, pending, topics, None))
-                if closed or not isinstance(err, EOFError):
+                if closed:  # a file without its footer just ends (a killed recorder)
                     what = f"records cannot be read on: {type(err).__name__}"
                     damage.append(Damage(name, "structure", start, last_ns, 0, (), None, what))
                 return

@@ -20,6 +20,12 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from wheelarm_control.files import write_text_atomic
 
 METADATA_NAME = "metadata.yaml"
+#: What the writer itself records in ``custom_data`` for ``recover``: its checkpoint
+#: period [s], the most messages it took between two checkpoints (what a hard kill can
+#: lose), and the messages it dropped after a storage error (written by ``abort``).
+FLUSH_PERIOD_KEY = "wheelarm.flush_period_s"
+CHECKPOINT_MESSAGES_KEY = "wheelarm.max_checkpoint_messages"
+DROPPED_KEY = "wheelarm.dropped_messages"
 VERSION = 9
 
 

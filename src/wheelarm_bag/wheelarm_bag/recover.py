@@ -36,26 +36,28 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import sqlite3
 import sys
 from collections.abc import Iterator
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
 import yaml
-from mcap.exceptions import McapError
 from mcap.records import Channel, Footer, Message, Schema
 from mcap.records import Metadata as McapMetadata
-from mcap.stream_reader import StreamReader
 from rosbags.rosbag2 import StoragePlugin, WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 
 from .errors import BagError
+from .integrity import Damage, check_mcap, iter_checked
 from .metadata import METADATA_NAME, VERSION, FileInfo, TopicSpec, bag_metadata, write_metadata
 from .recover_channels import bag_topics, file_channels, mismatched_topics
 from .recover_report import (
     BEFORE_RECOVER,
+    Expected,
     FileScan,
     RecoverResult,
     compare_files,
@@ -68,27 +70,29 @@ from .recover_report import (
 )
 from .storage import RosbagWriter
 from .tool import EXIT_DATA_LOST, OneLineParser, run
-from .writer import PARTIAL_DIR
+from .writer import PARTIAL_DIR, RESERVE_NAME
 
 PROG = "recover"
 SALVAGED_SUFFIX = ".salvaged"
+#: A closed file with a damaged chunk (CRC mismatch), rewritten without it.
+DAMAGED_SUFFIX = ".damaged"
 #: A closed file rewritten only to give its channels the QoS metadata.yaml lists.
 RELABELLED_SUFFIX = ".before-recover"
 _WORK_DIR = ".recover"
+_INDEXED = re.compile(r"_\d+\.(mcap|db3)$")
 
 
 # -- scanning storage files -------------------------------------------------------------
 
 
-def _iter_mcap(path: Path) -> Iterator[Any]:
-    """Records of an MCAP file in order, stopping quietly where the file is truncated."""
-    with path.open("rb") as f:
-        size = max(os.fstat(f.fileno()).st_size, 1)
-        reader = StreamReader(f, validate_crcs=True, record_size_limit=size)
-        try:
-            yield from reader.records
-        except (McapError, EOFError, ValueError, OSError, KeyError, IndexError, UnicodeError):
-            return  # truncated or damaged from here on
+def _iter_mcap(path: Path, damage: list[Damage] | None = None) -> Iterator[Any]:
+    """Records of an MCAP file in order: the messages of its intact chunks (a chunk whose
+    CRC does not match is skipped, and listed in ``damage``), stopping quietly where the
+    file is truncated."""
+    try:
+        yield from iter_checked(path, [] if damage is None else damage)
+    except UnicodeError:
+        return  # a damaged name or string the CRC did not cover (a file without CRCs)
 
 
 def _embedded_hashes(record: McapMetadata) -> dict[str, str]:
@@ -122,7 +126,8 @@ def scan_mcap(path: Path, hashes: dict[str, str]) -> FileScan:
     start, end, total = 2**63 - 1, 0, 0
     complete = False
     readable = False
-    for rec in _iter_mcap(path):
+    damage: list[Damage] = []
+    for rec in _iter_mcap(path, damage):
         readable = True
         if isinstance(rec, Message):
             channel = channels.get(rec.channel_id)
@@ -156,7 +161,7 @@ def scan_mcap(path: Path, hashes: dict[str, str]) -> FileScan:
             ch.message_encoding,
         )
     info = FileInfo(path.name, start if total else 0, (end - start) if total else 0, total)
-    return FileScan(path, info, topics, counts, complete, readable)
+    return FileScan(path, info, topics, counts, complete, readable, tuple(damage))
 
 
 def scan_db3(path: Path) -> FileScan:
@@ -240,6 +245,7 @@ def _replace_mcap(
     """Rewrite ``scan.path`` (its complete messages, with the channels ``topics``) as a
     closed file at ``place``; the original stays as ``keep``."""
     shutil.rmtree(work, ignore_errors=True)
+    partial_made = not work.parent.exists()
     try:
         work.mkdir(parents=True)
         out = _rewrite_mcap(scan, topics, work)
@@ -252,6 +258,9 @@ def _replace_mcap(
         raise BagError(f"{scan.path}: cannot repair it: {err.strerror or err}") from None
     finally:
         shutil.rmtree(work, ignore_errors=True)
+        if partial_made:  # a failed repair (a full disk) leaves no empty .partial/ behind
+            with suppress(OSError):
+                work.parent.rmdir()
 
 
 def _dump_qos(qos: tuple[Any, ...]) -> str:
@@ -308,6 +317,44 @@ def _storage_files(bag: Path) -> dict[str, Path]:
     return found
 
 
+def _prune_partial(bag: Path) -> None:
+    """Remove the empty directories in ``<bag>/.partial/``, and it too if then empty."""
+    partial = bag / PARTIAL_DIR
+    for d in sorted(partial.glob("**/"), key=lambda p: -len(p.parts)):
+        with suppress(OSError):
+            d.rmdir()
+
+
+def _overlap(a: FileInfo, b: FileInfo) -> bool:
+    """True when two files with messages share some time (ns)."""
+    if not (a.message_count and b.message_count):
+        return False
+    return a.start_ns <= b.start_ns + b.duration_ns and b.start_ns <= a.start_ns + a.duration_ns
+
+
+def _strays(bag: Path, expected: Expected, scans: dict[str, FileScan]) -> dict[str, str]:
+    """Files found that are not part of the bag (name -> why): neither listed in
+    metadata.yaml nor named as the bag names its files (``<name>_<index>.mcap``, the
+    name of the listed files or of the bag), or overlapping a listed file in time (a
+    copy). A recorder's files never overlap in time."""
+    prefixes = {bag.name} | {_INDEXED.sub("", n) for n in expected.files if _INDEXED.search(n)}
+    listed = [scans[n] for n in expected.files if n in scans]
+    out = {}
+    for name, scan in scans.items():
+        if name in expected.files:
+            continue
+        m = _INDEXED.search(name)
+        if m is None or name[: m.start()] not in prefixes:
+            out[name] = f"not in {METADATA_NAME} and not named as its files are"
+            continue
+        for other in listed:
+            if _overlap(scan.info, other.info):
+                why = f"not in {METADATA_NAME} and overlaps {other.path.name} in time (a copy?)"
+                out[name] = why
+                break
+    return out
+
+
 def recover(bag: Path | str) -> RecoverResult:
     """Compare ``bag`` with its metadata.yaml, report what was lost, and repair it.
 
@@ -336,7 +383,12 @@ def recover(bag: Path | str) -> RecoverResult:
         scans = {name: _scan(path, hashes) for name, path in paths.items()}
     except OSError as err:
         raise BagError(f"{bag}: cannot read it: {err.strerror or err}") from None
-    usable = {n: s for n, s in scans.items() if s.readable and (s.info.message_count or s.topics)}
+    ignored = _strays(bag, expected, scans)
+    usable = {
+        n: s
+        for n, s in scans.items()
+        if n not in ignored and s.readable and (s.info.message_count or s.topics)
+    }
     if not usable:
         raise BagError(f"{bag}: no storage file with readable records ({', '.join(sorted(paths))})")
     kinds = {Path(n).suffix for n in usable}
@@ -344,41 +396,57 @@ def recover(bag: Path | str) -> RecoverResult:
         raise BagError(f"{bag}: both MCAP and sqlite3 files; not a bag of one storage")
     storage = "sqlite3" if kinds == {".db3"} else "mcap"
     salvaged_before = {p.name[: -len(SALVAGED_SUFFIX)] for p in bag.glob("*" + SALVAGED_SUFFIX)}
-    reports = compare_files(expected, scans, salvaged_before)
+    damaged_before = {
+        p.name[: -len(DAMAGED_SUFFIX)]: tuple(check_mcap(p))
+        for p in bag.glob("*" + DAMAGED_SUFFIX)
+        if p.name[: -len(DAMAGED_SUFFIX)] in usable and p.is_file()
+    }
+    reports = compare_files(expected, scans, salvaged_before, ignored, damaged_before)
 
-    # repair: rewrite unfinished files, then metadata.yaml
+    # repair: rewrite unfinished files, then metadata.yaml. The recorder's disk reserve
+    # goes first: on a full disk its space is what the rewrite needs.
+    with suppress(OSError):
+        (bag / PARTIAL_DIR / RESERVE_NAME).unlink()
     changed = False
     salvaged = 0
     work = bag / PARTIAL_DIR / _WORK_DIR
     final_scans: list[FileScan] = []
     ordered = sorted(usable.items(), key=lambda kv: (split_index(kv[0]), kv[0]))
     listed = bag_topics([s for _, s in ordered], hashes)  # metadata.yaml's topic entries
-    for name, scan in ordered:
-        place = bag / name
-        topics = file_channels(scan, listed, hashes)
-        relabel = mismatched_topics(scan, listed)
-        if scan.complete and not relabel:
-            if scan.path != place:  # old layout: closed but not yet moved
-                scan.path.replace(place)
-                changed = True
-            final_scans.append(scan._replace(path=place))
-            continue
-        changed = True
-        if storage == "sqlite3":
-            if not scan.complete:
-                _finish_db3(scan.path)
-            if relabel:
-                _relabel_db3(scan.path, {t: listed[t] for t in relabel})
-            if scan.path != place:
-                scan.path.replace(place)
-            scan = scan_db3(place)  # what is left after the rollback
-        elif scan.complete:  # closed, but channels metadata.yaml cannot list: rewrite it
-            keep = bag / (name + RELABELLED_SUFFIX)
-            _replace_mcap(scan, topics, work, place, keep)
-        else:
-            _replace_mcap(scan, topics, work, place, bag / (name + SALVAGED_SUFFIX))
-            salvaged += scan.info.message_count
-        final_scans.append(scan._replace(path=place, topics=topics, complete=True))
+    try:
+        for name, scan in ordered:
+            place = bag / name
+            topics = file_channels(scan, listed, hashes)
+            relabel = mismatched_topics(scan, listed)
+            if scan.complete and not relabel and not scan.damage:
+                if scan.path != place:  # old layout: closed but not yet moved
+                    scan.path.replace(place)
+                    changed = True
+                final_scans.append(scan._replace(path=place))
+                continue
+            changed = True
+            if storage == "sqlite3":
+                if not scan.complete:
+                    _finish_db3(scan.path)
+                if relabel:
+                    _relabel_db3(scan.path, {t: listed[t] for t in relabel})
+                if scan.path != place:
+                    scan.path.replace(place)
+                scan = scan_db3(place)  # what is left after the rollback
+            elif scan.damage:  # a CRC does not match: rewritten from its intact chunks
+                _replace_mcap(scan, topics, work, place, bag / (name + DAMAGED_SUFFIX))
+                if not scan.complete:
+                    salvaged += scan.info.message_count
+            elif scan.complete:  # closed, but channels metadata.yaml cannot list: rewrite it
+                keep = bag / (name + RELABELLED_SUFFIX)
+                _replace_mcap(scan, topics, work, place, keep)
+            else:
+                _replace_mcap(scan, topics, work, place, bag / (name + SALVAGED_SUFFIX))
+                salvaged += scan.info.message_count
+            final_scans.append(scan._replace(path=place, topics=topics, complete=True, damage=()))
+    except BagError:
+        _prune_partial(bag)  # what this run made (or the recorder left empty) goes
+        raise
 
     topics: dict[str, TopicSpec] = {}
     counts: dict[str, int] = {}

@@ -19,7 +19,15 @@ from typing import Any, NamedTuple
 
 import yaml
 
-from .metadata import METADATA_NAME, FileInfo, TopicSpec
+from .integrity import Damage
+from .metadata import (
+    CHECKPOINT_MESSAGES_KEY,
+    DROPPED_KEY,
+    FLUSH_PERIOD_KEY,
+    METADATA_NAME,
+    FileInfo,
+    TopicSpec,
+)
 
 __all__ = [
     "BEFORE_RECOVER",
@@ -45,7 +53,9 @@ class FileScan(NamedTuple):
     """What one storage file holds.
 
     ``complete`` is False when the file was never closed (MCAP: no footer, sqlite3: no
-    rosbag2 metadata row); ``readable`` is False when not even its header could be read.
+    rosbag2 metadata row); ``readable`` is False when not even its header could be read;
+    ``damage``: the regions whose CRC does not match (``info`` and ``counts`` hold the
+    intact chunks only).
     """
 
     path: Path
@@ -54,6 +64,7 @@ class FileScan(NamedTuple):
     counts: dict[str, int]
     complete: bool
     readable: bool = True
+    damage: tuple[Damage, ...] = ()
 
 
 class FileReport(NamedTuple):
@@ -76,7 +87,13 @@ class FileReport(NamedTuple):
 
 
 class RecoverResult(NamedTuple):
-    """Outcome of ``recover``."""
+    """Outcome of ``recover``.
+
+    ``lost_messages``/``lost_s`` are what is known to be lost; ``lost_messages_max``/
+    ``lost_s_max`` bound it, the tail a hard kill took included (the most messages the
+    recorder took between two checkpoints, and its checkpoint period of wall time, per
+    unfinished file); None when the bag does not record them (an older recorder).
+    """
 
     files: list[str]  # storage files listed in metadata.yaml now
     message_count: int  # messages in them
@@ -89,6 +106,9 @@ class RecoverResult(NamedTuple):
     data_lost: bool  # anything lost, known or not (an unfinished file)
     metadata_checked: bool  # False: no readable metadata.yaml to compare with
     changed: bool  # the bag was modified
+    lost_messages_max: int | None = None
+    lost_s_max: float | None = None
+    dropped_messages: int = 0  # the recorder's own count of what it could not store
 
 
 class Expected(NamedTuple):
@@ -115,6 +135,15 @@ def _int(value: Any) -> int | None:
     return value if isinstance(value, int) and not isinstance(value, bool) else None
 
 
+def _list(value: Any) -> list[Any]:
+    """``value`` if it is a list (a garbage metadata.yaml may hold anything), else []."""
+    return value if isinstance(value, list) else []
+
+
+def _dict(value: Any) -> dict[str, Any]:
+    return value if isinstance(value, dict) else {}
+
+
 def load_bag_info(path: Path) -> dict[str, Any] | None:
     """The ``rosbag2_bagfile_information`` mapping of a metadata.yaml; None if unreadable."""
     try:
@@ -138,21 +167,21 @@ def read_expected(bag: Path) -> Expected:
     if info is None:
         return Expected({}, {}, {}, {}, None, False)
     files: dict[str, FileInfo | None] = {}
-    for entry in info.get("files") or []:
+    for entry in _list(info.get("files")):
         if not isinstance(entry, dict) or not isinstance(entry.get("path"), str):
             continue
         name = Path(entry["path"]).name
         count = _int(entry.get("message_count"))
-        start = _int((entry.get("starting_time") or {}).get("nanoseconds_since_epoch"))
-        duration = _int((entry.get("duration") or {}).get("nanoseconds"))
+        start = _int(_dict(entry.get("starting_time")).get("nanoseconds_since_epoch"))
+        duration = _int(_dict(entry.get("duration")).get("nanoseconds"))
         ok = None not in (count, start, duration)
         files[name] = FileInfo(name, start, duration, count) if ok else None  # type: ignore[arg-type]
-    for path in info.get("relative_file_paths") or []:
+    for path in _list(info.get("relative_file_paths")):
         if isinstance(path, str):
             files.setdefault(Path(path).name, None)
     topic_counts: dict[str, int] = {}
     hashes: dict[str, str] = {}
-    for t in info.get("topics_with_message_count") or []:
+    for t in _list(info.get("topics_with_message_count")):
         meta = t.get("topic_metadata") if isinstance(t, dict) else None
         if not isinstance(meta, dict) or not isinstance(meta.get("name"), str):
             continue
@@ -177,14 +206,32 @@ def _span(info: FileInfo, origin: int) -> str:
 
 
 def compare_files(
-    expected: Expected, scans: dict[str, FileScan], salvaged_before: set[str]
+    expected: Expected,
+    scans: dict[str, FileScan],
+    salvaged_before: set[str],
+    ignored: dict[str, str] | None = None,
+    damaged_before: dict[str, tuple[Damage, ...]] | None = None,
 ) -> list[FileReport]:
-    """One report per file, listed or found, in split order (see :class:`FileReport`)."""
+    """One report per file, listed or found, in split order (see :class:`FileReport`).
+
+    ``ignored``: files found that are not part of the bag (name -> why);
+    ``damaged_before``: files an earlier recover rewrote without their damage (name ->
+    the damage its kept original shows).
+    """
+    ignored = ignored or {}
+    damaged_before = damaged_before or {}
     listed = [i for i in expected.files.values() if i is not None and i.message_count]
     origin = min((i.start_ns for i in listed), default=0)
+    if not listed:
+        origin = min((s.info.start_ns for s in scans.values() if s.info.message_count), default=0)
     reports = []
     names = list(expected.files) + [n for n in scans if n not in expected.files]
     for name in sorted(names, key=lambda n: (split_index(n), n)):
+        if name in ignored:
+            detail = f"{ignored[name]}; left as it is, not part of the bag"
+            got = scans[name].info.message_count
+            reports.append(FileReport(name, "ignored", None, got, 0, 0.0, detail))
+            continue
         want = expected.files.get(name)
         want_n = want.message_count if want is not None else None
         scan = scans.get(name)
@@ -217,6 +264,21 @@ def compare_files(
         elif not scan.readable:
             status, detail = ("empty" if scan.path.stat().st_size == 0 else "unreadable"), ""
             detail = "no readable record" if status == "unreadable" else "0 bytes"
+        elif scan.damage or name in damaged_before:
+            damage = scan.damage or damaged_before[name]
+            lossy = any(d.region != "summary" for d in damage)
+            status = "damaged" if lossy else "repaired"
+            chunks = [d for d in damage if d.region == "chunk"]
+            if name not in damaged_before:  # this scan skipped the damaged chunks
+                lost = max(lost, sum(d.messages or 0 for d in chunks))
+            lost_s += sum(d.end_ns - d.start_ns for d in chunks) * _NS
+            detail = "; ".join(d.describe(origin, with_file=False) for d in damage)
+            if name in damaged_before:
+                detail = "rewritten by an earlier recover without: " + detail
+            elif lossy:
+                detail += "; rewritten without it, the original kept"
+            else:
+                detail += "; summary rebuilt, no message lost"
         elif lost:
             status = "truncated"
             detail = f"{got} of {want_n} listed messages"
@@ -229,7 +291,8 @@ def compare_files(
             end = (found.start_ns + found.duration_ns - origin) * _NS if got else 0.0
             detail = (
                 f"never closed (recorder killed or out of disk): {got} messages to {end:.2f} s "
-                "kept; what it received after its last checkpoint is lost, count unknown"
+                "kept; what it received after its last checkpoint is lost (at most one "
+                "checkpoint period)"
             )
         elif name in salvaged_before:
             status = "salvaged"
@@ -260,8 +323,24 @@ def recover_result(
     lost_topics = {
         t: n - counts.get(t, 0) for t, n in expected.topic_counts.items() if n > counts.get(t, 0)
     }
-    lost_messages = sum(r.lost_messages for r in reports)
-    bad = {"missing", "empty", "unreadable", "truncated", "unfinished", "salvaged"}
+    dropped = _custom_int(expected.custom, DROPPED_KEY) or 0
+    lost_messages = sum(r.lost_messages for r in reports) + dropped
+    lost_s = sum(r.lost_s for r in reports)
+    bad = {"missing", "empty", "unreadable", "truncated", "unfinished", "salvaged", "damaged"}
+    # a hard kill's tail: at most one checkpoint period's messages per unfinished file
+    tails = sum(r.status in {"unfinished", "salvaged"} for r in reports)
+    per_cp = _custom_int(expected.custom, CHECKPOINT_MESSAGES_KEY)
+    period_s = _custom_float(expected.custom, FLUSH_PERIOD_KEY)
+    unknown = any(
+        r.status in {"missing", "empty", "unreadable"} and r.listed_messages is None
+        for r in reports
+    )
+    lost_max: int | None = None
+    lost_s_max: float | None = None
+    if not unknown and (per_cp is not None or not tails):
+        lost_max = lost_messages + tails * (per_cp or 0)
+    if not unknown and (period_s is not None or not (tails or dropped)):
+        lost_s_max = lost_s + (tails + bool(dropped)) * (period_s or 0.0)
     return RecoverResult(
         files=[s.info.name for s in final_scans],
         message_count=sum(s.info.message_count for s in final_scans),
@@ -269,12 +348,31 @@ def recover_result(
         lost_splits=[r.name for r in reports if r.status in {"missing", "empty", "unreadable"}],
         reports=reports,
         lost_messages=lost_messages,
-        lost_s=sum(r.lost_s for r in reports),
+        lost_s=lost_s,
         lost_topics=lost_topics,
         data_lost=bool(lost_messages or lost_topics or any(r.status in bad for r in reports)),
         metadata_checked=expected.readable,
         changed=changed,
+        lost_messages_max=lost_max,
+        lost_s_max=lost_s_max,
+        dropped_messages=dropped,
     )
+
+
+def _custom_int(custom: dict[str, str], key: str) -> int | None:
+    try:
+        value = int(custom[key])
+    except (KeyError, ValueError):
+        return None
+    return value if value >= 0 else None
+
+
+def _custom_float(custom: dict[str, str], key: str) -> float | None:
+    try:
+        value = float(custom[key])
+    except (KeyError, ValueError):
+        return None
+    return value if value > 0 and value < float("inf") else None
 
 
 def summary_lines(bag: Path | str, result: RecoverResult) -> list[str]:
@@ -283,14 +381,22 @@ def summary_lines(bag: Path | str, result: RecoverResult) -> list[str]:
     if result.salvaged_messages:
         head += f" ({result.salvaged_messages} salvaged from files without a footer)"
     lost = []
-    if result.lost_messages or result.lost_topics:
-        text = f"{result.lost_messages} messages ({result.lost_s:.2f} s) listed in metadata.yaml"
+    listed_lost = result.lost_messages - result.dropped_messages
+    if listed_lost or result.lost_topics:
+        text = f"{listed_lost} messages ({result.lost_s:.2f} s) listed in metadata.yaml"
         if result.lost_topics:
             per = ", ".join(f"{t} {n}" for t, n in sorted(result.lost_topics.items()))
             text += f" (per topic: {per})"
         lost.append(text)
+    if result.dropped_messages:
+        lost.append(
+            f"the last {result.dropped_messages} messages the recorder took, which it "
+            "could not store (it counted them; e.g. the disk filled up)"
+        )
+    if any(r.status == "damaged" for r in result.reports):
+        lost.append("damaged chunks (CRC mismatch)")
     if any(r.status in {"unfinished", "salvaged"} for r in result.reports):
-        lost.append("what the recorder held after its last checkpoint (count unknown)")
+        lost.append("what the recorder held after its last checkpoint")
     if any(
         r.status in {"missing", "empty", "unreadable"} and r.listed_messages is None
         for r in result.reports
@@ -298,6 +404,14 @@ def summary_lines(bag: Path | str, result: RecoverResult) -> list[str]:
         lost.append("files listed without counts")
     if lost:
         head += "; DATA LOST: " + "; ".join(lost)
+        if result.lost_messages_max is not None and result.lost_s_max is not None:
+            head += (
+                f"; in all at most {result.lost_messages_max} messages, at most "
+                f"{result.lost_s_max:.2f} s (a hard kill's tail: one checkpoint period of "
+                "wall time)"
+            )
+        else:
+            head += "; no upper bound (the bag does not record the recorder's checkpoints)"
     elif not result.metadata_checked:
         head += "; no readable metadata.yaml, so what was lost cannot be checked"
     else:
@@ -323,6 +437,9 @@ def result_json(bag: Path | str, result: RecoverResult) -> dict[str, Any]:
         "lost_messages": result.lost_messages,
         "lost_s": round(result.lost_s, 6),
         "lost_topics": result.lost_topics,
+        "lost_messages_max": result.lost_messages_max,
+        "lost_s_max": None if result.lost_s_max is None else round(result.lost_s_max, 6),
+        "dropped_messages": result.dropped_messages,
         "data_lost": result.data_lost,
         "metadata_checked": result.metadata_checked,
         "changed": result.changed,

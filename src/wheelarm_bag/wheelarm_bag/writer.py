@@ -42,7 +42,16 @@ from rosbags.rosbag2 import StoragePlugin, WriterError
 
 from .checkpoint import RESERVE_NAME, DiskReserve, OpenFile, file_info, is_disk_full
 from .errors import BagError, DiskFullError
-from .metadata import VERSION, FileInfo, TopicSpec, bag_metadata, write_metadata
+from .metadata import (
+    CHECKPOINT_MESSAGES_KEY,
+    DROPPED_KEY,
+    FLUSH_PERIOD_KEY,
+    VERSION,
+    FileInfo,
+    TopicSpec,
+    bag_metadata,
+    write_metadata,
+)
 from .storage import RosbagWriter
 
 PARTIAL_DIR = ".partial"
@@ -76,7 +85,8 @@ class BagWriter:
     flush_period_s : float
         Wall time between checkpoints (> 0): what a hard kill can lose.
     custom_data : mapping of str to str, optional
-        Stored in ``metadata.yaml`` (``custom_data``), e.g. the run's parameters.
+        Stored in ``metadata.yaml`` (``custom_data``), e.g. the run's parameters; the
+        writer adds its own ``wheelarm.*`` keys (``FLUSH_PERIOD_KEY`` and the others).
     clock : callable returning float seconds, optional
         The wall clock for splitting and checkpoints (default ``time.monotonic``).
     reserve_bytes : int
@@ -134,6 +144,7 @@ class BagWriter:
             ) from None
         self._created = True
         self._open = True
+        self.custom_data[FLUSH_PERIOD_KEY] = repr(self.flush_period_s)
         self._ensure_reserve()
         self._start_file(self._clock())
         self._write_metadata()
@@ -170,6 +181,8 @@ class BagWriter:
             self._finish_at_checkpoint(f)
         self._open = False
         self.dropped = total - self.durable_count
+        if self.dropped:  # so recover can say what the recorder lost
+            self.custom_data[DROPPED_KEY] = str(self.dropped)
         with suppress(BagError):
             self._write_metadata()
         if self._left_open is None:
@@ -383,6 +396,9 @@ class BagWriter:
             return False
         with self._guard(f"flushing {f.name}"):
             f.storage.checkpoint()
+        taken = f.count - f.cp_count
+        if taken > int(self.custom_data.get(CHECKPOINT_MESSAGES_KEY, "0")):
+            self.custom_data[CHECKPOINT_MESSAGES_KEY] = str(taken)
         f.mark_checkpoint(now)
         self._ensure_reserve()
         self._write_metadata()
