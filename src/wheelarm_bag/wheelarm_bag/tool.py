@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import NoReturn
@@ -76,6 +77,10 @@ def run(prog: str, body: Callable[[], int]) -> int:
     except OSError as err:
         where = f"{err.filename}: " if err.filename else ""
         return fail(prog, f"{where}{err.strerror or err}")
+    except Stopped as err:
+        if err.signum == signal.SIGINT:
+            return fail(prog, "interrupted", 128 + err.signum)
+        return fail(prog, f"stopped by {signal.Signals(err.signum).name}", 128 + err.signum)
     except KeyboardInterrupt:
         return fail(prog, "interrupted", 130)
     except Exception as err:
@@ -84,6 +89,35 @@ def run(prog: str, body: Callable[[], int]) -> int:
         return fail(
             prog, f"internal error: {type(err).__name__}: {err} (WHEELARM_DEBUG=1 shows more)"
         )
+
+
+class Stopped(KeyboardInterrupt):
+    """A stop signal (SIGINT or SIGTERM) in the main thread; ``run`` exits 128 + signum."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextmanager
+def stop_signals_raise() -> Iterator[None]:
+    """Inside the block, SIGINT and SIGTERM raise :class:`Stopped` in the main thread, so
+    ``with`` blocks (a process pool, a dask cluster) close on the way out; the default
+    SIGTERM would end the process at once and leave its workers running. The previous
+    handlers come back after it; outside the main thread nothing is changed."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_signal(signum: int, _frame: object) -> None:
+        raise Stopped(signum)
+
+    saved = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
 
 
 def ros_tool_main(

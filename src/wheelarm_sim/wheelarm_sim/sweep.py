@@ -7,8 +7,10 @@ membership of E (Theorem 1) along the way; the batch is split over processes.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import multiprocessing
+import signal
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -29,6 +31,7 @@ from .plant import PlantOptions, _check_positive, initial_state, n_steps_of, ste
 
 __all__ = [
     "IDEAL_I_MAX_A",
+    "StoppablePool",
     "SweepResult",
     "process_pool",
     "section5_config",
@@ -174,14 +177,56 @@ def _sweep_chunk(
     return monitor.start, monitor.entered, monitor.left, end.final_x
 
 
-def process_pool(max_workers: int) -> ProcessPoolExecutor:
+def _worker_init() -> None:
+    """A worker ignores SIGINT: Ctrl-C reaches the whole process group, and the parent
+    alone decides (it stops the pool; a worker's KeyboardInterrupt would print a traceback)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class StoppablePool(ProcessPoolExecutor):
+    """A ProcessPoolExecutor that, left by an exception (a stop signal: KeyboardInterrupt),
+    terminates its workers at once instead of waiting for the tasks they are running.
+
+    ``ProcessPoolExecutor.__exit__`` waits for every running task, so a stopped study
+    went on for seconds, and a SIGTERM that killed the parent left the workers (and the
+    forkserver and resource tracker they keep alive) running.
+    """
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> bool:
+        if exc_type is None:
+            return bool(super().__exit__(exc_type, exc, tb))
+        self.terminate()
+        return False
+
+    def terminate(self, timeout_s: float = 1.0) -> None:
+        """Cancel what is queued and end every worker (SIGTERM, then SIGKILL after
+        ``timeout_s``); never raises."""
+        procs = list((getattr(self, "_processes", None) or {}).values())
+        self.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                p.terminate()
+        deadline = time.monotonic() + timeout_s
+        for p in procs:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                p.join(max(0.0, deadline - time.monotonic()))
+                if p.is_alive():
+                    p.kill()
+                    p.join(timeout_s)
+
+
+def process_pool(max_workers: int) -> StoppablePool:
     """A pool of worker processes started from a clean forkserver.
 
     Never ``fork`` the caller: it may hold DDS threads (an rclpy node, a test
-    harness), and a forked copy of a threaded process can die or deadlock.
+    harness), and a forked copy of a threaded process can die or deadlock. The workers
+    ignore SIGINT, and an exception (a stop signal) leaving the ``with`` block ends them
+    at once (:class:`StoppablePool`).
     """
-    return ProcessPoolExecutor(
-        max_workers=max_workers, mp_context=multiprocessing.get_context("forkserver")
+    return StoppablePool(
+        max_workers=max_workers,
+        mp_context=multiprocessing.get_context("forkserver"),
+        initializer=_worker_init,
     )
 
 

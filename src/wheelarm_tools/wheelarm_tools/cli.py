@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wheelarm_bag.tool import OneLineParser, run
+from wheelarm_bag.tool import OneLineParser, run, stop_signals_raise
 from wheelarm_control.errors import WheelarmError
 from wheelarm_control.files import write_atomic
 from wheelarm_control.params import ControllerParams, RobotParams
@@ -377,7 +377,8 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code) if isinstance(exc.code, int) else 2
-    return run(f"wheelarm {args.command}", lambda: args.handler(args))
+    with stop_signals_raise():  # a stopped study ends its workers (with blocks close)
+        return run(f"wheelarm {args.command}", lambda: args.handler(args))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,80 @@
+"""A stopped study ends cleanly: `wheelarm robustness` as a real process, stopped by a
+signal while its workers run, exits with 128 + the signal, prints one line (no
+traceback), and leaves no process of its own behind (workers, forkserver, resource
+tracker; for dask the local cluster's processes)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+WHEELARM = Path(sys.prefix) / "lib" / "wheelarm_tools" / "wheelarm"
+
+
+def group_members(pgid: int) -> list[int]:
+    """Live (not zombie) processes of the process group ``pgid`` (a /proc scan)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
+        state, group = fields[0], int(fields[2])
+        if group == pgid and state != "Z":
+            out.append(int(entry))
+    return out
+
+
+def wait_for(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
+def start_study(tmp_path: Path, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env.pop("WHEELARM_DEBUG", None)
+    return subprocess.Popen(
+        [str(WHEELARM), "robustness", "--n", "3000", "--workers", "2", *extra],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,  # its own process group: what it leaves is found by pgid
+    )
+
+
+@pytest.mark.parametrize(
+    ("signum", "to_group"),
+    [(signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGINT, True)],
+    ids=["sigterm", "sigint", "ctrl-c-to-the-group"],
+)
+def test_a_stopped_study_ends_its_workers(tmp_path, signum, to_group):
+    proc = start_study(tmp_path)
+    try:
+        # main, the resource tracker, the forkserver and two workers
+        assert wait_for(lambda: len(group_members(proc.pid)) >= 5, 60), "workers never started"
+        (os.killpg if to_group else os.kill)(proc.pid, signum)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    text = err.decode(errors="replace")
+    assert proc.returncode == 128 + signum, text
+    assert "Traceback" not in text, text
+    assert text.count("\n") == 1 and text.startswith("wheelarm robustness: error: "), text
+    left = wait_for(lambda: not group_members(proc.pid), 10)
+    assert left, f"left running: {group_members(proc.pid)}"
