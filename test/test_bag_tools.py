@@ -140,6 +140,11 @@ CASES: dict[str, Case] = {
     ),
     "recorder-bad-split-period": ("recorder", missing, ["-o", "{}", "--split-period-s", "0"]),
     "recorder-bad-flush-period": ("recorder", missing, ["-o", "{}", "--flush-period-s", "x"]),
+    **{
+        f"recorder-{opt.strip('-')}-{value}": ("recorder", missing, ["-o", "{}", opt, value])
+        for opt in ("--flush-period-s", "--drain-idle-s")
+        for value in ("1e308", "nan", "inf", "-1", "0", "61")
+    },
     "recorder-missing-params-file": (
         "recorder", params_missing, ["-o", "bag", "--params-file", "{}"]
     ),

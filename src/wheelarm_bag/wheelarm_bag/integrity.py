@@ -200,6 +200,7 @@ def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
         topics: dict[int, str] = {}
         pending: _Pending | None = None
         last_ns = 0
+        data_end = False  # the Data End record was read: the data section is whole
         records = iter(reader.records)
         while True:
             start = stream.pos
@@ -212,7 +213,10 @@ def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
             except _READ_ERRORS as err:  # the records break off here
                 if pending is not None and pending.damaged:
                     damage.append(_chunk_damage(name, pending, topics, None))
-                if closed:  # a file without its footer just ends (a killed recorder)
+                if closed and data_end:  # the data is whole: only the summary is hit
+                    what = f"records cannot be read on: {type(err).__name__}"
+                    damage.append(Damage(name, "summary", start, 0, 0, (), None, what))
+                elif closed:  # a file without its footer just ends (a killed recorder)
                     what = f"records cannot be read on: {type(err).__name__}"
                     damage.append(Damage(name, "structure", start, last_ns, 0, (), None, what))
                 return
@@ -243,6 +247,7 @@ def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
             if isinstance(rec, Channel):
                 topics[rec.id] = rec.topic
             elif isinstance(rec, DataEnd):
+                data_end = True
                 want = stream.crc_at(stream.pos - _DATA_END_SIZE)
                 bad = rec.data_section_crc and want is not None and rec.data_section_crc != want
                 if bad and not any(d.file == name and d.region == "chunk" for d in damage):

@@ -50,18 +50,39 @@ def check_bag_dir(bag: Path | str) -> Path:
     return path
 
 
+#: The keys of metadata.yaml that rosbags' Reader needs, with their types.
+_METADATA_KEYS: dict[str, type] = {
+    "version": int,
+    "storage_identifier": str,
+    "relative_file_paths": list,
+    "topics_with_message_count": list,
+    "starting_time": dict,
+    "duration": dict,
+    "message_count": int,
+}
+
+
 def check_bag_intact(bag: Path | str) -> Path:
     """:func:`check_bag_dir`, then the bag's metadata and CRCs; a BagError names the damage."""
     path = check_bag_dir(bag)
     data = read_metadata(path)
     info = data.get("rosbag2_bagfile_information") if data is not None else None
-    if not isinstance(info, dict):
-        raise BagError(
-            f"{bag}: its {METADATA_NAME} is not rosbag2 metadata (not YAML with a "
-            f"rosbag2_bagfile_information mapping); `recover {bag}` rebuilds it from the files"
+    why = "not YAML with a rosbag2_bagfile_information mapping"
+    if isinstance(info, dict):
+        why = next(
+            (
+                f"{key}: missing or not {kind.__name__}"
+                for key, kind in _METADATA_KEYS.items()
+                if not isinstance(info.get(key), kind) or isinstance(info.get(key), bool)
+            ),
+            "",
         )
-    files = info.get("relative_file_paths")
-    names = [Path(f).name for f in files if isinstance(f, str)] if isinstance(files, list) else []
+    if why:
+        raise BagError(
+            f"{bag}: its {METADATA_NAME} is not rosbag2 metadata ({why}); "
+            f"`recover {bag}` rebuilds it from the storage files"
+        )
+    names = [Path(f).name for f in info["relative_file_paths"] if isinstance(f, str)]
     start = info.get("starting_time")
     origin = start.get("nanoseconds_since_epoch") if isinstance(start, dict) else 0
     damage = check_bag(path, names)

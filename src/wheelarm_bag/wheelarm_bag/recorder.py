@@ -27,8 +27,10 @@ was to replace.
 
 from __future__ import annotations
 
+import argparse
 import functools
 import json
+import math
 import os
 import shutil
 import sys
@@ -236,6 +238,23 @@ def _positive(text: str) -> float:
 
 _positive.__name__ = "positive number"  # argparse: "invalid positive number value: '0'"
 
+#: Longest checkpoint period and drain [s]: a kill loses a checkpoint period of data, and a
+#: stop waits up to the drain; beyond a minute either is a typo, not a choice.
+MAX_PERIOD_S = 60.0
+
+
+def _seconds(text: str) -> float:
+    """A duration in (0, MAX_PERIOD_S] seconds (argparse type; NaN, inf, 1e308 refused)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value <= MAX_PERIOD_S:  # False for NaN too
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: must be a number of seconds > 0 and <= {MAX_PERIOD_S:g}"
+        )
+    return value
+
 
 def build_parser() -> OneLineParser:
     p = OneLineParser(
@@ -266,7 +285,7 @@ def build_parser() -> OneLineParser:
     )
     p.add_argument(
         "--flush-period-s",
-        type=_positive,
+        type=_seconds,
         default=DEFAULT_FLUSH_PERIOD_S,
         metavar="S",
         help="wall time between checkpoints [s]; bounds what a hard kill loses "
@@ -288,7 +307,7 @@ def build_parser() -> OneLineParser:
     )
     p.add_argument(
         "--drain-idle-s",
-        type=float,
+        type=_seconds,
         default=0.3,
         help="on stop, keep reading until nothing arrived for this long (wall)",
     )

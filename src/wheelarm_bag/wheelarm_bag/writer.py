@@ -28,6 +28,7 @@ directories (and the reserve) in ``<bag>/.partial/``, removed by ``close``.
 
 from __future__ import annotations
 
+import math
 import shutil
 import sqlite3
 import time
@@ -109,8 +110,8 @@ class BagWriter:
             raise BagError(f"storage {storage!r}: expected one of {sorted(STORAGES)}")
         if split_period_s is not None and not split_period_s > 0:
             raise BagError(f"split_period_s = {split_period_s}: must be > 0 (or None: one file)")
-        if not flush_period_s > 0:
-            raise BagError(f"flush_period_s = {flush_period_s}: must be > 0")
+        if not 0 < flush_period_s < math.inf:
+            raise BagError(f"flush_period_s = {flush_period_s}: must be finite and > 0")
         self.storage = storage
         self.split_period_s = None if split_period_s is None else float(split_period_s)
         self.flush_period_s = float(flush_period_s)
