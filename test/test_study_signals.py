@@ -56,16 +56,28 @@ def start_study(tmp_path: Path, *extra: str) -> subprocess.Popen:
     )
 
 
-@pytest.mark.parametrize(
-    ("signum", "to_group"),
-    [(signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGINT, True)],
-    ids=["sigterm", "sigint", "ctrl-c-to-the-group"],
-)
-def test_a_stopped_study_ends_its_workers(tmp_path, signum, to_group):
-    proc = start_study(tmp_path)
+STOPS = {
+    "sigterm": (signal.SIGTERM, False),
+    "sigint": (signal.SIGINT, False),
+    "ctrl-c-to-the-group": (signal.SIGINT, True),
+}
+CASES = [("process", name) for name in STOPS] + [
+    ("dask", "sigterm"),
+    ("dask", "ctrl-c-to-the-group"),
+]
+
+
+@pytest.mark.parametrize(("engine", "stop"), CASES, ids=[f"{e}-{s}" for e, s in CASES])
+def test_a_stopped_study_ends_its_workers(tmp_path, engine, stop):
+    signum, to_group = STOPS[stop]
+    proc = start_study(tmp_path, "--engine", engine)
     try:
-        # main, the resource tracker, the forkserver and two workers
-        assert wait_for(lambda: len(group_members(proc.pid)) >= 5, 60), "workers never started"
+        # process: main, the resource tracker, the forkserver and two workers;
+        # dask: main and the local cluster's two worker processes (and its tracker)
+        want = 5 if engine == "process" else 4
+        assert wait_for(lambda: len(group_members(proc.pid)) >= want, 60), "no workers"
+        if engine == "dask":
+            time.sleep(5)  # (settling, not asserted) the cluster is up and the tasks run
         (os.killpg if to_group else os.kill)(proc.pid, signum)
         _, err = proc.communicate(timeout=60)
     finally:

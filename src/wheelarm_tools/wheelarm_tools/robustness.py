@@ -31,10 +31,16 @@ existing scheduler or a LocalCluster).
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import logging
 import math
+import multiprocessing
 import os
+import signal
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -417,17 +423,88 @@ def _run_dask(
         ) from err
     if scheduler is not None:
         with Client(scheduler) as client:
-            return client.gather(client.map(run_chunk, [spec] * len(chunks), chunks, pure=False))
-    with (
-        LocalCluster(
+            futures = client.map(run_chunk, [spec] * len(chunks), chunks, pure=False)
+            try:
+                return client.gather(futures)
+            except KeyboardInterrupt:  # a stop signal: the cluster's tasks are dropped
+                quiet_dask_shutdown()
+                client.cancel(futures)
+                raise
+    with sigint_ignored_by_children():
+        cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
             processes=processes,
             dashboard_address=None,
-        ) as cluster,
-        Client(cluster) as client,
-    ):
-        return client.gather(client.map(run_chunk, [spec] * len(chunks), chunks, pure=False))
+        )
+    stopped = False
+    try:
+        with Client(cluster) as client:
+            futures = client.map(run_chunk, [spec] * len(chunks), chunks, pure=False)
+            try:
+                return client.gather(futures)
+            except KeyboardInterrupt:
+                end_local_dask_workers(cluster)
+                raise
+    except KeyboardInterrupt:
+        stopped = True
+        close_stopped_cluster(cluster)
+        raise
+    finally:
+        if not stopped:  # (after close_stopped_cluster a second close would hang)
+            cluster.close()
+
+
+@contextlib.contextmanager
+def sigint_ignored_by_children() -> Iterator[None]:
+    """SIGINT ignored while the block starts processes (a dask LocalCluster's workers).
+
+    Ctrl-C reaches the whole process group; a worker that gets it prints a traceback. A
+    signal ignored at exec stays ignored in the new Python, so the workers leave the stop
+    to this process. The cost: a Ctrl-C during the block itself is lost (SIGTERM is not).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, saved)
+
+
+def close_stopped_cluster(cluster: Any) -> None:
+    """Close a local cluster whose workers :func:`end_local_dask_workers` ended.
+
+    Its nannies may not all have seen their worker go yet, and dask's close then fails an
+    internal assertion; the processes are gone either way, so that failure is dropped, and
+    dask's own close at exit (which would print it) is not run again.
+    """
+    from distributed.deploy.spec import close_clusters
+
+    atexit.unregister(close_clusters)
+    with contextlib.suppress(AssertionError, OSError, RuntimeError, TimeoutError):
+        cluster.close(timeout=2)
+
+
+def quiet_dask_shutdown() -> None:
+    """After a stop signal: dask's shutdown is expected, so its warnings and the
+    tracebacks of its cancelled tasks (asyncio's "exception was never retrieved") are
+    not printed; the tool reports the stop in one line."""
+    for name in ("distributed", "asyncio", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+def end_local_dask_workers(cluster: Any) -> None:
+    """After a stop signal: end a local cluster's worker processes at once (its nannies
+    would wait seconds for a busy worker, then start new ones), quietly. Only this
+    process's own multiprocessing children are ended."""
+    quiet_dask_shutdown()
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        with contextlib.suppress(AttributeError):
+            nanny.close_gracefully()  # dask's own "do not restart its worker"
+    for proc in multiprocessing.active_children():
+        proc.kill()
 
 
 def mismatch_sweep(spec: StudySpec, levels: Sequence[float], **engine: Any) -> list[StudyResult]:

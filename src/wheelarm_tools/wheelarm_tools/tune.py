@@ -229,8 +229,9 @@ class ChunkRunner:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for c in self._closers:
-            c.__exit__(None, None, None)
+        args = exc if len(exc) == 3 else (None, None, None)
+        for c in self._closers:  # the exception too: a stopped process pool ends its workers
+            c.__exit__(*args)
         self._closers.clear()
         self._pool = None
 
