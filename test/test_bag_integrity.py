@@ -195,6 +195,30 @@ def test_one_flipped_byte_in_each_region_is_reported(tmp_path, region):
     assert sum(1 for _ in iter_raw(bag)) == result.message_count  # readable again
 
 
+def test_a_broken_record_loses_only_its_chunk(tmp_path):
+    """A flipped byte in a chunk's record length: the records cannot be read on from
+    there, but the summary's chunk index finds every chunk after it, so only that chunk
+    is lost, and it is reported with its time range (not as a truncated tail)."""
+    bag = tmp_path / "bag"
+    write_bag(bag, 600)
+    path = bag / "bag_0.mcap"
+    chunk = middle_chunk(path)
+    in_chunk = messages_in(path, chunk.chunk_start_offset)
+    flip(path, chunk.chunk_start_offset + 1 + 5, 0xFF)  # its length: 2**40 bytes more
+    with pytest.raises(BagError, match="damaged"):
+        list(iter_raw(bag))
+    result = recover(bag)
+    (report,) = result.reports
+    assert report.status == "damaged" and span(chunk) in report.detail, report
+    assert result.lost_messages == in_chunk
+    assert result.lost_s == pytest.approx(
+        (chunk.message_end_time - chunk.message_start_time) * 1e-9
+    )
+    kept = [r.timestamp_ns for r in iter_raw(bag)]
+    assert len(kept) == result.message_count == 600 * N_TOPICS - in_chunk
+    assert max(kept) == ORIGIN_NS + 599 * 10_000_000  # the chunks after it are kept
+
+
 def test_recover_ignores_a_stray_copy_of_the_bags_file(tmp_path):
     """A copy of bag_0.mcap, under another name or as the next split: not part of the
     bag (no message counted twice), left where it is."""

@@ -31,7 +31,16 @@ from pathlib import Path
 from typing import IO, Any, NamedTuple
 
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, MessageIndex
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Message,
+    MessageIndex,
+    Schema,
+)
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 __all__ = [
@@ -216,9 +225,11 @@ def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
                 if closed and data_end:  # the data is whole: only the summary is hit
                     what = f"records cannot be read on: {type(err).__name__}"
                     damage.append(Damage(name, "summary", start, 0, 0, (), None, what))
-                elif closed:  # a file without its footer just ends (a killed recorder)
-                    what = f"records cannot be read on: {type(err).__name__}"
+                elif closed:  # (a file without its footer just ends: a killed recorder)
+                    what = f"records cannot be read on ({type(err).__name__}); the chunks "
+                    what += "after it were found by the summary's chunk index"
                     damage.append(Damage(name, "structure", start, last_ns, 0, (), None, what))
+                    yield from _resync(f, size, start, topics, damage)
                 return
             if isinstance(rec, MessageIndex) and pending is not None:
                 pending.channels.add(rec.channel_id)
@@ -261,6 +272,54 @@ def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
                         Damage(name, "summary", rec.summary_start, 0, 0, (), None, "CRC mismatch")
                     )
             yield rec
+
+
+def _records_at(f: IO[bytes], offset: int, size: int) -> Iterator[Any]:
+    """The records of ``f`` from byte ``offset`` on (no magic expected there)."""
+    f.seek(offset)
+    return iter(StreamReader(f, skip_magic=True, emit_chunks=True, record_size_limit=size).records)
+
+
+def _resync(
+    f: IO[bytes], size: int, broken_at: int, topics: dict[int, str], damage: list[Damage]
+) -> Iterator[Any]:
+    """After the records of a closed file broke off at ``broken_at``: the schemas and
+    channels of its summary, then every intact chunk after the break, found by the
+    summary's chunk index (each checked by its CRC; a bad one is listed in ``damage``)."""
+    footer = _footer_at(f.fileno(), size)
+    if footer is None or not footer[1]:
+        return
+    index: list[ChunkIndex] = []
+    try:
+        for rec in _records_at(f, footer[1], size):
+            if isinstance(rec, ChunkIndex):
+                index.append(rec)
+            elif isinstance(rec, Schema | Channel):
+                if isinstance(rec, Channel):
+                    topics.setdefault(rec.id, rec.topic)
+                yield rec
+            elif isinstance(rec, Footer):
+                break
+    except _READ_ERRORS:
+        pass  # a damaged summary: the chunks it still listed
+    name = Path(getattr(f, "name", "")).name
+    for ci in sorted(index, key=lambda c: c.chunk_start_offset):
+        if ci.chunk_start_offset + ci.chunk_length <= broken_at:
+            continue  # read before the break
+        try:
+            rec = next(_records_at(f, ci.chunk_start_offset, size))
+            if not isinstance(rec, Chunk):
+                raise ValueError("no chunk at the offset the chunk index gives")
+            inner = breakup_chunk(rec, validate_crc=True)
+        except (StopIteration, *_READ_ERRORS) as err:  # CRCValidationError is a ValueError
+            names = tuple(sorted(topics.get(c, f"channel {c}") for c in ci.message_index_offsets))
+            detail = f"unreadable ({type(err).__name__}): its messages are lost"
+            start, end = ci.message_start_time, ci.message_end_time
+            damage.append(
+                Damage(name, "chunk", ci.chunk_start_offset, start, end, names, None, detail)
+            )
+            continue
+        yield from inner
 
 
 def check_mcap(path: Path) -> list[Damage]:

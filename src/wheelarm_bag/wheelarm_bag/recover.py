@@ -435,8 +435,6 @@ def recover(bag: Path | str) -> RecoverResult:
                 scan = scan_db3(place)  # what is left after the rollback
             elif scan.damage:  # a CRC does not match: rewritten from its intact chunks
                 _replace_mcap(scan, topics, work, place, bag / (name + DAMAGED_SUFFIX))
-                if not scan.complete:
-                    salvaged += scan.info.message_count
             elif scan.complete:  # closed, but channels metadata.yaml cannot list: rewrite it
                 keep = bag / (name + RELABELLED_SUFFIX)
                 _replace_mcap(scan, topics, work, place, keep)

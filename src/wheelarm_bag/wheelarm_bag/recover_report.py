@@ -271,7 +271,7 @@ def compare_files(
             chunks = [d for d in damage if d.region == "chunk"]
             if name not in damaged_before:  # this scan skipped the damaged chunks
                 lost = max(lost, sum(d.messages or 0 for d in chunks))
-            lost_s += sum(d.end_ns - d.start_ns for d in chunks) * _NS
+            lost_s += sum(d.end_ns - d.start_ns for d in chunks if d.end_ns) * _NS
             detail = "; ".join(d.describe(origin, with_file=False) for d in damage)
             if name in damaged_before:
                 detail = "rewritten by an earlier recover without: " + detail
