@@ -41,7 +41,12 @@ from mcap.records import (
     MessageIndex,
     Schema,
 )
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.stream_reader import (
+    CRCValidationError,
+    StreamReader,
+    breakup_chunk,
+    get_chunk_data_stream,
+)
 
 __all__ = [
     "CHUNK_CRC_OFFSET",
@@ -191,9 +196,10 @@ def _chunk_damage(name: str, p: _Pending, topics: dict[int, str], records: int |
     return Damage(name, "chunk", p.offset, start, end, names, count, p.damaged)
 
 
-def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
+def iter_checked(path: Path, damage: list[Damage], *, messages: bool = True) -> Iterator[Any]:
     """Records of the MCAP file ``path`` in order, the messages of intact chunks only.
 
+    ``messages=False`` (the check alone) yields no chunk's records, only checks them.
     Each damaged region found is appended to ``damage`` (a chunk whose CRC does not match
     is skipped and reading goes on). The records of a file without its footer (a killed
     recorder) end quietly where they break off; those of a closed file (a footer at its
@@ -240,6 +246,11 @@ def iter_checked(path: Path, damage: list[Damage]) -> Iterator[Any]:
             pending = None
             if isinstance(rec, Chunk):
                 try:
+                    if not messages:  # the check alone: the CRC, not the records
+                        get_chunk_data_stream(rec, validate_crc=True)
+                        pending = _Pending(rec, start, "")
+                        last_ns = max(last_ns, rec.message_end_time)
+                        continue
                     inner = breakup_chunk(rec, validate_crc=True)
                 except CRCValidationError:
                     pending = _Pending(rec, start, "CRC mismatch: its messages are lost")
@@ -325,7 +336,7 @@ def _resync(
 def check_mcap(path: Path) -> list[Damage]:
     """Every damaged region of the MCAP file ``path`` (empty: intact)."""
     damage: list[Damage] = []
-    for _ in iter_checked(path, damage):
+    for _ in iter_checked(path, damage, messages=False):
         pass
     return damage
 

@@ -235,7 +235,10 @@ def _play(args: Any, args_all: list[str]) -> int:
         while not node.matched() and time.monotonic() < deadline and not stop["signal"]:
             time.sleep(0.02)
         n = play(
-            node, iter_raw(args.bag, topics), rate=args.rate, stop=lambda: bool(stop["signal"])
+            node,
+            iter_raw(args.bag, topics, check=False),
+            rate=args.rate,
+            stop=lambda: bool(stop["signal"]),
         )
         node.wait_delivered(5.0)
         print(f"player: {n} messages from {args.bag}", file=sys.stderr)

@@ -114,8 +114,13 @@ def topic_types(bag: Path | str) -> dict[str, str]:
         raise _bag_error(bag, err) from None
 
 
-def iter_raw(bag: Path | str, topics: Iterable[str] | None = None) -> Iterator[RawRecord]:
+def iter_raw(
+    bag: Path | str, topics: Iterable[str] | None = None, *, check: bool = True
+) -> Iterator[RawRecord]:
     """Yield the raw records of ``bag`` (all topics, or those named; leading '/' optional).
+
+    ``check=False`` skips the integrity check, for a caller that has just made it
+    (``topic_types`` does).
 
     Records come file by file, each file in time order (the recorder's files do not
     overlap in time, so the whole stream is in time order).
@@ -127,7 +132,7 @@ def iter_raw(bag: Path | str, topics: Iterable[str] | None = None) -> Iterator[R
         (``recover`` repairs a bag left by a killed recorder).
     """
     wanted = None if topics is None else {_norm(t) for t in topics}
-    path = check_bag_intact(bag)
+    path = check_bag_intact(bag) if check else check_bag_dir(bag)
     try:
         with Reader(path) as reader:
             conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
@@ -145,12 +150,21 @@ def decode(typestore: Typestore, record: RawRecord) -> Any:
 
 
 def read_messages(
-    bag: Path | str, topics: Iterable[str] | None = None, typestore: Typestore | None = None
+    bag: Path | str,
+    topics: Iterable[str] | None = None,
+    typestore: Typestore | None = None,
+    *,
+    check: bool = True,
 ) -> dict[str, list[tuple[int, Any]]]:
-    """Topic -> [(timestamp_ns, decoded message)] for the topics named (or all)."""
-    ts = typestore if typestore is not None else make_typestore(tuple(topic_types(bag).values()))
+    """Topic -> [(timestamp_ns, decoded message)] for the topics named (or all).
+
+    ``check``: as for :func:`iter_raw` (without a ``typestore``, ``topic_types`` checks).
+    """
+    if typestore is None:
+        typestore, check = make_typestore(tuple(topic_types(bag).values())), False
+    ts = typestore
     out: dict[str, list[tuple[int, Any]]] = {}
-    for rec in iter_raw(bag, topics):
+    for rec in iter_raw(bag, topics, check=check):
         try:
             msg = decode(ts, rec)
         except (SerdeError, ValueError, IndexError, struct.error) as err:

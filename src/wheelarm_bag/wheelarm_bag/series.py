@@ -194,7 +194,7 @@ def load_run(
         for t in (STATE_TOPIC, COMMAND_TOPIC, TRUE_TOPIC, IMU_TOPIC, GYRO_TOPIC, JOINT_TOPIC)
         if t in types
     ]
-    msgs = read_messages(bag, wanted, make_typestore(tuple(types.values())))
+    msgs = read_messages(bag, wanted, make_typestore(tuple(types.values())), check=False)
     for topic in msgs:  # by stamp (arrival order may differ slightly)
         msgs[topic].sort(key=lambda tm: _ns(tm[1].header.stamp))
     if msgs.get(STATE_TOPIC):
