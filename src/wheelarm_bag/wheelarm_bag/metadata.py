@@ -124,6 +124,6 @@ def read_metadata(bag: Path) -> dict[str, Any] | None:
     """``bag/metadata.yaml`` as a mapping, or None when it is missing or unreadable."""
     try:
         data = yaml.safe_load((bag / METADATA_NAME).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError):
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
         return None
     return data if isinstance(data, dict) else None
