@@ -273,6 +273,9 @@ def test_the_effort_watchdogs_zeros_do_not_fault_the_controller(ros):
     from wheelarm_control.effort_watchdog import EffortWatchdog
 
     ctrl = _controller(ros, "ctl", command_interface="effort")
+    # the pause below stops /clock for 2.5 s, which the clock watch faults (its own test is
+    # test_clock_watch.py); here only the commander rule is under test
+    ctrl._clock_watch._timeout_s = float("inf")
     dog = ros.add(
         EffortWatchdog("guard", context=ros.context,
                        parameter_overrides=[Parameter("timeout_s", value=0.05)])
