@@ -85,8 +85,9 @@ def test_comparison_with_the_baseline(capsys):
 #: closed loop whose outcome is decided within a hair (a fall near the q1 limit, a run
 #: that comes to rest at about the 15 s deadline) amplifies that and flips. Measured:
 #: 1 run of 1000 at +-10 % between the kernels a user's machine and this one picked,
-#: and up to 4 at the other levels (697 against 693 with no mismatch). 20 runs (2 %) is
-#: five times the largest flip seen and under two thirds of the 95 % confidence
+#: up to 4 at the other levels (697 against 693 with no mismatch), and 7 between
+#: Sandybridge (no FMA) and the default kernel here (440 against 447). 20 runs (2 %) is
+#: about three times the largest flip seen and under two thirds of the 95 % confidence
 #: half-width at 45 % (+-31 runs): a change of the design that the study can tell from
 #: chance still fails here, one rounding difference does not.
 MC_TOLERANCE_RUNS = 20

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Re-run the studies whose files docs/results/ holds, with the commands that
+# docs/results/ROBUSTNESS.md lists (test/test_docs.py then holds the docs to them).
+# About 15 minutes on 2 cores. Arguments: none.
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+bash "$root/scripts/setup.sh"
+cd "$root"
+export AMENT_PREFIX_PATH="$root/.venv"
+w=".venv/bin/wheelarm"
+r=docs/results
+robust=config/controller_robust.yaml
+$w compare --out $r --force > /dev/null
+$w robustness --n 1000 --mismatch 0.1 --levels 0,0.02,0.05,0.2 --workers 2 --out $r --force > /dev/null
+$w robustness --controller $robust --n 1000 --mismatch 0.1 --levels 0,0.02,0.05,0.2 --seed 0 \
+  --workers 2 --out $r/robust --force > /dev/null
+$w robustness --controller $robust --n 1000 --mismatch 0.1 --levels 0.2 --seed 1 --workers 2 \
+  --out $r/robust/seed1 --force > /dev/null
+$w robustness --controller $robust --n 1000 --mismatch 0.1 --seed 2 --workers 2 \
+  --out $r/robust/seed2 --force > /dev/null
+$w roa --out $r --force --json > $r/roa.json.new && mv $r/roa.json.new $r/roa.json
+$w limits --controller config/controller.yaml --compare $robust --out $r --force > /dev/null
+$w stability --json > $r/stability.json.new && mv $r/stability.json.new $r/stability.json
+for design in "" robust; do
+  out=$r${design:+/$design}
+  tmp=$(mktemp -d)
+  # simulate exits with its verdict's code: upright is 0
+  $w simulate --q3-0 -120 ${design:+--controller $robust} --out "$tmp" --json > "$out/simulate.json"
+  rm -rf "$tmp"
+done
+$w sweep --json > $r/sweep.json.new && mv $r/sweep.json.new $r/sweep.json
+echo "regen_results: done; git diff --stat docs/results shows what moved" >&2
