@@ -24,8 +24,9 @@ $w stability --json > $r/stability.json.new && mv $r/stability.json.new $r/stabi
 for design in "" robust; do
   out=$r${design:+/$design}
   tmp=$(mktemp -d)
-  # simulate exits with its verdict's code: upright is 0
-  $w simulate --q3-0 -120 ${design:+--controller $robust} --out "$tmp" --json > "$out/simulate.json"
+  # simulate exits with its verdict's code (0 only upright); the verdict is in the JSON
+  $w simulate --q3-0 -120 ${design:+--controller $robust} --out "$tmp" --json \
+    > "$out/simulate.json" || [ $? -le 6 ]
   rm -rf "$tmp"
 done
 $w sweep --json > $r/sweep.json.new && mv $r/sweep.json.new $r/sweep.json

@@ -217,11 +217,11 @@ def test_cli_figures() -> None:
 
 
 def most_fall_above(q3_deg: float, design: str) -> bool:
-    """More than half of the limits sweep's starts above ``q3_deg`` fall (the |q1| fault)."""
+    """More than half of the limits sweep's starts above ``q3_deg`` fall (or fault)."""
     lim = load("limits.json")
     outcome = lim["per_start"][design]["outcome"]
     above = [o for q, o in zip(lim["q3_0_deg"], outcome, strict=True) if q > q3_deg]
-    return sum(o == "fault" for o in above) > len(above) / 2
+    return sum(o in ("fell", "fault") for o in above) > len(above) / 2
 
 
 # docs/results/ROBUSTNESS.md
@@ -272,7 +272,7 @@ def test_robustness_failures_and_sensitivity() -> None:
     m = quoted(
         flat, rf"failures are {NUM} falls .*?, {NUM} still moving, {NUM} not upright, {NUM} over"
     )
-    kinds = ("fault", "moving", "not_upright", "overcurrent")
+    kinds = ("fell", "moving", "not_upright", "overcurrent")
     assert [int(g) for g in m.groups()] == [out[k] for k in kinds]
     sens = {s["param"]: s for s in paper["sensitivity"]}
 
@@ -320,8 +320,8 @@ def test_robustness_robust_design_table() -> None:
             check(printed, rate(design[m]), 100)
     p, r = rows["falls at ±10 %"]
     rob = load("robust/robustness.json")["outcomes"]
-    assert int(p) == load("robustness.json")["outcomes"]["fault"]
-    assert [int(x) for x in numbers(r)] == [rob["fault"], rob["moving"], rob["overcurrent"]]
+    assert int(p) == load("robustness.json")["outcomes"]["fell"]
+    assert [int(x) for x in numbers(r)] == [rob["fell"], rob["moving"], rob["overcurrent"]]
     p, r = rows["nominal run from −120°: largest wheel angle, peak currents"]
     for cell, sim in ((p, load("simulate.json")), (r, load("robust/simulate.json"))):
         angle, arm, wheel = numbers(cell)
@@ -383,7 +383,7 @@ def test_robustness_under_the_current_limits() -> None:
         assert (int(n), int(starts)) == (d["upright"], d["starts"])
         check(share, d["upright_share"], 100)
         assert int(never) == d["upright_never_clipped"]
-        assert int(fell) == d["outcomes"]["fault"]
+        assert int(fell) == d["outcomes"]["fell"]
         assert [int(x) for x in numbers(not_moving)] == [
             d["outcomes"]["not_upright"],
             d["outcomes"]["moving"],
@@ -392,10 +392,13 @@ def test_robustness_under_the_current_limits() -> None:
         assert int(n) == d["limits_lifted"]["upright"]
         check(share, d["limits_lifted"]["upright_share"], 100)
     paper, robust = lim["designs"]["controller"], lim["designs"]["controller_robust"]
-    m = quoted(flat, rf"\(paper {NUM}…{NUM}°, robust {NUM}…{NUM}°\)")
-    for (lo, hi), d in (((m[1], m[2]), paper), ((m[3], m[4]), robust)):
-        check(lo, d["failure_ranges"][0]["from_deg"])
-        check(hi, d["failure_ranges"][0]["to_deg"])
+    m = quoted(flat, rf"design gets up from every start below {NUM}°")
+    check(m[1], paper["failure_ranges"][0]["from_deg"])
+    m = quoted(flat, rf"falls there in three stretches from {NUM}° to {NUM}°")
+    near = [r for r in robust["failure_ranges"] if r["to_deg"] < -150.0]
+    assert len(near) == 3
+    check(m[1], near[0]["from_deg"])
+    check(m[2], near[-1]["to_deg"])
     m = quoted(flat, rf"passes 12 A from q3\(0\) ≈ {NUM}° and grows to about {NUM} A at 0°")
     check(m[1], paper["clipped_ranges_deg"][0][0])
     for d in (paper, robust):  # "about 55 A": each design's unbounded demand, within 5 %
