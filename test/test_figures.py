@@ -95,10 +95,12 @@ MC_TOLERANCE_RUNS = 20
 #: The study's committed result, which docs/results/ROBUSTNESS.md and the README quote.
 ROBUSTNESS_JSON = Path(__file__).resolve().parents[1] / "docs/results/robustness.json"
 
-#: The kernels the +-10 % study runs under: the machine's own choice (unset), Haswell
-#: (what some machines here set), and Sandybridge (no FMA: its rounding differs from the
-#: other two on any x86 machine, so at least two of the three really differ).
-KERNELS = {"unset": None, "Haswell": "Haswell", "Sandybridge": "Sandybridge"}
+#: The kernels the +-10 % study runs under: the machine's own choice (unset) and one set
+#: by OPENBLAS_CORETYPE, Sandybridge: it has no FMA, so its rounding differs from the
+#: default kernel on any x86 machine of today (Haswell, which some machines here set, is
+#: the default kernel itself on others; the whole suite runs under it in the check of
+#: docs/TESTING.md).
+KERNELS = {"unset": None, "Sandybridge": "Sandybridge"}
 
 
 def study_under_kernel(coretype: str | None) -> dict:
