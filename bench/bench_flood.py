@@ -127,6 +127,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"with the flood:  {gaps_ms([c[0] for c in flooded])}")
         faults = sorted({r for r in reasons if "flood" in r})
         print(f"controller: {faults[0] if faults else 'no flood fault'}")
+        others = sorted({r[:120] for r in reasons if r and "flood" not in r})
+        if others:
+            print(f"  other fault reasons: {others[:3]}")
         live = sum(1 for c in flooded if c[1] in (1, 2))
         print(f"  commands in SMC/LQR during the flood: {live}; zero current after the fault: "
               f"{all(c[2] == 0.0 for c in flooded if c[1] == 3)}")  # fmt: skip
