@@ -56,7 +56,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -252,23 +252,16 @@ def check_arguments(duration_s: float, domain_id: int, timeout_s: float) -> None
         raise ParamError(f"--timeout-s {timeout_s:g}: must be > 0 s")
 
 
-@contextlib.contextmanager
-def _file_errors(path: Path) -> Iterator[None]:
-    """A file that cannot be read, or is no YAML, as one ParamError naming it."""
+def read_param_file(path: Path) -> dict[str, Any]:
+    """A parameter file's YAML mapping; ParamError naming the file if it is not one."""
     try:
-        yield
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
         raise ParamError(f"{path}: not a text (UTF-8 YAML) file") from None
     except OSError as err:
         raise ParamError(f"{path}: cannot read: {err.strerror}") from None
     except yaml.YAMLError as err:
         raise ParamError(f"{path}: invalid YAML: {' '.join(str(err).split())}") from None
-
-
-def read_param_file(path: Path) -> dict[str, Any]:
-    """A parameter file's YAML mapping; ParamError naming the file if it is not one."""
-    with _file_errors(path):
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
     if not isinstance(data, dict):
         raise ParamError(f"{path}: expected a ROS parameter file (a YAML mapping)")
     return data
@@ -330,11 +323,19 @@ def check_param_files(
     for name, path in sources.items():
         if name in (merged or {}):
             continue
-        if name in loaders:
-            with _file_errors(path):
+        try:
+            if name in loaders:
                 loaders[name](path)
-        else:
-            read_param_file(path)
+                continue
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except UnicodeDecodeError:
+            raise ParamError(f"{path}: not a text (UTF-8 YAML) file") from None
+        except OSError as err:
+            raise ParamError(f"{path}: cannot read: {err.strerror}") from None
+        except yaml.YAMLError as err:
+            raise ParamError(f"{path}: invalid YAML: {' '.join(str(err).split())}") from None
+        if not isinstance(data, dict):
+            raise ParamError(f"{path}: expected a ROS parameter file (a YAML mapping)")
 
 
 def run_demo(
