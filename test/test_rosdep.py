@@ -88,6 +88,8 @@ KEYS: dict[str, tuple[str, str]] = {
     "python3-rosbags-pip": (f"{_PY}:7996", "pip rosbags"),
     "mcap-ros2-support": (f"{_PY}:328", "pip mcap-ros2-support (which requires mcap)"),
     "python3-mujoco-pip": (f"{_PY}:5708", "pip mujoco"),
+    "python3-pil": (f"{_PY}:6405", "apt python3-pil"),
+    "ffmpeg": ("rosdep/base.yaml:1152", "apt ffmpeg (the run's MP4; without it a GIF)"),
 }
 
 #: Keys that are no longer used because rosdistro does not define them (the old names).
@@ -104,9 +106,14 @@ MODULE_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "mcap": "mcap-ros2-support",
     "mujoco": "python3-mujoco-pip",
+    "PIL": "python3-pil",
 }
 #: Imported only where a feature is asked for, with an error naming what to install.
-OPTIONAL_MODULES = {"distributed": "wheelarm robustness --engine dask (dask[distributed])"}
+OPTIONAL_MODULES = {
+    "distributed": "wheelarm robustness --engine dask (dask[distributed])",
+    # the pinned wheel bundles ffmpeg; a rosdep install has the ffmpeg key's executable
+    "imageio_ffmpeg": "the run's video as MP4 (else ffmpeg on the PATH, else a GIF)",
+}
 
 
 def dependency_keys(pkg: str | Path) -> dict[str, set[str]]:

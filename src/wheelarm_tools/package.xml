@@ -17,6 +17,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <exec_depend>ffmpeg</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,4 +1,5 @@
-"""The main job end to end: ``demo [--duration-s 10] [--runs-dir runs] [--json]``.
+"""The main job end to end: ``demo [--duration-s 10] [--runs-dir runs] [--physics P]
+[--video] [--json]``.
 
 Starts the recorder, the simulator (lockstep ``/clock``, ``duration_s``) and the
 controller (``use_sim_time``) as separate processes, through their installed console
@@ -22,6 +23,12 @@ What a run directory holds: ``bag/`` (with the parameter files in ``bag/params/`
 ``run.json`` (the summary with paths, message counts and speed), ``simulator.json``
 (the simulator's own summary line), ``recorder_status.json`` and ``logs/`` (each
 process's stdout and stderr).
+
+``--physics mujoco`` (or ``mujoco_ideal``; ``-p physics:=`` of the simulator) runs the
+plant in MuJoCo, and the run directory also holds ``video.mp4`` (``video.gif`` where
+no ffmpeg is installed) and ``frames.png``, the key frames (:mod:`.video`); ``--video``
+draws them for the numpy plant too. A machine without offscreen OpenGL (EGL) gets one
+line on stderr that says so; the run goes on without the pictures.
 
 The last line it prints is the run's verdict (:func:`wheelarm_control.metrics.verdict`):
 ``verdict: upright at T s``, or ``verdict: fell / fault / over-current / not upright at
@@ -76,6 +83,7 @@ from wheelarm_control.params import (
     load_controller_params,
     load_robot_params,
 )
+from wheelarm_sim.sim_params import PHYSICS
 
 from . import preflight
 from .report_cli import make_report
@@ -346,8 +354,13 @@ def run_demo(
     timeout_s: float = 60.0,
     keep_failed: bool = False,
     files: dict[str, Path] | None = None,
+    physics: str | None = None,
+    video: bool = False,
 ) -> dict[str, Any]:
     """Run one transformation; return the summary with the paths (see module doc).
+
+    ``physics``: the simulator's plant (None: its parameter file's); ``video``: draw
+    the run (:func:`.video.draw_run`) beside its plots.
 
     ``files`` goes on top of single parameter files by name (``{"controller.yaml":
     path}``: ``--params-file``; ``"simulator.yaml"``: ``--sim-params-file``): a partial
@@ -373,7 +386,7 @@ def run_demo(
     with outputs.writing():
         run_dir = new_run_dir(runs_dir)
         try:
-            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged)
+            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged, physics, video)
         except BaseException as err:
             if not keep_failed:
                 shutil.rmtree(run_dir, ignore_errors=True)
@@ -389,6 +402,8 @@ def _run(
     domain_id: int,
     timeout_s: float,
     merged: dict[str, dict[str, Any]] | None = None,
+    physics: str | None = None,
+    video: bool = False,
 ) -> dict[str, Any]:
     from lifecycle_msgs.msg import Transition
 
@@ -430,7 +445,8 @@ def _run(
             "simulator",
             [str(executable("wheelarm_sim", "simulator")), "--ros-args",
              "--params-file", str(files["simulator.yaml"]), "-p", "clock_mode:=lockstep",
-             "-p", f"duration_s:={duration_s}"],
+             "-p", f"duration_s:={duration_s}"]
+            + (["-p", f"physics:={physics}"] if physics else []),
             stdout=sim_out,
         )  # fmt: skip
         start(
@@ -473,7 +489,7 @@ def _run(
                 stop(proc)
             for fh in handles:
                 fh.close()
-    summary, paths = make_report(bag, run)
+    summary, paths = make_report(bag, run, video=video)
     rec = read_status(status)
     summary["run_dir"] = str(run)
     summary["files"] = {k: str(v) for k, v in paths.items()} | {"bag": str(bag)}
@@ -532,6 +548,18 @@ def main(argv: list[str] | None = None) -> int:
         help="simulator parameters on top of the shipped simulator.yaml; a partial file is "
         "enough (e.g. config/simulator_mismatch.yaml)",
     )
+    p.add_argument(
+        "--physics",
+        choices=PHYSICS,
+        default=None,
+        help="the simulator's plant (default: its parameter file's, model); mujoco and "
+        "mujoco_ideal also write video.mp4 (or .gif) and frames.png",
+    )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="draw the run (video and key frames) for any --physics (needs EGL)",
+    )
     p.add_argument("--timeout-s", type=float, default=60.0, help="wall time per start-up step")
     p.add_argument(
         "--keep-failed", action="store_true", help="keep the run directory of a failed run"
@@ -580,7 +608,11 @@ def _main(args: argparse.Namespace) -> int:
         args.timeout_s,
         args.keep_failed,
         files,
+        args.physics,
+        args.video or args.physics in ("mujoco", "mujoco_ideal"),
     )
+    if "unavailable" in summary.get("video", {}):  # the machine cannot draw: say so, go on
+        print(f"{PROG}: {summary['video']['unavailable']}", file=sys.stderr)
     verdict = summary["verdict"]
     code = EXIT_CODES[verdict["outcome"]]
     if args.json:

@@ -1,5 +1,5 @@
-"""``report BAG [-o DIR] [--force] [--start S] [--end S] [--json]``: figures and summary
-of a recorded run.
+"""``report BAG [-o DIR] [--force] [--start S] [--end S] [--video] [--json]``: figures
+and summary of a recorded run.
 
 The figure shows the transformation (from the start of SMC to a little after it
 settles), or ``--start``/``--end`` [s from the first command]; the summary numbers
@@ -51,17 +51,25 @@ def make_report(
     option: str = "--out",
     start_s: float | None = None,
     end_s: float | None = None,
+    video: bool = False,
 ) -> tuple[dict, dict[str, Path]]:
     """Read ``bag``, write its report into ``out_dir``; return the summary and the paths.
 
     The figure shows ``start_s`` to ``end_s`` [s from the first command] (None: the
     default window of :func:`~wheelarm_tools.report.window`); the summary covers the
-    whole run. The outputs are checked first
+    whole run. ``video``: the pictures too (:func:`.video.draw_run`; the summary's
+    ``video`` says what was drawn, or why nothing was). The outputs are checked first
     (:func:`~wheelarm_tools.preflight.plan_outputs`); on a failure what was written of
     them is removed again.
     """
     check_window_args(start_s, end_s)
-    outputs = plan_outputs(out_dir, REPORT_FILES, force=force, option=option)
+    names = REPORT_FILES
+    if video:
+        from .video import STRIP_NAME, video_name
+
+        movie = video_name()
+        names += (movie, STRIP_NAME)
+    outputs = plan_outputs(out_dir, names, force=force, option=option)
     run = load_run(bag)
     if run.state is None:
         raise BagError(f"{bag}: no controller/state messages")
@@ -72,9 +80,21 @@ def make_report(
     summary["figure_window_s"] = list(shown)
     name = bag.parent.name if bag.name == "bag" else bag.name
     with outputs.writing():
+        if video:
+            from .video import draw_run
+
+            summary["video"] = draw_run(
+                run,
+                out_dir,
+                start_s=start_s,
+                end_s=shown[1],
+                upright_s=summary["settle_time_s"],
+                video=movie,
+            )
         paths = write_report(
             series, summary, out_dir, title=f"wheelarm run {name}", figure_window_s=shown
         )
+    paths.update({k: Path(v) for k, v in summary.get("video", {}).get("files", {}).items()})
     return summary, paths
 
 
@@ -97,6 +117,12 @@ def main(argv: list[str] | None = None) -> int:
         "the run settles, or after its last mode change and motion); the summary always "
         "covers the whole run",
     )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also draw the run from sim/true_state: video.mp4 (video.gif without ffmpeg) "
+        "and frames.png, its key frames (needs offscreen OpenGL: EGL)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     args = p.parse_args(argv)
     return run(PROG, lambda: _main(args))
@@ -108,8 +134,10 @@ def _main(args: argparse.Namespace) -> int:
         raise BagError(f"{args.bag}: no default output directory here; give one with --out")
     out = args.out or bag.with_name(bag.name + "_report")
     summary, paths = make_report(
-        args.bag, out, force=args.force, start_s=args.start, end_s=args.end
+        args.bag, out, force=args.force, start_s=args.start, end_s=args.end, video=args.video
     )
+    if "unavailable" in summary.get("video", {}):  # the machine cannot draw: say so, go on
+        print(f"{PROG}: {summary['video']['unavailable']}", file=sys.stderr)
     if args.json:
         print(json.dumps({**summary, "files": {k: str(v) for k, v in paths.items()}}))
     else:
