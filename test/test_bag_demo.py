@@ -201,6 +201,28 @@ def test_demo_bag_is_one_file_that_mcap_alone_decodes(demo_run):
     assert counts["/motor_command"] >= 1000
 
 
+def test_report_video_draws_a_run_of_the_numpy_plant(demo_run, tmp_path):
+    """``report --video`` on the main job's bag (physics: model): the video and the strip
+    from sim/true_state, every key frame of the transformation in them."""
+    from PIL import Image
+
+    from wheelarm_tools.video import KEY_EVENTS, LABEL_BAND_PX, PANEL_SIZE
+
+    out = subprocess.run(
+        [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "report"), demo_run["files"]["bag"],
+         "-o", str(tmp_path), "--video", "--json"],
+        capture_output=True, text=True, timeout=180, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    rep = json.loads(out.stdout)
+    names = [k["name"] for k in rep["video"]["key_frames"]]
+    assert names == list(KEY_EVENTS)
+    assert Path(rep["files"]["video"]).name in ("video.mp4", "video.gif")
+    assert Path(rep["files"]["video"]).stat().st_size > 10_000
+    with Image.open(rep["files"]["frames"]) as strip:
+        assert strip.size == (5 * PANEL_SIZE[0], PANEL_SIZE[1] + LABEL_BAND_PX)
+
+
 def test_demo_with_the_robust_design_and_a_mismatched_simulator(tmp_path):
     """The main job with --params-file and --sim-params-file: the files it is given run."""
     import yaml

@@ -16,6 +16,7 @@ pictures.
 from __future__ import annotations
 
 import os
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
@@ -124,9 +125,11 @@ class RobotRenderer:
         self.data = mujoco.MjData(self.model)
         self._qadr = {n: int(self.model.joint(n).qposadr[0]) for n in JOINTS}
         try:
-            self._renderer = mujoco.Renderer(self.model, height, width)
-            self._renderer.update_scene(self.data)
-            self._renderer.render()  # the context is made lazily on some backends
+            with warnings.catch_warnings():  # glfw warns once per failed step: one line only
+                warnings.simplefilter("ignore")
+                self._renderer = mujoco.Renderer(self.model, height, width)
+                self._renderer.update_scene(self.data)
+                self._renderer.render()  # the context is made lazily on some backends
         except Exception as err:  # every backend fails in its own way
             raise RenderUnavailableError(
                 f"no offscreen OpenGL (MUJOCO_GL={backend}): {_one_line(err)}"
@@ -161,6 +164,7 @@ class RobotRenderer:
         self.close()
 
 
-def _one_line(err: BaseException) -> str:
+def _one_line(err: BaseException, limit: int = 160) -> str:
+    """The error's text on one line, at most ``limit`` characters (the start says why)."""
     text = " ".join(str(err).split()) or type(err).__name__
-    return text[:200]
+    return text if len(text) <= limit else text[: limit - 3].rstrip() + "..."

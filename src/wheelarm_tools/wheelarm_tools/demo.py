@@ -24,10 +24,11 @@ What a run directory holds: ``bag/`` (with the parameter files in ``bag/params/`
 (the simulator's own summary line), ``recorder_status.json`` and ``logs/`` (each
 process's stdout and stderr).
 
-``--physics mujoco`` (or ``mujoco_ideal``; ``-p physics:=`` of the simulator) runs the
-plant in MuJoCo, and the run directory also holds ``video.mp4`` (``video.gif`` where
-no ffmpeg is installed) and ``frames.png``, the key frames (:mod:`.video`); ``--video``
-draws them for the numpy plant too. A machine without offscreen OpenGL (EGL) gets one
+``--physics mujoco`` (or ``mujoco_ideal``: the simulator's ``physics``, put in the
+run's simulator.yaml so that params/ and the bag record it) runs the plant in MuJoCo,
+and the run directory also holds ``video.mp4`` (``video.gif`` where no ffmpeg is
+installed) and ``frames.png``, the key frames (:mod:`.video`); ``--video`` draws them
+for the numpy plant too. A machine without offscreen OpenGL (EGL) gets one
 line on stderr that says so; the run goes on without the pictures.
 
 The last line it prints is the run's verdict (:func:`wheelarm_control.metrics.verdict`):
@@ -375,6 +376,12 @@ def run_demo(
         if not Path(path).is_file():
             raise BagError(f"{path}: no such parameter file")
         merged[name] = merged_params(sources[name], Path(path))
+    if physics is not None:  # in the run's simulator.yaml, as a partial file would be
+        sim = merged.get("simulator.yaml") or {
+            "/**": {"ros__parameters": ros_parameters(read_param_file(sources["simulator.yaml"]))}
+        }
+        sim["/**"]["ros__parameters"]["physics"] = physics
+        merged["simulator.yaml"] = sim
     check_param_files(sources, merged)
     outputs = preflight.plan_outputs(runs_dir, option="--runs-dir")
     preflight.check_disk(
@@ -386,7 +393,7 @@ def run_demo(
     with outputs.writing():
         run_dir = new_run_dir(runs_dir)
         try:
-            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged, physics, video)
+            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged, video)
         except BaseException as err:
             if not keep_failed:
                 shutil.rmtree(run_dir, ignore_errors=True)
@@ -402,7 +409,6 @@ def _run(
     domain_id: int,
     timeout_s: float,
     merged: dict[str, dict[str, Any]] | None = None,
-    physics: str | None = None,
     video: bool = False,
 ) -> dict[str, Any]:
     from lifecycle_msgs.msg import Transition
@@ -445,8 +451,7 @@ def _run(
             "simulator",
             [str(executable("wheelarm_sim", "simulator")), "--ros-args",
              "--params-file", str(files["simulator.yaml"]), "-p", "clock_mode:=lockstep",
-             "-p", f"duration_s:={duration_s}"]
-            + (["-p", f"physics:={physics}"] if physics else []),
+             "-p", f"duration_s:={duration_s}"],
             stdout=sim_out,
         )  # fmt: skip
         start(
@@ -492,6 +497,9 @@ def _run(
     summary, paths = make_report(bag, run, video=video)
     rec = read_status(status)
     summary["run_dir"] = str(run)
+    summary["physics"] = ros_parameters(read_param_file(files["simulator.yaml"])).get(
+        "physics", "model"
+    )
     summary["files"] = {k: str(v) for k, v in paths.items()} | {"bag": str(bag)}
     mcap = sorted(bag.glob("*.mcap"))
     if mcap:  # the one file Foxglove and PlotJuggler open, and a layout for it

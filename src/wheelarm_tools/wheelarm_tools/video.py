@@ -49,6 +49,8 @@ GIF_FPS = 20.0
 #: the camera nearer than the video's (the panel is narrower).
 PANEL_SIZE = (400, 360)
 PANEL_DISTANCE_M = 1.7
+#: The band under the panels that holds their labels [pixels].
+LABEL_BAND_PX = 34
 #: The video starts this long before the first command (the resting robot) [s].
 PRE_ROLL_S = 0.5
 #: Lift-off: |q1| below its resting value by this much (docs/MUJOCO.md's "q1 < 85 deg").
@@ -256,7 +258,7 @@ def write_strip(panels: Sequence[np.ndarray], labels: Sequence[str], path: Path)
     if not panels or len(panels) != len(labels):
         raise ValueError("write_strip: one label per panel, at least one panel")
     h, w = panels[0].shape[:2]
-    band = 34
+    band = LABEL_BAND_PX
     strip = Image.new("RGB", (w * len(panels), h + band), (255, 255, 255))
     draw = ImageDraw.Draw(strip)
     font = _font(20)
@@ -366,6 +368,6 @@ def draw_run(
             series, run_robot(run), out_dir, end_s=end_s, upright_s=upright_s, video=video
         )
     except RenderUnavailableError as err:
-        return {"unavailable": f"no video: {err}; the run goes on without it"}
+        return {"unavailable": f"no video: {err}; going on without it"}
     out["files"] = {k: str(v) for k, v in out["files"].items()}
     return out
