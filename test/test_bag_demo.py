@@ -210,7 +210,7 @@ def test_report_video_draws_a_run_of_the_numpy_plant(demo_run, tmp_path):
 
     out = subprocess.run(
         [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "report"), demo_run["files"]["bag"],
-         "-o", str(tmp_path), "--video", "--json"],
+         "-o", str(tmp_path / "new"), "--video", "--json"],
         capture_output=True, text=True, timeout=180, check=False,
     )  # fmt: skip
     assert out.returncode == 0 and out.stderr == "", out.stderr

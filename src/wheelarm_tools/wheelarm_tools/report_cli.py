@@ -89,6 +89,7 @@ def make_report(
                 start_s=start_s,
                 end_s=shown[1],
                 upright_s=summary["settle_time_s"],
+                outcome=summary["verdict"]["outcome"],
                 video=movie,
             )
         paths = write_report(

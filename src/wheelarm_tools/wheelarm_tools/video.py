@@ -68,7 +68,7 @@ class VideoSeries(NamedTuple):
 class KeyFrame(NamedTuple):
     """One panel of the strip."""
 
-    name: str  # one of KEY_EVENTS, or "end" when the run did not end upright
+    name: str  # one of KEY_EVENTS, or the end's name when the run did not end upright
     t_s: float  # on the video's time base
 
 
@@ -103,7 +103,9 @@ def _first(mask: np.ndarray) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
-def key_frames(series: VideoSeries, upright_s: float | None) -> list[KeyFrame]:
+def key_frames(
+    series: VideoSeries, upright_s: float | None, end_name: str = "end"
+) -> list[KeyFrame]:
     """The strip's frames: those of :data:`KEY_EVENTS` that happened, in time order.
 
     * rest: the first sample (the robot on its four wheels, before the first command);
@@ -112,7 +114,7 @@ def key_frames(series: VideoSeries, upright_s: float | None) -> list[KeyFrame]:
       :data:`LIFT_OFF_RAD` (the body left the floor);
     * switch: the first tick in LQR;
     * upright: ``upright_s`` (the run's "upright from", None if it never was), else the
-      last sample, named "end".
+      last sample, named ``end_name`` (e.g. "end: not upright").
     """
     t, q1, mode = series.t, series.q[:, 0], series.mode
     frames = [KeyFrame("rest", float(t[0]))]
@@ -130,7 +132,7 @@ def key_frames(series: VideoSeries, upright_s: float | None) -> list[KeyFrame]:
     if upright_s is not None and math.isfinite(upright_s):
         frames.append(KeyFrame("upright", float(np.clip(upright_s, t[0], t[-1]))))
     else:
-        frames.append(KeyFrame("end", float(t[-1])))
+        frames.append(KeyFrame(end_name, float(t[-1])))
     return sorted(frames, key=lambda f: f.t_s)
 
 
@@ -244,7 +246,11 @@ def _chain(first: np.ndarray, rest: Iterable[np.ndarray]) -> Iterable[np.ndarray
 
 
 def _write_gif(frames: Iterable[np.ndarray], path: Path, fps: float) -> None:
-    pics = [Image.fromarray(img).quantize(colors=128) for img in frames]
+    # fast octree: a tenth of the median cut's time per frame, and the picture holds up
+    pics = [
+        Image.fromarray(img).quantize(colors=128, method=Image.Quantize.FASTOCTREE)
+        for img in frames
+    ]
     if not pics:
         raise BagError(f"{path}: no frames")
     duration_ms = 10 * max(1, round(100.0 / fps))
@@ -289,6 +295,7 @@ def render_run(
     *,
     end_s: float | None = None,
     upright_s: float | None = None,
+    end_name: str = "end",
     video: str | None = None,
     fps: float | None = None,
     size: tuple[int, int] = VIDEO_SIZE,
@@ -317,8 +324,9 @@ def render_run(
     end = float(series.t[-1]) if end_s is None else min(float(end_s), float(series.t[-1]))
     times = frame_times(float(series.t[0]), end, fps)
     q, mode = states_at(series, times)
-    keys = key_frames(series, upright_s)
+    keys = key_frames(series, upright_s, end_name)
     out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)  # a report's new directory (its plan removes it)
     t_wall = time.perf_counter()
     with RobotRenderer(robot, 2 * panel[0], 2 * panel[1], distance_m=PANEL_DISTANCE_M) as still:
         kq, _ = states_at(series, np.array([k.t_s for k in keys]))
@@ -349,10 +357,12 @@ def draw_run(
     start_s: float | None = None,
     end_s: float | None = None,
     upright_s: float | None = None,
+    outcome: str | None = None,
     video: str | None = None,
 ) -> dict[str, Any]:
     """:func:`render_run` of a recorded run, from ``start_s`` (None: the resting robot
-    before the first command) to ``end_s``, JSON-able (paths as text).
+    before the first command) to ``end_s``, JSON-able (paths as text). ``outcome``
+    (the verdict's) names the last panel of a run that did not end upright.
 
     A machine without offscreen OpenGL gets ``{"unavailable": "<one line>"}`` and
     nothing is written: the caller says so in one line and goes on.
@@ -365,7 +375,13 @@ def draw_run(
         series = VideoSeries(series.t[keep], series.q[keep], series.mode[keep])
     try:
         out = render_run(
-            series, run_robot(run), out_dir, end_s=end_s, upright_s=upright_s, video=video
+            series,
+            run_robot(run),
+            out_dir,
+            end_s=end_s,
+            upright_s=upright_s,
+            end_name=f"end: {outcome}" if outcome else "end",
+            video=video,
         )
     except RenderUnavailableError as err:
         return {"unavailable": f"no video: {err}; going on without it"}
