@@ -78,6 +78,8 @@ def test_frame_times_and_the_states_between_samples():
     q, mode = states_at(s, np.array([0.105, 3.25]))
     assert q[0, 1] == pytest.approx(0.5 * 0.105)  # linear between samples
     assert list(mode) == [int(Mode.IDLE), int(Mode.LQR)]
+    # the frame's label: the plant held before the first command, a mode unknown here
+    assert [video._label(m) for m in (0, 1, 2, 9)] == ["hold", "SMC", "LQR", "mode 9"]
 
 
 def _frames(n: int, size: tuple[int, int] = (64, 48)) -> list[np.ndarray]:

@@ -285,7 +285,12 @@ def write_strip(panels: Sequence[np.ndarray], labels: Sequence[str], path: Path)
 
 
 def _label(mode: int) -> str:
-    return "hold" if mode == int(Mode.IDLE) else Mode(int(mode)).name
+    if mode == int(Mode.IDLE):
+        return "hold"  # the simulator holds the plant until the first command
+    try:
+        return Mode(int(mode)).name
+    except ValueError:  # a mode this version does not know: its number
+        return f"mode {int(mode)}"
 
 
 def render_run(
