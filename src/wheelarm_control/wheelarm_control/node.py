@@ -57,6 +57,7 @@ from .node_inputs import SensorInputs
 from .node_param_callbacks import ParameterCallbacks
 from .node_params import Runtime, build_runtime, design_lines, one_line
 from .node_services import TriggerServices
+from .period_watch import PeriodWatch, lost_after_s
 from .qos import (
     DIAGNOSTICS_QOS,
     SENSOR_SUB_QOS,
@@ -149,6 +150,12 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         # on use_sim_time: a /clock that stops while driving faults (steady timer)
         self._clock_watch = ClockWatch(self, self._driving_on_sim_time, self._clock_stopped)
 
+        # a control step overdue while driving (a flood starves the executor) faults, from
+        # a thread outside the executor; messages per input (running totals) name the flood
+        self._arrivals = dict.fromkeys(SENSORS, 0)
+        self._period_watch = PeriodWatch(self._period_lost, lambda: self._arrivals)
+        self._period_watch.start()
+
         if (
             self.get_parameter("autostart").value is True
             and self.trigger_configure() == TransitionCallbackReturn.SUCCESS
@@ -223,6 +230,9 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         if self._rt is None:
             raise RuntimeError("not configured")
         self._reset_run()
+        # (use_sim_time cannot change while active)
+        sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._lost_after_s = lost_after_s(self._rt.tick.period_ns * 1e-9, sim_time)
         self._timer = self.create_timer(self._rt.tick.period_ns * 1e-9, self._on_tick)
         self.get_logger().info(
             f"active at {self._rt.cfg.ctrl.rate_hz:g} Hz on "
@@ -259,9 +269,16 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         return TransitionCallbackReturn.SUCCESS
 
     def _stop_timer(self) -> None:
+        with self._period_watch.lock:
+            self._period_watch.disarm()
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
+
+    def destroy_node(self) -> None:
+        """Stop the period watch's thread, then destroy the node."""
+        self._period_watch.stop()
+        super().destroy_node()
 
     def _teardown(self) -> None:
         """Destroy what configure created (idempotent)."""
@@ -347,6 +364,19 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         self.get_logger().error(f"FAULT: {reason}")
         self.send_zero(Mode.FAULT)
 
+    def _period_lost(self, reason: str, topic: str) -> None:
+        """PeriodWatch (its thread, holding the tick's lock): latch FAULT, zero current.
+
+        A flooding ``topic`` is then ignored, and its subscription closed by the next tick.
+        """
+        if self._timer is None or self._state.sup.mode == Mode.FAULT:
+            return
+        self._state = dataclasses.replace(self._state, sup=fault(self._state.sup, reason))
+        if topic:
+            self._flooded.add(topic)
+        self.get_logger().error(f"FAULT: {reason}")
+        self.send_zero(Mode.FAULT)
+
     def _reset_run(self) -> None:
         """Forget the measurements and restart the estimator and supervisor."""
         self._state = initial_tick_state()
@@ -378,13 +408,14 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
 
     def _on_tick(self) -> None:
         """Timer callback: one control period. Never raises."""
-        try:
-            self._tick()
-        except Exception as err:
-            st = self._state
-            sup = fault(st.sup, f"internal error in the control step: {err!r}")
-            self._state = dataclasses.replace(st, sup=sup)
-            self.send_zero(Mode.FAULT)
+        with self._period_watch.lock:  # (the watch acts between steps, never within one)
+            try:
+                self._tick()
+            except Exception as err:
+                st = self._state
+                sup = fault(st.sup, f"internal error in the control step: {err!r}")
+                self._state = dataclasses.replace(st, sup=sup)
+                self.send_zero(Mode.FAULT)
 
     def _tick(self) -> None:
         w0 = time.perf_counter()
@@ -401,6 +432,10 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         if out.saturated:
             self._saturated_ticks += 1
         self._publish(out, now_ns, w0)
+        period_s = rt.tick.period_ns * 1e-9
+        self._period_watch.stepped(
+            out.mode in (Mode.SMC, Mode.LQR), period_s, self._lost_after_s, out.mode.name
+        )
         sup = out.state.sup
         for line in self._run_log.tick(out.mode, now_ns * 1e-9, out.x, sup.fault_reason):
             self._log_line(line)

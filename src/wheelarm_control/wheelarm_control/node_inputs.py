@@ -27,7 +27,8 @@ class SensorInputs:
     """Mixin of the controller node: its subscription callbacks.
 
     Uses the node's ``_samples`` (latest-value slots), ``_rt`` (the configuration in
-    force), ``_joints`` (the JointMap of the configured names) and ``_clock``.
+    force), ``_joints`` (the JointMap of the configured names), ``_clock`` and
+    ``_arrivals`` (messages per topic, running totals).
     """
 
     def _on_imu(self, msg: Imu) -> None:
@@ -43,6 +44,7 @@ class SensorInputs:
         """Call ``store(topic, msg)``; its refusal, or any exception, refuses the message
         (never raises). A flooding topic is refused first, and then ignored until the
         tick has closed its subscription (:meth:`_close_flooded`)."""
+        self._arrivals[topic] += 1  # (the period watch names a flood by them)
         if topic in self._flooded:
             return
         try:

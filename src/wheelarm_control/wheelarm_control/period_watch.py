@@ -1,0 +1,193 @@
+"""The control period, watched from outside the executor: a lost period is a fault.
+
+rclpy's EventsExecutor runs every callback from one FIFO queue, and its timers go
+through that queue too: the timer's due time, then its dispatch, each wait behind every
+event already queued. A sensor that floods the node (tens of thousands of messages a
+second, one event each) grows that queue faster than the executor drains it, and the
+control timer runs hundreds of milliseconds late while the last command stays on the
+wire. No callback group and no cheaper callback can help from inside the queue, and a
+gate in the subscription callback sees only the messages the executor gets round to.
+
+:class:`PeriodWatch` is a plain thread beside the executor. The tick reports each control
+step (:meth:`PeriodWatch.stepped`, under :attr:`PeriodWatch.lock`); while the last step
+was driving (SMC/LQR), a step overdue by :func:`lost_after_s` of wall time calls
+``on_lost(reason, topic)`` once, under the same lock: the node latches FAULT and sends
+zero current from this thread. The reason names the busiest input since the last step
+(:func:`period_lost`), and calls it a flood when it came faster than
+:data:`~wheelarm_control.flood.FLOOD_MAX_RATE_HZ`.
+
+The bounds are generous on purpose (no false fault on a loaded machine): a step 0.25 s
+late at 100 Hz is 25 periods lost; two CPU burners beside the stack delay it by about
+16 ms. A watch thread that was itself held up (the whole process paused) starts over
+instead of blaming the executor.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Mapping
+
+from .flood import FLOOD_MAX_RATE_HZ
+
+__all__ = [
+    "LOST_MIN_S",
+    "LOST_PERIODS",
+    "LOST_SIM_TIME_S",
+    "WATCH_PERIOD_S",
+    "PeriodWatch",
+    "busiest",
+    "lost_after_s",
+    "period_lost",
+]
+
+#: The least wall time without a control step that counts as a lost period [s].
+LOST_MIN_S = 0.25
+#: ... and at least this many control periods (a slow loop gets as many periods).
+LOST_PERIODS = 10
+#: On use_sim_time [s, wall]: twice the clock watch's bound (a simulator slower than real
+#: time spaces the steps in wall time; a /clock that stops is the clock watch's fault).
+LOST_SIM_TIME_S = 2.0
+#: How often the watch thread looks [s, wall].
+WATCH_PERIOD_S = 0.02
+
+
+def lost_after_s(period_s: float, sim_time: bool) -> float:
+    """Wall time without a control step after which the period counts as lost [s]."""
+    bound = max(LOST_MIN_S, LOST_PERIODS * period_s)
+    return max(bound, LOST_SIM_TIME_S) if sim_time else bound
+
+
+def busiest(arrivals: Mapping[str, int], gap_s: float) -> tuple[str, int, bool]:
+    """The input with the most arrivals, their count, and whether that is a flood.
+
+    A flood: more than :data:`FLOOD_MAX_RATE_HZ` a second over ``gap_s`` [s], counting
+    only the messages the executor delivered (it drops many more in a flood).
+    """
+    if not arrivals:
+        return "", 0, False
+    topic = max(arrivals, key=lambda t: arrivals[t])
+    n = arrivals[topic]
+    return topic, n, gap_s > 0.0 and n > FLOOD_MAX_RATE_HZ * gap_s
+
+
+def period_lost(gap_s: float, period_s: float, mode: str, arrivals: Mapping[str, int]) -> str:
+    """The fault reason for a control step ``gap_s`` [s, wall] overdue while in ``mode``.
+
+    ``arrivals``: messages per input topic delivered since the last step.
+    """
+    topic, n, flood = busiest(arrivals, gap_s)
+    counts = ", ".join(f"{t} {arrivals[t]}" for t in sorted(arrivals, key=lambda t: -arrivals[t]))
+    head = (
+        f"control period lost: no control step for {gap_s:.2f} s (wall; the period is "
+        f"{period_s * 1e3:g} ms) while in {mode}"
+    )
+    if flood:
+        why = (
+            f"flood on {topic}: {n} messages delivered in that time ({n / gap_s:.0f}/s, "
+            f"the limit is {FLOOD_MAX_RATE_HZ:g}/s), which starve the executor; "
+            "its subscription is closed until ~/reset"
+        )
+    else:
+        why = (
+            f"the executor or the process is starved, and no input came faster than "
+            f"{FLOOD_MAX_RATE_HZ:g}/s (messages in that time: {counts or 'none'})"
+        )
+    return f"{head}: {why}; zero current until ~/reset"
+
+
+class PeriodWatch:
+    """A daemon thread that calls ``on_lost(reason, flood_topic)`` when a step is overdue.
+
+    Parameters
+    ----------
+    on_lost : callable(reason, topic)
+        Called once per loss, from the watch thread, holding :attr:`lock`; ``topic`` is
+        the flooding input ('' when none floods).
+    arrivals : callable() -> mapping
+        Messages received so far per input topic (running totals).
+    clock : callable() -> float
+        Wall time [s, monotonic] (a test may pass its own).
+    """
+
+    def __init__(
+        self,
+        on_lost: Callable[[str, str], None],
+        arrivals: Callable[[], Mapping[str, int]],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        #: The tick runs under it; the watch decides and acts under it.
+        self.lock = threading.Lock()
+        self._on_lost = on_lost
+        self._arrivals = arrivals
+        self._clock = clock
+        self._armed = False
+        self._limit_s = LOST_MIN_S
+        self._period_s = 0.01
+        self._mode = ""
+        self._step_s = 0.0  # wall time of the last step (or of the watch's restart)
+        self._seen: dict[str, int] = {}  # arrivals at the last step
+        self._looked_s = clock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        #: the last exception of a look ('' if none): the watch never dies of one
+        self.error = ""
+
+    def start(self) -> None:
+        """Start the thread (idempotent)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="period_watch", daemon=True)
+            self._thread.start()
+
+    def stop(self, timeout_s: float = 1.0) -> None:
+        """Stop the thread and wait for it (idempotent)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            self._thread = None
+
+    def stepped(self, driving: bool, period_s: float, limit_s: float, mode: str) -> None:
+        """One control step was made (call it holding :attr:`lock`).
+
+        ``driving``: the step commands the drives (SMC/LQR), so the next one is watched
+        for; ``limit_s`` from :func:`lost_after_s`; ``mode`` names the mode in a reason.
+        """
+        self._armed = driving
+        self._period_s, self._limit_s, self._mode = period_s, limit_s, mode
+        self._step_s = self._clock()
+        self._seen = dict(self._arrivals())
+
+    def disarm(self) -> None:
+        """No step is due (the timer stopped); call it holding :attr:`lock`."""
+        self._armed = False
+
+    def _run(self) -> None:
+        while not self._stop.wait(WATCH_PERIOD_S):
+            try:
+                self.check()
+            except Exception as err:  # a watch must never die
+                self.error = repr(err)
+
+    def check(self) -> str:
+        """Look now; return the reason given to ``on_lost`` ('' if none)."""
+        now = self._clock()
+        held_up = now - self._looked_s > LOST_MIN_S
+        self._looked_s = now
+        if not self._armed:
+            return ""
+        with self.lock:
+            if not self._armed:
+                return ""
+            if held_up:  # the process itself was paused: give the executor its chance
+                self._step_s = now
+                return ""
+            gap_s = now - self._step_s
+            if gap_s <= self._limit_s:
+                return ""
+            totals = self._arrivals()
+            since = {t: n - self._seen.get(t, 0) for t, n in totals.items()}
+            topic, _, flood = busiest(since, gap_s)
+            reason = period_lost(gap_s, self._period_s, self._mode, since)
+            self._armed = False  # once per loss: the next driving step re-arms
+            self._on_lost(reason, topic if flood else "")
+            return reason
