@@ -1,97 +1,129 @@
-"""The control period under a sensor flood: command gaps with and without it, in one run.
+"""The control period under a sensor flood: command-stamp gaps with and without it, one run.
 
-    .venv/bin/python bench/bench_flood.py [--seconds 5] [--flooders 2]
+    .venv/bin/python bench/bench_flood.py [--seconds 5] [--rates 0,10000,50000] [--flooders 2]
 
-The simulator (real time) and the controller (wall time) run as processes over Fast
-DDS. For ``--seconds`` the bench records the controller's ``motor_command`` receive
-times; then ``--flooders`` processes publish valid ``imu/data`` messages as fast as they
-can (tens of thousands a second) for as long again. Printed: the publish rate reached,
-the gaps between the controller's commands in each phase (median, p99, max), and what
-the controller did (its fault reason: the flood detector closes the flooding topic, so
-the timer keeps its period and the commands are zero). Asserts nothing.
+For each rate of ``--rates`` [messages/s] a fresh simulator (real time) and controller
+(wall time) run as processes over Fast DDS; once the controller drives (SMC/LQR), the
+bench records the header stamps of its ``motor_command`` for ``--seconds``, while
+``--flooders`` processes publish valid ``imu/data`` messages at that rate in all (0: no
+flood). Printed per rate: the rate reached; the gaps between command stamps (median,
+p99, max) and the count of commands in the window, overall and while the controller
+still drove; when the fault came (after the flood began) and its reason; whether every
+command after it was zero current. Asserts nothing.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
 VENV = Path(sys.prefix)
+LOGS = Path(__file__).resolve().parents[1] / "log" / "bench_flood"
+LIVE = (1, 2)
+FAULT = 3
 
+# Publishes valid IMU samples at argv[2] messages/s for argv[1] s, paced in 1 ms steps
+# (as fast as it can when the rate is beyond it); prints when it began and the rate
+# reached. Each sample carries the simulator's true pitch (sim/true_state) and no stamp
+# (received now), so the flood is consistent with the robot: what it costs the
+# controller is time, not a wrong estimate that the input checks would fault on first.
 FLOODER = """
 import sys, time, rclpy
-from sensor_msgs.msg import Imu
-from wheelarm_control.qos import SENSOR_PUB_QOS
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import Imu, JointState
+from wheelarm_control.conventions import pitch_quaternion
+from wheelarm_control.qos import SENSOR_PUB_QOS, SENSOR_SUB_QOS
 rclpy.init()
 node = rclpy.create_node("flooder")
 pub = node.create_publisher(Imu, "imu/data", SENSOR_PUB_QOS)
 msg = Imu()
 msg.header.frame_id = "base_link"
-msg.orientation.y = msg.orientation.w = 0.5 ** 0.5  # the robot lying: q1 = 90 deg
+def on_truth(m):
+    o = msg.orientation
+    o.x, o.y, o.z, o.w = pitch_quaternion(m.position[0])
+node.create_subscription(JointState, "sim/true_state", on_truth, SENSOR_SUB_QOS)
+ex = SingleThreadedExecutor()
+ex.add_node(node)
+end = time.monotonic() + 10.0
+while msg.orientation.w == 0.0 and msg.orientation.y == 0.0 and time.monotonic() < end:
+    ex.spin_once(timeout_sec=0.05)  # discovery, and the first true state
+rate = float(sys.argv[2])
+print(time.time(), flush=True)
 n, t0 = 0, time.monotonic()
 end = t0 + float(sys.argv[1])
-while time.monotonic() < end:
-    pub.publish(msg)
-    n += 1
+while (now := time.monotonic()) < end:
+    ex.spin_once(timeout_sec=0.0)
+    due = rate * (now - t0)
+    if n >= due:
+        time.sleep(0.001)
+        continue
+    for _ in range(int(due) - n):
+        pub.publish(msg)
+        n += 1
 print(n / (time.monotonic() - t0), flush=True)
 """
 
 
-def gaps_ms(times: list[float]) -> str:
-    if len(times) < 3:
-        return "too few commands"
-    g = np.diff(np.asarray(times)) * 1e3
+def gap_line(stamps: list[float]) -> str:
+    """Count, median, p99 and max of the gaps between successive command stamps."""
+    if len(stamps) < 3:
+        return f"{len(stamps)} commands"
+    g = np.diff(np.asarray(stamps)) * 1e3
     return (
-        f"{len(times)} commands, gap median {np.median(g):.1f} ms, p99 "
+        f"{len(stamps)} commands, gaps median {np.median(g):.1f} ms, p99 "
         f"{np.percentile(g, 99):.1f} ms, max {g.max():.1f} ms"
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=5.0, help="each phase [s]")
-    ap.add_argument("--flooders", type=int, default=2)
-    ap.add_argument("--domain", type=int, default=173)
-    args = ap.parse_args(argv)
-    env = dict(os.environ)
-    env.update(
-        ROS_DOMAIN_ID=str(args.domain),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        AMENT_PREFIX_PATH=str(VENV),
-        PYTHONUNBUFFERED="1",
-    )
-    os.environ.update(env)
+def print_faults(log_path: Path, t0: float) -> None:
+    """The controller's first FAULT line (its log: the bench may miss messages under load)."""
+    for line in log_path.read_text(errors="replace").splitlines():
+        m = re.match(r"\[ERROR\] \[(\d+\.\d+)\] \[\w+\]: (FAULT.*)", line)
+        if m:
+            print(f"  controller log, {float(m[1]) - t0:+.3f} s: {m[2][:300]}")
+            return
+    print(f"  controller log: no FAULT line ({log_path})")
+
+
+def run_rate(args: argparse.Namespace, env: dict[str, str], rate: float) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
     from wheelarm_control.qos import COMMAND_QOS, STATE_QOS
     from wheelarm_msgs.msg import ControllerState, MotorCommand
 
-    procs = [
-        subprocess.Popen([str(VENV / "lib/wheelarm_sim/simulator")], env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-        subprocess.Popen([str(VENV / "lib/wheelarm_control/controller")], env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-    ]  # fmt: skip
-    rclpy.init()
+    ctrl_cmd = [str(VENV / "lib/wheelarm_control/controller")]
+    if args.executor:
+        ctrl_cmd += ["--executor", args.executor]
+    LOGS.mkdir(parents=True, exist_ok=True)
+    log_path = LOGS / f"controller_{rate:.0f}.log"
+    with open(log_path, "w") as log:  # (the children keep their own copy of the descriptor)
+        procs = [
+            subprocess.Popen([str(VENV / "lib/wheelarm_sim/simulator")], env=env,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+            subprocess.Popen(ctrl_cmd, env=env, stdout=log, stderr=subprocess.STDOUT),
+        ]  # fmt: skip
     node = rclpy.create_node("bench_flood")
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    commands: list[tuple[float, int, float]] = []
+    # (stamp [s], mode, arm, wheel current) of each command; the fault reasons seen
+    commands: list[tuple[float, int, float, float]] = []
     reasons: list[str] = []
-    node.create_subscription(
-        MotorCommand,
-        "motor_command",
-        lambda m: commands.append((time.monotonic(), m.mode, m.wheel_current_a)),
-        COMMAND_QOS,
-    )
+
+    def on_command(m: MotorCommand) -> None:
+        t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        commands.append((t, m.mode, m.arm_current_a, m.wheel_current_a))
+
+    node.create_subscription(MotorCommand, "motor_command", on_command, COMMAND_QOS)
     node.create_subscription(
         ControllerState, "controller/state", lambda m: reasons.append(m.fault_reason), STATE_QOS
     )
@@ -102,48 +134,118 @@ def main(argv: list[str] | None = None) -> int:
             ex.spin_once(timeout_sec=0.01)
 
     flooders: list[subprocess.Popen] = []
+    readers: list[threading.Thread] = []
+    lines: list[list[str]] = []
+    label = f"{rate:.0f} msg/s" if rate else "no flood"
     try:
-        deadline = time.monotonic() + 30.0
-        while not any(c[1] in (1, 2) for c in commands) and time.monotonic() < deadline:
+        deadline = time.monotonic() + 60.0
+        while sum(c[1] in LIVE for c in commands) < 50 and time.monotonic() < deadline:
             spin(0.05)
+        if not any(c[1] in LIVE for c in commands):
+            print(f"{label}: the controller never drove (no SMC/LQR command in 60 s)")
+            return
         n0 = len(commands)
-        spin(args.seconds)
-        quiet = [c[0] for c in commands[n0:]]
-        n1 = len(commands)
-        flooders = [
-            subprocess.Popen(
-                [sys.executable, "-c", FLOODER, str(args.seconds)],
-                env=env,
-                stdout=subprocess.PIPE,
-                text=True,
+        if rate:
+            flooders = [
+                subprocess.Popen(
+                    [sys.executable, "-c", FLOODER, str(args.seconds), str(rate / args.flooders)],
+                    env=env,
+                    stdout=subprocess.PIPE,
+                    text=True,
+                )
+                for _ in range(args.flooders)
+            ]
+            # the window starts when the first flooder starts publishing (after discovery);
+            # the bench spins meanwhile (its reader keeps only the last 10 commands)
+            lines = [[] for _ in flooders]
+            readers = [
+                threading.Thread(target=lambda f=f, out=out: out.extend(f.stdout), daemon=True)
+                for f, out in zip(flooders, lines, strict=True)
+            ]
+            for r in readers:
+                r.start()
+            deadline = time.monotonic() + 60.0
+            while not all(lines) and time.monotonic() < deadline:
+                spin(0.05)
+            t0 = min((float(out[0]) for out in lines if out), default=time.time())
+            spin(max(0.0, t0 + args.seconds - time.time()))
+        else:
+            t0 = time.time()
+            spin(args.seconds)
+        spin(0.3)  # the commands still in flight
+        window = [c for c in commands[n0:] if t0 <= c[0] <= t0 + args.seconds]
+        reached = 0.0
+        for f, r, out in zip(flooders, readers, lines, strict=True):
+            f.wait(timeout=30)
+            r.join(timeout=5)
+            reached += float(out[-1]) if len(out) > 1 else 0.0
+        stamps = [c[0] for c in window]
+        print(f"{label}:" + (f" reached {reached:.0f} imu/data messages/s in all" if rate else ""))
+        print(f"  all commands in the {args.seconds:g} s window: {gap_line(stamps)}")
+        before = [c[0] for c in commands if c[0] < t0]
+        if stamps and before:
+            print(
+                f"  gap from the last command before the window to the first in it: "
+                f"{(stamps[0] - max(before)) * 1e3:.1f} ms"
             )
-            for _ in range(args.flooders)
-        ]
-        spin(args.seconds)
-        flooded = commands[n1:]
-        rates = [float(f.communicate(timeout=30)[0] or 0.0) for f in flooders]
-        print(f"without a flood: {gaps_ms(quiet)}")
-        print(f"flood: {args.flooders} publisher(s), {sum(rates):.0f} imu/data messages/s in all")
-        print(f"with the flood:  {gaps_ms([c[0] for c in flooded])}")
-        faults = sorted({r for r in reasons if "flood" in r})
-        print(f"controller: {faults[0] if faults else 'no flood fault'}")
-        others = sorted({r[:120] for r in reasons if r and "flood" not in r})
-        if others:
-            print(f"  other fault reasons: {others[:3]}")
-        live = sum(1 for c in flooded if c[1] in (1, 2))
-        print(f"  commands in SMC/LQR during the flood: {live}; zero current after the fault: "
-              f"{all(c[2] == 0.0 for c in flooded if c[1] == 3)}")  # fmt: skip
+        fault = next((c for c in window if c[1] == FAULT), None)
+        live = [c[0] for c in window if fault is None or c[0] < fault[0]]
+        print(f"  while driving (until the fault):  {gap_line(live)}")
+        if fault is None:
+            print("  no fault")
+        else:
+            later = [c for c in window if c[0] >= fault[0]]
+            zero = all(c[2] == 0.0 and c[3] == 0.0 and c[1] not in LIVE for c in later)
+            print(
+                f"  FAULT {fault[0] - t0:.3f} s after the flood began; every command after it "
+                f"zero current: {zero}; after it: {gap_line([c[0] for c in later])}"
+            )
+            reason = next((r for r in reasons if r), "")
+            print(f"  reason (controller/state): {reason[:300]}")
+        print_faults(log_path, t0)
     finally:
         for p in (*flooders, *procs):
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
         for p in (*flooders, *procs):
             try:
-                p.wait(timeout=5)
+                p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
+                p.wait()
         ex.shutdown()
         node.destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=5.0, help="the window of each rate [s]")
+    ap.add_argument("--rates", default="0,10000,50000", help="flood rates [messages/s], 0 = none")
+    ap.add_argument("--flooders", type=int, default=2, help="publisher processes of a flood")
+    ap.add_argument("--executor", choices=("events", "single"), default=None,
+                    help="the controller's executor (default: its own default)")  # fmt: skip
+    ap.add_argument("--domain", type=int, default=173)
+    args = ap.parse_args(argv)
+    try:
+        rates = [float(r) for r in args.rates.split(",")]
+    except ValueError:
+        print(f"bench_flood: error: --rates {args.rates!r}: not numbers", file=sys.stderr)
+        return 2
+    env = dict(os.environ)
+    env.update(
+        ROS_DOMAIN_ID=str(args.domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        AMENT_PREFIX_PATH=str(VENV),
+        PYTHONUNBUFFERED="1",
+    )
+    os.environ.update(env)
+    import rclpy
+
+    rclpy.init()
+    try:
+        for rate in rates:
+            run_rate(args, env, rate)
+    finally:
         rclpy.try_shutdown()
     return 0
 
