@@ -41,7 +41,10 @@ def test_the_reason_names_the_flood_or_the_starvation():
     assert "its subscription is closed until ~/reset" in line and "zero current" in line
     line = period_lost(0.5, 0.01, "LQR", {"imu/data": 40, "joint_states": 30})
     assert "flood" not in line and "the executor or the process is starved" in line
-    assert "imu/data 40, joint_states 30" in line
+    assert "the busiest input is imu/data, 40 messages" in line
+    assert "all: imu/data 40, joint_states 30" in line
+    line = period_lost(0.5, 0.01, "LQR", {"imu/data": 0})
+    assert "starved; no input was delivered in that time" in line
 
 
 class FakeClock:
@@ -82,7 +85,7 @@ def test_the_watch_faults_once_when_a_driving_step_is_overdue():
     assert look(2.0) == ""  # once per loss
     # a step re-arms; a starvation without any input is named as such, with no topic
     watch.stepped(True, 0.01, 0.25, "LQR")
-    assert "the executor or the process is starved" in look(0.3)
+    assert "starved; no input was delivered" in look(0.3)
     assert lost[-1][1] == ""
     # disarmed (the timer stopped): nothing
     watch.stepped(True, 0.01, 0.25, "LQR")

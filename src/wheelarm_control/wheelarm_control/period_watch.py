@@ -74,7 +74,9 @@ def busiest(arrivals: Mapping[str, int], gap_s: float) -> tuple[str, int, bool]:
 def period_lost(gap_s: float, period_s: float, mode: str, arrivals: Mapping[str, int]) -> str:
     """The fault reason for a control step ``gap_s`` [s, wall] overdue while in ``mode``.
 
-    ``arrivals``: messages per input topic delivered since the last step.
+    ``arrivals``: messages per input topic delivered since the last step. The busiest
+    input is named either way: a starved executor delivers only a part of a flood, so
+    one below the limit may still be the cause.
     """
     topic, n, flood = busiest(arrivals, gap_s)
     counts = ", ".join(f"{t} {arrivals[t]}" for t in sorted(arrivals, key=lambda t: -arrivals[t]))
@@ -88,11 +90,13 @@ def period_lost(gap_s: float, period_s: float, mode: str, arrivals: Mapping[str,
             f"the limit is {FLOOD_MAX_RATE_HZ:g}/s), which starve the executor; "
             "its subscription is closed until ~/reset"
         )
-    else:
+    elif n:
         why = (
-            f"the executor or the process is starved, and no input came faster than "
-            f"{FLOOD_MAX_RATE_HZ:g}/s (messages in that time: {counts or 'none'})"
+            f"the executor or the process is starved; the busiest input is {topic}, "
+            f"{n} messages delivered in that time ({n / gap_s:.0f}/s; all: {counts})"
         )
+    else:
+        why = "the executor or the process is starved; no input was delivered in that time"
     return f"{head}: {why}; zero current until ~/reset"
 
 
