@@ -8,11 +8,12 @@ bound (seconds against 0.25 s), so the outcome does not depend on the machine's 
 
 from __future__ import annotations
 
+import math
 import time
 
+from wheelarm_control.clock_watch import CLOCK_TIMEOUT_S
 from wheelarm_control.period_watch import (
     LOST_MIN_S,
-    LOST_SIM_TIME_S,
     PeriodWatch,
     busiest,
     lost_after_s,
@@ -26,9 +27,22 @@ HOLD_S = 3.0
 
 
 def test_the_bound_is_generous_and_longer_on_sim_time():
-    assert lost_after_s(0.01, sim_time=False) == LOST_MIN_S == 0.25  # 25 periods at 100 Hz
-    assert lost_after_s(0.1, sim_time=False) == 1.0  # a 10 Hz loop: 10 periods
-    assert lost_after_s(0.01, sim_time=True) == LOST_SIM_TIME_S
+    assert lost_after_s(0.01) == LOST_MIN_S == 0.25  # 25 periods at 100 Hz
+    assert lost_after_s(0.1) == 1.0  # a 10 Hz loop: 10 periods
+    # on sim time, after the clock watch (a stopped /clock is its fault); off with it
+    assert lost_after_s(0.01, CLOCK_TIMEOUT_S) == 2.0 * CLOCK_TIMEOUT_S
+    assert lost_after_s(0.01, math.inf) == math.inf
+
+
+def test_an_infinite_bound_never_faults():
+    clock = FakeClock()
+    lost: list = []
+    watch = PeriodWatch(lambda r, t: lost.append(r), lambda: {}, clock=clock)
+    watch.stepped(True, 0.01, math.inf, "SMC")
+    for _ in range(500):
+        clock.t += 0.02
+        assert watch.check() == ""
+    assert lost == []
 
 
 def test_the_reason_names_the_flood_or_the_starvation():

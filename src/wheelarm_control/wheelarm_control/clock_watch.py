@@ -65,6 +65,11 @@ class ClockWatch:
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = node.create_timer(CHECK_PERIOD_S, self._on_timer, clock=steady)
 
+    @property
+    def timeout_s(self) -> float:
+        """How long ROS time may stand still while driving [s, wall] (inf: never faults)."""
+        return self._timeout_s
+
     def _on_timer(self) -> None:
         try:
             self.check()

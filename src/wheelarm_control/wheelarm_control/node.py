@@ -230,9 +230,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         if self._rt is None:
             raise RuntimeError("not configured")
         self._reset_run()
-        # (use_sim_time cannot change while active)
-        sim_time = bool(self.get_parameter("use_sim_time").value)
-        self._lost_after_s = lost_after_s(self._rt.tick.period_ns * 1e-9, sim_time)
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)  # fixed while active
         self._timer = self.create_timer(self._rt.tick.period_ns * 1e-9, self._on_tick)
         self.get_logger().info(
             f"active at {self._rt.cfg.ctrl.rate_hz:g} Hz on "
@@ -433,9 +431,11 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             self._saturated_ticks += 1
         self._publish(out, now_ns, w0)
         period_s = rt.tick.period_ns * 1e-9
+        clock_s = self._clock_watch.timeout_s if self._sim_time else None
         self._period_watch.stepped(
-            out.mode in (Mode.SMC, Mode.LQR), period_s, self._lost_after_s, out.mode.name
-        )
+            out.mode in (Mode.SMC, Mode.LQR), period_s, lost_after_s(period_s, clock_s),
+            out.mode.name,
+        )  # fmt: skip
         sup = out.state.sup
         for line in self._run_log.tick(out.mode, now_ns * 1e-9, out.x, sup.fault_reason):
             self._log_line(line)

@@ -24,6 +24,7 @@ instead of blaming the executor.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -33,7 +34,7 @@ from .flood import FLOOD_MAX_RATE_HZ
 __all__ = [
     "LOST_MIN_S",
     "LOST_PERIODS",
-    "LOST_SIM_TIME_S",
+    "LOST_SIM_TIME_FACTOR",
     "WATCH_PERIOD_S",
     "PeriodWatch",
     "busiest",
@@ -45,17 +46,25 @@ __all__ = [
 LOST_MIN_S = 0.25
 #: ... and at least this many control periods (a slow loop gets as many periods).
 LOST_PERIODS = 10
-#: On use_sim_time [s, wall]: twice the clock watch's bound (a simulator slower than real
-#: time spaces the steps in wall time; a /clock that stops is the clock watch's fault).
-LOST_SIM_TIME_S = 2.0
+#: On use_sim_time: this many times the clock watch's bound [s, wall]. A simulator slower
+#: than real time spaces the steps in wall time, and a /clock that stops is the clock
+#: watch's fault; from outside the executor the two look the same (the /clock callback
+#: waits in the same queue), so the period watch speaks only after the clock watch could.
+LOST_SIM_TIME_FACTOR = 2.0
 #: How often the watch thread looks [s, wall].
 WATCH_PERIOD_S = 0.02
 
 
-def lost_after_s(period_s: float, sim_time: bool) -> float:
-    """Wall time without a control step after which the period counts as lost [s]."""
+def lost_after_s(period_s: float, clock_timeout_s: float | None = None) -> float:
+    """Wall time without a control step after which the period counts as lost [s].
+
+    ``clock_timeout_s``: on use_sim_time, the clock watch's bound [s, wall] (infinite
+    when it is off: then so is this); None on wall time.
+    """
     bound = max(LOST_MIN_S, LOST_PERIODS * period_s)
-    return max(bound, LOST_SIM_TIME_S) if sim_time else bound
+    if clock_timeout_s is None:
+        return bound
+    return max(bound, LOST_SIM_TIME_FACTOR * clock_timeout_s)
 
 
 def busiest(arrivals: Mapping[str, int], gap_s: float) -> tuple[str, int, bool]:
@@ -180,7 +189,7 @@ class PeriodWatch:
         if not self._armed:
             return ""
         with self.lock:
-            if not self._armed:
+            if not self._armed or self._limit_s == math.inf:
                 return ""
             if held_up:  # the process itself was paused: give the executor its chance
                 self._step_s = now
