@@ -39,6 +39,12 @@ def run(make_node: Callable[..., Any], argv: list[str] | None = None) -> int:
         refuse_start=lambda node: (
             bool(node.start_failure) and node.get_parameter("autostart").value is True
         ),
-        on_exit=lambda node: node.send_zero(Mode.IDLE, wait_acked_s=EXIT_ACK_TIMEOUT_S),
+        on_exit=_on_exit,
         errors=(Exception,),
     )
+
+
+def _on_exit(node: Any) -> None:
+    """The last zero command, acknowledged; the spin has ended, so no step is watched for."""
+    node.stop_period_watch()
+    node.send_zero(Mode.IDLE, wait_acked_s=EXIT_ACK_TIMEOUT_S)

@@ -273,6 +273,10 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             self.destroy_timer(self._timer)
             self._timer = None
 
+    def stop_period_watch(self) -> None:
+        """Stop the period watch's thread (at exit, when the executor spins no more)."""
+        self._period_watch.stop()
+
     def destroy_node(self) -> None:
         """Stop the period watch's thread, then destroy the node."""
         self._period_watch.stop()
