@@ -86,9 +86,9 @@ def test_the_watch_faults_once_when_a_driving_step_is_overdue():
     # not driving (IDLE, start-up): a step never comes, and nothing is lost
     watch.stepped(False, 0.01, 0.25, "IDLE")
     assert look(2.0) == ""
-    # driving, steps on time: nothing
+    # driving, steps on time: nothing (the gap rule alone: here a step every 20 ms)
     for _ in range(100):
-        watch.stepped(True, 0.01, 0.25, "SMC")
+        watch.stepped(True, 0.01, 0.25, "SMC", count=False)
         assert look(0.02) == ""
     # no step for 0.3 s while 3000 IMU messages come: a flood on imu/data
     counts["imu/data"] += 3000
@@ -98,13 +98,52 @@ def test_the_watch_faults_once_when_a_driving_step_is_overdue():
     assert lost == [(reason, "imu/data")]
     assert look(2.0) == ""  # once per loss
     # a step re-arms; a starvation without any input is named as such, with no topic
-    watch.stepped(True, 0.01, 0.25, "LQR")
+    watch.stepped(True, 0.01, 0.25, "LQR", count=False)
     assert "starved; no input was delivered" in look(0.3)
     assert lost[-1][1] == ""
     # disarmed (the timer stopped): nothing
-    watch.stepped(True, 0.01, 0.25, "LQR")
+    watch.stepped(True, 0.01, 0.25, "LQR", count=False)
     watch.disarm()
     assert look(2.0) == ""
+
+
+def run_steps(watch, clock, step_every_s: float, seconds: float, count: bool = True) -> str:
+    """Steps every ``step_every_s`` while driving, the watch looking every 20 ms."""
+    next_step = clock.t
+    end = clock.t + seconds
+    while clock.t < end:
+        clock.t += 0.01
+        if clock.t >= next_step - 1e-9:
+            watch.stepped(True, 0.01, 0.25, "SMC", count=count)
+            next_step += step_every_s
+        if round(clock.t * 100) % 2 == 0:
+            reason = watch.check()
+            if reason:
+                return reason
+    return ""
+
+
+def test_a_loop_that_runs_at_a_fifth_of_its_rate_faults_as_degraded():
+    clock = FakeClock()
+    counts = {"imu/data": 0}
+    lost: list = []
+    watch = PeriodWatch(lambda r, t: lost.append((r, t)), lambda: counts, clock=clock)
+    # every gap 50 ms, far below the 0.25 s bound, yet 20 steps a second where 100 are due
+    reason = run_steps(watch, clock, 0.05, 5.0)
+    assert reason.startswith("control period degraded: "), reason
+    assert "control steps in the last 1 s (wall) where 100 are due" in reason, reason
+    assert len(lost) == 1
+    # not before a whole window of driving: the first second gives its chance
+    assert 1.0 <= clock.t - 100.0 <= 1.5, clock.t
+
+
+def test_a_slower_but_sound_loop_and_sim_time_are_not_degraded():
+    clock = FakeClock()
+    watch = PeriodWatch(lambda r, t: None, lambda: {}, clock=clock)
+    assert run_steps(watch, clock, 0.02, 5.0) == ""  # half the rate: still enough
+    # on sim time a slow simulator spaces the steps in wall time: not counted
+    watch = PeriodWatch(lambda r, t: None, lambda: {}, clock=clock)
+    assert run_steps(watch, clock, 0.05, 5.0, count=False) == ""
 
 
 def test_a_paused_process_is_not_blamed_on_the_executor():

@@ -438,7 +438,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         clock_s = self._clock_watch.timeout_s if self._sim_time else None
         self._period_watch.stepped(
             out.mode in (Mode.SMC, Mode.LQR), period_s, lost_after_s(period_s, clock_s),
-            out.mode.name,
+            out.mode.name, count=not self._sim_time,
         )  # fmt: skip
         sup = out.state.sup
         for line in self._run_log.tick(out.mode, now_ns * 1e-9, out.x, sup.fault_reason):

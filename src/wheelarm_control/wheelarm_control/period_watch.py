@@ -12,9 +12,10 @@ gate in the subscription callback sees only the messages the executor gets round
 step (:meth:`PeriodWatch.stepped`, under :attr:`PeriodWatch.lock`); while the last step
 was driving (SMC/LQR), a step overdue by :func:`lost_after_s` of wall time calls
 ``on_lost(reason, topic)`` once, under the same lock: the node latches FAULT and sends
-zero current from this thread. The reason names the busiest input since the last step
-(:func:`period_lost`), and calls it a flood when it came faster than
-:data:`~wheelarm_control.flood.FLOOD_MAX_RATE_HZ`.
+zero current from this thread. On wall time a loop that runs but slowly is a fault too:
+fewer than half the steps due in the last second of driving (:func:`period_degraded`).
+The reason names the busiest input in that time, and calls it a flood when it came
+faster than :data:`~wheelarm_control.flood.FLOOD_MAX_RATE_HZ`.
 
 The bounds are generous on purpose (no false fault on a loaded machine): a step 0.25 s
 late at 100 Hz is 25 periods lost; two CPU burners beside the stack delay it by about
@@ -27,18 +28,23 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 
 from .flood import FLOOD_MAX_RATE_HZ
 
 __all__ = [
+    "DEGRADED_SHARE",
+    "DEGRADED_WINDOW_S",
     "LOST_MIN_S",
     "LOST_PERIODS",
     "LOST_SIM_TIME_FACTOR",
     "WATCH_PERIOD_S",
     "PeriodWatch",
     "busiest",
+    "degraded",
     "lost_after_s",
+    "period_degraded",
     "period_lost",
 ]
 
@@ -53,6 +59,13 @@ LOST_PERIODS = 10
 LOST_SIM_TIME_FACTOR = 2.0
 #: How often the watch thread looks [s, wall].
 WATCH_PERIOD_S = 0.02
+#: A loop that runs but slowly: fewer than this share of the steps due in the last
+#: :data:`DEGRADED_WINDOW_S` of driving is a fault too (a flood can space the steps at
+#: 50-150 ms, each gap below the lost bound). Two CPU burners beside the stack leave
+#: 499 of 500.
+DEGRADED_SHARE = 0.5
+#: The window of that count [s, wall].
+DEGRADED_WINDOW_S = 1.0
 
 
 def lost_after_s(period_s: float, clock_timeout_s: float | None = None) -> float:
@@ -87,26 +100,49 @@ def period_lost(gap_s: float, period_s: float, mode: str, arrivals: Mapping[str,
     input is named either way: a starved executor delivers only a part of a flood, so
     one below the limit may still be the cause.
     """
-    topic, n, flood = busiest(arrivals, gap_s)
-    counts = ", ".join(f"{t} {arrivals[t]}" for t in sorted(arrivals, key=lambda t: -arrivals[t]))
     head = (
         f"control period lost: no control step for {gap_s:.2f} s (wall; the period is "
         f"{period_s * 1e3:g} ms) while in {mode}"
     )
+    return f"{head}: {_why(arrivals, gap_s)}; zero current until ~/reset"
+
+
+def period_degraded(
+    steps: int, window_s: float, period_s: float, mode: str, arrivals: Mapping[str, int]
+) -> str:
+    """The fault reason for ``steps`` control steps in the last ``window_s`` [s, wall].
+
+    ``arrivals``: messages per input topic delivered in that window.
+    """
+    head = (
+        f"control period degraded: {steps} control steps in the last {window_s:g} s (wall) "
+        f"where {window_s / period_s:.0f} are due (the period is {period_s * 1e3:g} ms) "
+        f"while in {mode}"
+    )
+    return f"{head}: {_why(arrivals, window_s)}; zero current until ~/reset"
+
+
+def degraded(steps: int, window_s: float, period_s: float) -> bool:
+    """Fewer than :data:`DEGRADED_SHARE` of the steps due in ``window_s`` were made."""
+    return steps < DEGRADED_SHARE * window_s / period_s
+
+
+def _why(arrivals: Mapping[str, int], span_s: float) -> str:
+    """What starves the loop: a flood on the busiest input, or an executor held up."""
+    topic, n, flood = busiest(arrivals, span_s)
+    counts = ", ".join(f"{t} {arrivals[t]}" for t in sorted(arrivals, key=lambda t: -arrivals[t]))
     if flood:
-        why = (
-            f"flood on {topic}: {n} messages delivered in that time ({n / gap_s:.0f}/s, "
+        return (
+            f"flood on {topic}: {n} messages delivered in that time ({n / span_s:.0f}/s, "
             f"the limit is {FLOOD_MAX_RATE_HZ:g}/s), which starve the executor; "
             "its subscription is closed until ~/reset"
         )
-    elif n:
-        why = (
+    if n:
+        return (
             f"the executor or the process is starved; the busiest input is {topic}, "
-            f"{n} messages delivered in that time ({n / gap_s:.0f}/s; all: {counts})"
+            f"{n} messages delivered in that time ({n / span_s:.0f}/s; all: {counts})"
         )
-    else:
-        why = "the executor or the process is starved; no input was delivered in that time"
-    return f"{head}: {why}; zero current until ~/reset"
+    return "the executor or the process is starved; no input was delivered in that time"
 
 
 class PeriodWatch:
@@ -140,6 +176,10 @@ class PeriodWatch:
         self._mode = ""
         self._step_s = 0.0  # wall time of the last step (or of the watch's restart)
         self._seen: dict[str, int] = {}  # arrivals at the last step
+        self._count = True  # count the steps per wall second (wall time)
+        self._armed_s = 0.0  # since when the steps have been watched without a break
+        # (wall time, arrivals) of the steps in the last DEGRADED_WINDOW_S
+        self._recent: deque[tuple[float, dict[str, int]]] = deque()
         self._looked_s = clock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -159,16 +199,28 @@ class PeriodWatch:
             self._thread.join(timeout_s)
             self._thread = None
 
-    def stepped(self, driving: bool, period_s: float, limit_s: float, mode: str) -> None:
+    def stepped(
+        self, driving: bool, period_s: float, limit_s: float, mode: str, count: bool = True
+    ) -> None:
         """One control step was made (call it holding :attr:`lock`).
 
         ``driving``: the step commands the drives (SMC/LQR), so the next one is watched
-        for; ``limit_s`` from :func:`lost_after_s`; ``mode`` names the mode in a reason.
+        for; ``limit_s`` from :func:`lost_after_s`; ``mode`` names the mode in a reason;
+        ``count``: count the steps per wall second (wall time only: on sim time a
+        simulator slower than real time spaces them).
         """
+        now = self._clock()
+        self._count = count
+        if driving and not self._armed:
+            self._armed_s = now
+            self._recent.clear()
         self._armed = driving
         self._period_s, self._limit_s, self._mode = period_s, limit_s, mode
-        self._step_s = self._clock()
+        self._step_s = now
         self._seen = dict(self._arrivals())
+        self._recent.append((now, self._seen))
+        while self._recent[0][0] < now - DEGRADED_WINDOW_S:
+            self._recent.popleft()
 
     def disarm(self) -> None:
         """No step is due (the timer stopped); call it holding :attr:`lock`."""
@@ -192,15 +244,31 @@ class PeriodWatch:
             if not self._armed or self._limit_s == math.inf:
                 return ""
             if held_up:  # the process itself was paused: give the executor its chance
-                self._step_s = now
+                self._step_s = self._armed_s = now
+                self._recent.clear()
                 return ""
             gap_s = now - self._step_s
-            if gap_s <= self._limit_s:
-                return ""
             totals = self._arrivals()
-            since = {t: n - self._seen.get(t, 0) for t, n in totals.items()}
-            topic, _, flood = busiest(since, gap_s)
-            reason = period_lost(gap_s, self._period_s, self._mode, since)
+            if gap_s > self._limit_s:
+                since = {t: n - self._seen.get(t, 0) for t, n in totals.items()}
+                topic, _, flood = busiest(since, gap_s)
+                reason = period_lost(gap_s, self._period_s, self._mode, since)
+            else:
+                while self._recent and self._recent[0][0] < now - DEGRADED_WINDOW_S:
+                    self._recent.popleft()
+                steps = len(self._recent)
+                if (
+                    not self._count
+                    or now - self._armed_s < DEGRADED_WINDOW_S
+                    or not degraded(steps, DEGRADED_WINDOW_S, self._period_s)
+                ):
+                    return ""
+                seen = self._recent[0][1] if self._recent else self._seen
+                since = {t: n - seen.get(t, 0) for t, n in totals.items()}
+                topic, _, flood = busiest(since, DEGRADED_WINDOW_S)
+                reason = period_degraded(
+                    steps, DEGRADED_WINDOW_S, self._period_s, self._mode, since
+                )
             self._armed = False  # once per loss: the next driving step re-arms
             self._on_lost(reason, topic if flood else "")
             return reason
