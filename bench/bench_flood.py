@@ -3,10 +3,10 @@
     .venv/bin/python bench/bench_flood.py [--seconds 5] [--rates 0,10000,50000] [--flooders 2]
 
 For each rate of ``--rates`` [messages/s] a fresh simulator (real time) and controller
-(wall time) run as processes over Fast DDS; once the controller drives (SMC/LQR), the
-bench records the header stamps of its ``motor_command`` for ``--seconds``, while
-``--flooders`` processes publish valid ``imu/data`` messages at that rate in all (0: no
-flood). Printed per rate: the rate reached; the gaps between command stamps (median,
+(wall time) run as processes over Fast DDS, with ``--flooders`` publisher processes
+started and held ready; 2 s after the controller drives (SMC/LQR) the flooders publish
+valid ``imu/data`` messages at that rate in all (0: no flood) for ``--seconds``, and the
+bench records the header stamps of the controller's ``motor_command`` in that window. Printed per rate: the rate reached; the gaps between command stamps (median,
 p99, max) and the count of commands in the window, overall and while the controller
 still drove; when the fault came (after the flood began) and its reason; whether every
 command after it was zero current. Asserts nothing.
@@ -57,6 +57,8 @@ end = time.monotonic() + 10.0
 while msg.orientation.w == 0.0 and msg.orientation.y == 0.0 and time.monotonic() < end:
     ex.spin_once(timeout_sec=0.05)  # discovery, and the first true state
 rate = float(sys.argv[2])
+print("ready", flush=True)
+sys.stdin.readline()  # "go": the bench starts every flooder at once, its start-up done
 print(time.time(), flush=True)
 n, t0 = 0, time.monotonic()
 end = t0 + float(sys.argv[1])
@@ -138,25 +140,17 @@ def run_rate(args: argparse.Namespace, env: dict[str, str], rate: float) -> None
     lines: list[list[str]] = []
     label = f"{rate:.0f} msg/s" if rate else "no flood"
     try:
-        deadline = time.monotonic() + 60.0
-        while sum(c[1] in LIVE for c in commands) < 50 and time.monotonic() < deadline:
-            spin(0.05)
-        if not any(c[1] in LIVE for c in commands):
-            print(f"{label}: the controller never drove (no SMC/LQR command in 60 s)")
-            return
-        n0 = len(commands)
-        if rate:
+        if rate:  # started first and held: their start-up is not the flood's
             flooders = [
                 subprocess.Popen(
                     [sys.executable, "-c", FLOODER, str(args.seconds), str(rate / args.flooders)],
                     env=env,
+                    stdin=subprocess.PIPE,
                     stdout=subprocess.PIPE,
                     text=True,
                 )
                 for _ in range(args.flooders)
             ]
-            # the window starts when the first flooder starts publishing (after discovery);
-            # the bench spins meanwhile (its reader keeps only the last 10 commands)
             lines = [[] for _ in flooders]
             readers = [
                 threading.Thread(target=lambda f=f, out=out: out.extend(f.stdout), daemon=True)
@@ -164,10 +158,26 @@ def run_rate(args: argparse.Namespace, env: dict[str, str], rate: float) -> None
             ]
             for r in readers:
                 r.start()
-            deadline = time.monotonic() + 60.0
-            while not all(lines) and time.monotonic() < deadline:
-                spin(0.05)
-            t0 = min((float(out[0]) for out in lines if out), default=time.time())
+        # the bench spins all the while: its reader keeps only the last 10 commands
+        deadline = time.monotonic() + 90.0
+        while time.monotonic() < deadline and (
+            sum(c[1] in LIVE for c in commands) < 50 or not all(lines)
+        ):
+            spin(0.05)
+        if not any(c[1] in LIVE for c in commands) or not all(lines):
+            print(f"{label}: the controller never drove, or a flooder never got ready, in 90 s")
+            return
+        spin(2.0)  # settle: every process has started
+        if any(c[1] == FAULT for c in commands):
+            print(f"{label}: the controller faulted before the window (see {log_path})")
+        n0 = len(commands)
+        if rate:
+            for f in flooders:
+                f.stdin.write("go\n")
+                f.stdin.flush()
+            while time.monotonic() < deadline + 30.0 and not all(len(o) > 1 for o in lines):
+                spin(0.01)
+            t0 = min((float(o[1]) for o in lines if len(o) > 1), default=time.time())
             spin(max(0.0, t0 + args.seconds - time.time()))
         else:
             t0 = time.time()
@@ -178,7 +188,7 @@ def run_rate(args: argparse.Namespace, env: dict[str, str], rate: float) -> None
         for f, r, out in zip(flooders, readers, lines, strict=True):
             f.wait(timeout=30)
             r.join(timeout=5)
-            reached += float(out[-1]) if len(out) > 1 else 0.0
+            reached += float(out[-1]) if len(out) > 2 else 0.0
         stamps = [c[0] for c in window]
         print(f"{label}:" + (f" reached {reached:.0f} imu/data messages/s in all" if rate else ""))
         print(f"  all commands in the {args.seconds:g} s window: {gap_line(stamps)}")

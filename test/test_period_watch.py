@@ -13,6 +13,7 @@ import time
 
 from wheelarm_control.clock_watch import CLOCK_TIMEOUT_S
 from wheelarm_control.period_watch import (
+    DEGRADED_WINDOW_S,
     LOST_MIN_S,
     PeriodWatch,
     busiest,
@@ -128,22 +129,22 @@ def test_a_loop_that_runs_at_a_fifth_of_its_rate_faults_as_degraded():
     counts = {"imu/data": 0}
     lost: list = []
     watch = PeriodWatch(lambda r, t: lost.append((r, t)), lambda: counts, clock=clock)
-    # every gap 50 ms, far below the 0.25 s bound, yet 20 steps a second where 100 are due
-    reason = run_steps(watch, clock, 0.05, 5.0)
+    # every gap 100 ms, far below the 0.25 s bound, yet 10 steps a second where 100 are due
+    reason = run_steps(watch, clock, 0.1, 5.0)
     assert reason.startswith("control period degraded: "), reason
-    assert "control steps in the last 1 s (wall) where 100 are due" in reason, reason
+    assert "control steps in the last 2 s (wall) where 200 are due" in reason, reason
     assert len(lost) == 1
-    # not before a whole window of driving: the first second gives its chance
-    assert 1.0 <= clock.t - 100.0 <= 1.5, clock.t
+    # not before a whole window of driving: it gets its chance first
+    assert DEGRADED_WINDOW_S <= clock.t - 100.0 <= DEGRADED_WINDOW_S + 0.5, clock.t
 
 
 def test_a_slower_but_sound_loop_and_sim_time_are_not_degraded():
     clock = FakeClock()
     watch = PeriodWatch(lambda r, t: None, lambda: {}, clock=clock)
-    assert run_steps(watch, clock, 0.02, 5.0) == ""  # half the rate: still enough
+    assert run_steps(watch, clock, 0.03, 5.0) == ""  # a third of the rate: still enough
     # on sim time a slow simulator spaces the steps in wall time: not counted
     watch = PeriodWatch(lambda r, t: None, lambda: {}, clock=clock)
-    assert run_steps(watch, clock, 0.05, 5.0, count=False) == ""
+    assert run_steps(watch, clock, 0.1, 5.0, count=False) == ""
 
 
 def test_a_paused_process_is_not_blamed_on_the_executor():

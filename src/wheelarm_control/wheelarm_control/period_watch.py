@@ -13,7 +13,7 @@ step (:meth:`PeriodWatch.stepped`, under :attr:`PeriodWatch.lock`); while the la
 was driving (SMC/LQR), a step overdue by :func:`lost_after_s` of wall time calls
 ``on_lost(reason, topic)`` once, under the same lock: the node latches FAULT and sends
 zero current from this thread. On wall time a loop that runs but slowly is a fault too:
-fewer than half the steps due in the last second of driving (:func:`period_degraded`).
+fewer than a quarter of the steps due in the last 2 s of driving (:func:`period_degraded`).
 The reason names the busiest input in that time, and calls it a flood when it came
 faster than :data:`~wheelarm_control.flood.FLOOD_MAX_RATE_HZ`.
 
@@ -60,12 +60,13 @@ LOST_SIM_TIME_FACTOR = 2.0
 #: How often the watch thread looks [s, wall].
 WATCH_PERIOD_S = 0.02
 #: A loop that runs but slowly: fewer than this share of the steps due in the last
-#: :data:`DEGRADED_WINDOW_S` of driving is a fault too (a flood can space the steps at
-#: 50-150 ms, each gap below the lost bound). Two CPU burners beside the stack leave
-#: 499 of 500.
-DEGRADED_SHARE = 0.5
+#: :data:`DEGRADED_WINDOW_S` of driving is a fault too (a flood spaced the steps at
+#: 50-150 ms, each gap below the lost bound: about 15 a second). Generous: the start of
+#: three Python processes beside the stack on this loaded 2-core machine slowed the loop
+#: to 46 of 100 a second.
+DEGRADED_SHARE = 0.25
 #: The window of that count [s, wall].
-DEGRADED_WINDOW_S = 1.0
+DEGRADED_WINDOW_S = 2.0
 
 
 def lost_after_s(period_s: float, clock_timeout_s: float | None = None) -> float:
