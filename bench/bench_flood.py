@@ -6,7 +6,8 @@ For each rate of ``--rates`` [messages/s] a fresh simulator (real time) and cont
 (wall time) run as processes over Fast DDS, with ``--flooders`` publisher processes
 started and held ready; 2 s after the controller drives (SMC/LQR) the flooders publish
 valid ``imu/data`` messages at that rate in all (0: no flood) for ``--seconds``, and the
-bench records the header stamps of the controller's ``motor_command`` in that window. Printed per rate: the rate reached; the gaps between command stamps (median,
+bench records the header stamps of the controller's ``motor_command`` in that window.
+Printed per rate: the rate reached; the gaps between command stamps (median,
 p99, max) and the count of commands in the window, overall and while the controller
 still drove; when the fault came (after the flood began) and its reason; whether every
 command after it was zero current. Asserts nothing.
