@@ -150,10 +150,16 @@ def test_a_slower_but_sound_loop_and_sim_time_are_not_degraded():
 def test_a_paused_process_is_not_blamed_on_the_executor():
     clock = FakeClock()
     lost: list = []
-    watch = PeriodWatch(lambda r, t: lost.append(r), lambda: {}, clock=clock)
+    held: list[str] = []
+    watch = PeriodWatch(
+        lambda r, t: lost.append(r), lambda: {}, clock=clock, on_held_up=held.append
+    )
     watch.stepped(True, 0.01, 0.25, "SMC")
     clock.t += 5.0  # the whole process (the watch too) was paused 5 s
     assert watch.check() == ""
+    # not a fault, but not silent either
+    assert len(held) == 1 and held[0].startswith("no control step for 5.00 s while in SMC")
+    assert "this watch was held up too (5.00 s between two looks)" in held[0], held
     looks = 0
     while not lost and looks < 100:  # the executor gets its chance first: 0.25 s more
         clock.t += 0.02

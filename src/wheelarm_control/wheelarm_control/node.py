@@ -153,7 +153,11 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         # a control step overdue while driving (a flood starves the executor) faults, from
         # a thread outside the executor; messages per input (running totals) name the flood
         self._arrivals = dict.fromkeys(SENSORS, 0)
-        self._period_watch = PeriodWatch(self._period_lost, lambda: self._arrivals)
+        self._period_watch = PeriodWatch(
+            self._period_lost,
+            lambda: self._arrivals,
+            on_held_up=lambda text: self.get_logger().warn(text),
+        )
         self._period_watch.start()
 
         if (

@@ -158,6 +158,9 @@ class PeriodWatch:
         Messages received so far per input topic (running totals).
     clock : callable() -> float
         Wall time [s, monotonic] (a test may pass its own).
+    on_held_up : callable(text) or None
+        Called (holding :attr:`lock`) when the watch itself was held up while a step was
+        overdue: the whole process was starved, which the watch does not judge, but says.
     """
 
     def __init__(
@@ -165,10 +168,12 @@ class PeriodWatch:
         on_lost: Callable[[str, str], None],
         arrivals: Callable[[], Mapping[str, int]],
         clock: Callable[[], float] = time.monotonic,
+        on_held_up: Callable[[str], None] | None = None,
     ) -> None:
         #: The tick runs under it; the watch decides and acts under it.
         self.lock = threading.Lock()
         self._on_lost = on_lost
+        self._on_held_up = on_held_up
         self._arrivals = arrivals
         self._clock = clock
         self._armed = False
@@ -181,7 +186,7 @@ class PeriodWatch:
         self._armed_s = 0.0  # since when the steps have been watched without a break
         # (wall time, arrivals) of the steps in the last DEGRADED_WINDOW_S
         self._recent: deque[tuple[float, dict[str, int]]] = deque()
-        self._looked_s = clock()
+        self._looked_s = self._looked_prev_s = clock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         #: the last exception of a look ('' if none): the watch never dies of one
@@ -238,13 +243,21 @@ class PeriodWatch:
         """Look now; return the reason given to ``on_lost`` ('' if none)."""
         now = self._clock()
         held_up = now - self._looked_s > LOST_MIN_S
-        self._looked_s = now
+        self._looked_prev_s, self._looked_s = self._looked_s, now
         if not self._armed:
             return ""
         with self.lock:
             if not self._armed or self._limit_s == math.inf:
                 return ""
             if held_up:  # the process itself was paused: give the executor its chance
+                gap_s = now - self._step_s
+                if gap_s > self._limit_s and self._on_held_up is not None:
+                    self._on_held_up(
+                        f"no control step for {gap_s:.2f} s while in {self._mode}, but this "
+                        f"watch was held up too ({now - self._looked_prev_s:.2f} s between "
+                        "two looks): the whole process was starved (the machine), not only "
+                        "its executor; no fault unless the steps stay away"
+                    )
                 self._step_s = self._armed_s = now
                 self._recent.clear()
                 return ""
