@@ -131,10 +131,15 @@ def run_rate(args: argparse.Namespace, env: dict[str, str], rate: float) -> None
         ControllerState, "controller/state", lambda m: reasons.append(m.fault_reason), STATE_QOS
     )
 
+    paused = [0.0, 0.0]  # the bench's own longest pause between two spins [s], last spin
+
     def spin(seconds: float) -> None:
         end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        while (now := time.monotonic()) < end:
+            if paused[1]:
+                paused[0] = max(paused[0], now - paused[1])
             ex.spin_once(timeout_sec=0.01)
+            paused[1] = time.monotonic()
 
     flooders: list[subprocess.Popen] = []
     readers: list[threading.Thread] = []
@@ -172,6 +177,7 @@ def run_rate(args: argparse.Namespace, env: dict[str, str], rate: float) -> None
         if any(c[1] == FAULT for c in commands):
             print(f"{label}: the controller faulted before the window (see {log_path})")
         n0 = len(commands)
+        paused[0] = 0.0
         if rate:
             for f in flooders:
                 f.stdin.write("go\n")
@@ -214,6 +220,8 @@ def run_rate(args: argparse.Namespace, env: dict[str, str], rate: float) -> None
             reason = next((r for r in reasons if r), "")
             print(f"  reason (controller/state): {reason[:300]}")
         print_faults(log_path, t0)
+        # (its reader keeps 10 commands: a pause of the bench over 100 ms may lose some)
+        print(f"  the bench's own longest pause in the window: {paused[0] * 1e3:.0f} ms")
     finally:
         for p in (*flooders, *procs):
             if p.poll() is None:
