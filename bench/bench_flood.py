@@ -88,8 +88,13 @@ def gap_line(stamps: list[float]) -> str:
 
 
 def print_faults(log_path: Path, t0: float) -> None:
-    """The controller's first FAULT line (its log: the bench may miss messages under load)."""
-    for line in log_path.read_text(errors="replace").splitlines():
+    """The controller's first FAULT line (its log: the bench may miss messages under load)
+    and its period watch's WARN lines (a step overdue while the whole process was held)."""
+    text = log_path.read_text(errors="replace").splitlines()
+    held = [line for line in text if "this watch was held up too" in line]
+    if held:
+        print(f"  controller log: {len(held)} held-up WARN line(s), the first: {held[0][:200]}")
+    for line in text:
         m = re.match(r"\[ERROR\] \[(\d+\.\d+)\] \[\w+\]: (FAULT.*)", line)
         if m:
             print(f"  controller log, {float(m[1]) - t0:+.3f} s: {m[2][:300]}")
