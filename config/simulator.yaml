@@ -17,6 +17,12 @@
     controller_rate_hz: 100.0    # lockstep: one 1/controller_rate_hz per command [Hz]
     physics_rate_hz: 1000.0      # RK4 rate [Hz]; every rate below must divide it
     physics: model               # the plant: model (RK4 of Eq. (1)-(6)) | mujoco (floor, contacts) | mujoco_ideal; docs/MUJOCO.md
+    start_mode: auto             # auto (four_wheels with mujoco) | held | four_wheels (rest on four wheels, arm lift first)
+    arm_lift_s: 2.0              # four_wheels: the arm lift's ramp to initial_q3_deg [s]
+    arm_lift_hold_s: 0.5         # four_wheels: arms held there before the sensors start [s]
+    mujoco_integrator: implicitfast  # implicitfast | RK4
+    floor_friction: 1.0          # mujoco: wheels on the floor [-]
+    skid_friction: 0.1           # mujoco: the body's skid on the floor [-]
     command_timeout_s: 1.0       # lockstep: wall time to wait for a command before reporting [s]
     command_timeout_action: zero # after a timeout: zero (advance with zero current) | wait (resend, keep waiting)
     duration_s: 0.0              # stop after this plant time [s] and print a JSON summary; 0 = run until killed

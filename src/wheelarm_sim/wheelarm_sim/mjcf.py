@@ -112,6 +112,16 @@ class MjcfOptions:
         MuJoCo's step [s], > 0.
     integrator : str
         MuJoCo's integrator: "RK4" (as the numpy plant), "implicitfast", "Euler".
+    arm_damping_nms, wheel_damping_nms : float
+        Viscous damping [N m s/rad] of each arm joint and of each rear and front wheel
+        joint (bearing and gear losses the model leaves out), >= 0; 0 = none (the
+        model's assumption).
+    tie_sides : bool
+        Hold the right arm and wheel to the left ones (joint equalities): the planar
+        robot of the model, left and right alike. Without it the arms' antisymmetric
+        mode (each upright arm an inverted pendulum on the same current) is unstable
+        and grows from the contacts' asymmetry until one arm falls forward and the
+        other back (the controller sees only their mean).
     """
 
     i_max_arm_a: float = math.inf
@@ -124,8 +134,15 @@ class MjcfOptions:
     body_friction: float | None = None
     timestep_s: float = 1e-3
     integrator: Literal["RK4", "implicitfast", "implicit", "Euler"] = "RK4"
+    arm_damping_nms: float = 0.0
+    wheel_damping_nms: float = 0.0
+    tie_sides: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("arm_damping_nms", "wheel_damping_nms"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ParamError(f"mjcf.{name} = {v!r}: must be finite and >= 0")
         for name in ("i_max_arm_a", "i_max_wheel_a"):
             if not getattr(self, name) > 0.0:
                 raise ParamError(f"mjcf.{name} = {getattr(self, name)!r}: must be > 0 (inf = none)")
@@ -252,7 +269,10 @@ def robot_mjcf(robot: RobotParams, options: MjcfOptions | None = None) -> str:
     wheel_floor = o.rolling == "contact"
     for side, sign in _SIDES:
         w = _sub(body, "body", name=f"wheel_{side}", pos=_f(0.0, sign * _WHEEL_Y_M, 0.0))
-        _sub(w, "joint", name=f"wheel_{side}", type="hinge", axis="0 1 0")
+        _sub(
+            w, "joint", name=f"wheel_{side}", type="hinge", axis="0 1 0",
+            damping=_f(o.wheel_damping_nms),
+        )  # fmt: skip
         _inertial(w, 0.0, robot.m2, robot.J2)
         _sub(
             w,
@@ -265,7 +285,10 @@ def robot_mjcf(robot: RobotParams, options: MjcfOptions | None = None) -> str:
         )
     for side, sign in _SIDES:
         a = _sub(body, "body", name=f"arm_{side}", pos=_f(0.0, sign * _ARM_Y_M, 0.0))
-        _sub(a, "joint", name=f"arm_{side}", type="hinge", axis="0 1 0")
+        _sub(
+            a, "joint", name=f"arm_{side}", type="hinge", axis="0 1 0",
+            damping=_f(o.arm_damping_nms),
+        )  # fmt: skip
         _inertial(a, robot.l2, robot.m3, robot.J3)
         _sub(
             a,
@@ -277,7 +300,10 @@ def robot_mjcf(robot: RobotParams, options: MjcfOptions | None = None) -> str:
             **_contact(False),  # the front wheel reaches the floor first
         )
         f = _sub(a, "body", name=f"front_{side}", pos=_f(0.0, 0.0, robot.L))
-        _sub(f, "joint", name=f"front_{side}", type="hinge", axis="0 1 0")
+        _sub(
+            f, "joint", name=f"front_{side}", type="hinge", axis="0 1 0",
+            damping=_f(o.wheel_damping_nms),
+        )  # fmt: skip
         _inertial(f, 0.0, robot.m4, robot.J4)
         _sub(
             f,
@@ -297,6 +323,12 @@ def robot_mjcf(robot: RobotParams, options: MjcfOptions | None = None) -> str:
         for joint, coef in ((f"front_{side}", 1.0), (f"wheel_{side}", -1.0), (f"arm_{side}", 1.0)):
             _sub(belt, "joint", joint=joint, coef=_f(coef))
         _sub(equality, "tendon", name=f"belt_{side}", tendon1=f"belt_{side}")
+    if o.tie_sides:
+        for kind in ("arm", "wheel"):
+            _sub(
+                equality, "joint", name=f"{kind}_sides", joint1=f"{kind}_right",
+                joint2=f"{kind}_left", polycoef=_f(0.0, 1.0, 0.0, 0.0, 0.0),
+            )  # fmt: skip
     if o.rolling == "constraint":
         for side, _ in _SIDES:
             roll = _sub(tendons, "fixed", name=f"roll_{side}")  # x - r (q1 + wheel) = x - r q2

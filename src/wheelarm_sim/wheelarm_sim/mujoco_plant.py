@@ -15,6 +15,7 @@ with ``physics: mujoco`` or ``mujoco_ideal``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import mujoco
@@ -29,7 +30,16 @@ from wheelarm_control.params import RobotParams
 from .closed_loop import SimResult
 from .mjcf import ACTUATORS, JOINTS, MjcfOptions, joint_state, project_state, robot_mjcf
 
-__all__ = ["MujocoPlant", "MujocoStepper", "simulate"]
+__all__ = [
+    "SKID_FRICTION",
+    "SLIP_DRIFT_M",
+    "SLIP_SPEED_M_S",
+    "FloorWatch",
+    "MujocoPlant",
+    "MujocoStepper",
+    "full_options",
+    "simulate",
+]
 
 _NAN6 = (float("nan"),) * 6
 
@@ -103,6 +113,108 @@ class MujocoPlant:
         return float(self.data.time)
 
 
+#: The body's friction on the floor under ``physics: mujoco`` [-]: a low-friction skid
+#: (a PTFE or steel skid plate on a floor, 0.05-0.2): a body resting on its underside
+#: with mu 1 never lifts (docs/MUJOCO.md), the paper's model assumes it leaves the floor
+#: at once.
+SKID_FRICTION = 0.1
+
+#: A rear wheel slipped when its contact point moved faster than this over the floor
+#: [m/s], or drifted further than :data:`SLIP_DRIFT_M`: MuJoCo's soft contacts creep
+#: (measured at mu 1 from four wheels: peaks of 0.04 m/s at the SMC's first wheel
+#: command, 0.6-1.1 mm of drift over the run); a slip is well beyond that.
+SLIP_SPEED_M_S = 0.1
+#: ... or drifted (|x - r q2| from the start) further than this [m].
+SLIP_DRIFT_M = 0.005
+
+
+def full_options(
+    dt_s: float,
+    *,
+    integrator: str = "RK4",
+    friction: float = 1.0,
+    body_friction: float = SKID_FRICTION,
+    **kw: object,
+) -> MjcfOptions:
+    """The full model of ``physics: mujoco``: everything on the floor, the body on a skid."""
+    return MjcfOptions(
+        timestep_s=dt_s,
+        integrator=integrator,  # type: ignore[arg-type]
+        friction=friction,
+        body_friction=body_friction,
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+class FloorWatch:
+    """What the floor saw, per MuJoCo step: the body's contact, the rear wheels' slip.
+
+    Times are MuJoCo's (since the reset) [s]. Slip is the axle's speed over the floor
+    minus the wheels' rolling speed, ``dx - r dq2`` (both wheels alike: the motion is
+    planar); its integral is the drift ``x - r q2`` from the start.
+    """
+
+    __slots__ = (
+        "_body_geom", "_bx", "_floor", "_pitch", "_wl", "_wr", "body_contact", "landed_s",
+        "left_s", "max_drift_m", "max_slip_m_s", "r", "x0_drift",
+    )  # fmt: skip
+
+    def __init__(self, plant: MujocoPlant) -> None:
+        m = plant.model
+        self.r = plant.robot.r
+        self._body_geom = int(m.geom("body").id)
+        self._floor = int(m.geom("floor").id)
+        self._bx = plant._dadr["base_x"]
+        self._pitch = plant._dadr["pitch"]
+        self._wl, self._wr = plant._dadr["wheel_left"], plant._dadr["wheel_right"]
+        self.body_contact = self._touching(plant.data)
+        self.left_s = math.nan  # the body's last contact ended (lift-off)
+        self.landed_s = math.nan  # first contact again after lift-off
+        self.max_slip_m_s = 0.0
+        self.max_drift_m = 0.0
+        self.x0_drift = self._drift(plant)
+
+    def _touching(self, d: mujoco.MjData) -> bool:
+        b, f = self._body_geom, self._floor
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if (c.geom1 == b and c.geom2 == f) or (c.geom1 == f and c.geom2 == b):
+                return True
+        return False
+
+    def _drift(self, plant: MujocoPlant) -> float:
+        qp, a = plant.data.qpos, plant._qadr
+        q2 = qp[a["pitch"]] + 0.5 * (qp[a["wheel_left"]] + qp[a["wheel_right"]])
+        return float(qp[a["base_x"]] - self.r * q2)
+
+    def slip(self, d: mujoco.MjData) -> float:
+        """The slip speed now [m/s]: dx - r dq2."""
+        v = d.qvel
+        dq2 = v[self._pitch] + 0.5 * (v[self._wl] + v[self._wr])
+        return float(v[self._bx] - self.r * dq2)
+
+    def after_step(self, plant: MujocoPlant) -> None:
+        s = abs(self.slip(plant.data))
+        if s > self.max_slip_m_s:
+            self.max_slip_m_s = s
+
+    def after_chunk(self, plant: MujocoPlant) -> None:
+        """At the end of a stretch of steps: contact edges and the drift."""
+        d = plant.data
+        on = self._touching(d)
+        t = float(d.time)
+        if self.body_contact and not on:
+            self.left_s = t
+            self.landed_s = math.nan
+        elif on and not self.body_contact and math.isnan(self.landed_s):
+            if not math.isnan(self.left_s):
+                self.landed_s = t
+        self.body_contact = on
+        drift = abs(self._drift(plant) - self.x0_drift)
+        if drift > self.max_drift_m:
+            self.max_drift_m = drift
+
+
 class MujocoStepper:
     """The simulator's plant in MuJoCo: held currents and push in, the project's state out.
 
@@ -112,21 +224,27 @@ class MujocoStepper:
         The plant's robot.
     x0 : 6 floats
         The initial state [rad, rad/s].
-    dt_s : float
-        The physics step [s] (MuJoCo's timestep).
-    ideal : bool
-        True: where the model holds (:meth:`MjcfOptions.idealised`); False: the floor with
-        contacts and friction (:class:`MjcfOptions` defaults). The paper's drives either
-        way; the simulator clips the currents itself (no ctrlrange).
+    options : MjcfOptions
+        The model (its timestep is the physics step): :meth:`MjcfOptions.idealised`
+        (``physics: mujoco_ideal``) or :func:`full_options` (``physics: mujoco``). The
+        paper's drives either way; the simulator clips the currents itself (no
+        ctrlrange).
+    watch : bool
+        Keep a :class:`FloorWatch` (body contact, slip), stepping one step at a time.
     """
 
     def __init__(
-        self, robot: RobotParams, x0: Sequence[float], dt_s: float, *, ideal: bool
+        self,
+        robot: RobotParams,
+        x0: Sequence[float],
+        options: MjcfOptions,
+        *,
+        watch: bool = False,
     ) -> None:
-        opts = MjcfOptions.idealised(timestep_s=dt_s) if ideal else MjcfOptions(timestep_s=dt_s)
-        self.plant = MujocoPlant(robot, opts)
+        self.plant = MujocoPlant(robot, options)
         self.plant.reset(x0)
         self._bad = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self.floor = FloorWatch(self.plant) if watch else None
 
     def advance(self, u: tuple[float, float], n: int, tau_nm: float = 0.0) -> tuple[float, ...]:
         """n steps with the currents u (arm, wheel) [A] and the push tau_nm [N m] held.
@@ -138,7 +256,15 @@ class MujocoStepper:
         warnings = p.data.warning[self._bad].number
         p.set_currents(*u)
         p.set_push(tau_nm)
-        p.step(n)
+        fw = self.floor
+        if fw is None:
+            p.step(n)
+        else:
+            m, d = p.model, p.data
+            for _ in range(n):
+                mujoco.mj_step(m, d)
+                fw.after_step(p)
+            fw.after_chunk(p)
         if p.data.warning[self._bad].number != warnings:
             return _NAN6
         return p.x

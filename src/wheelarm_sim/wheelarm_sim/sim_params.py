@@ -77,6 +77,12 @@ _DEFAULTS: dict[str, Any] = {
     "plant_i_max_wheel_a": 0.0,
     **{f"plant_scale.{k}": 1.0 for k in ROBOT_KEYS},
     "physics": "model",
+    "start_mode": "auto",
+    "arm_lift_s": 2.0,
+    "arm_lift_hold_s": 0.5,
+    "mujoco_integrator": "implicitfast",
+    "floor_friction": 1.0,
+    "skid_friction": 0.1,
 }
 
 #: Every simulator parameter, in declaration order.
@@ -131,6 +137,17 @@ DESCRIPTIONS: dict[str, str] = {
     "(MuJoCo: the body, wheels and arms on a floor with contact and friction) or "
     "mujoco_ideal (MuJoCo where the model holds: exact rolling, no body or front-wheel "
     "contact); docs/MUJOCO.md",
+    "start_mode": "auto (four_wheels with physics mujoco, else held), held (the plant held "
+    "at the initial pose until the first SMC/LQR command) or four_wheels (mujoco only: at "
+    "rest on four wheels, q3 = 0, the simulator lifts the arms to initial_q3_deg, then the "
+    "sensors start and the controller takes over; docs/MUJOCO.md)",
+    "arm_lift_s": "four_wheels: duration of the arm lift's minimum-jerk ramp [s], > 0",
+    "arm_lift_hold_s": "four_wheels: arms held at initial_q3_deg after the ramp before the "
+    "sensors start [s], >= 0",
+    "mujoco_integrator": "MuJoCo's integrator: implicitfast (3x faster; agreement within the "
+    "issue's tolerances) or RK4 (as the model's plant)",
+    "floor_friction": "mujoco: the wheels' friction coefficient on the floor [-], > 0",
+    "skid_friction": "mujoco: the body's (a skid plate's) friction on the floor [-], >= 0",
 }
 
 #: Bound of |initial_q1_deg| and |initial_q3_deg| [deg]: one turn either way of the
@@ -145,6 +162,9 @@ _JOINT_STYLES = ("minimal", "broadcaster")
 _TIMEOUT_ACTIONS = ("zero", "wait")
 #: The plants of ``physics`` (the MuJoCo ones need the mujoco package).
 PHYSICS = ("model", "mujoco", "mujoco_ideal")
+#: How a run starts (``start_mode``).
+START_MODES = ("auto", "held", "four_wheels")
+_INTEGRATORS = ("implicitfast", "RK4")
 _NUMBER_KEYS: tuple[str, ...] = (
     "physics_rate_hz",
     *RATE_KEYS,
@@ -158,6 +178,10 @@ _NUMBER_KEYS: tuple[str, ...] = (
     "plant_i_max_arm_a",
     "plant_i_max_wheel_a",
     *(f"plant_scale.{k}" for k in ROBOT_KEYS),
+    "arm_lift_s",
+    "arm_lift_hold_s",
+    "floor_friction",
+    "skid_friction",
 )
 
 
@@ -223,6 +247,22 @@ class SimulatorParams:
     """Plant parameter = factor x robot parameter, in :data:`ROBOT_KEYS` order, > 0."""
     physics: str = "model"
     """The plant: one of :data:`PHYSICS` (model = RK4 of the controller's model)."""
+    start_mode: str = "auto"
+    """One of :data:`START_MODES`; :attr:`four_wheels` resolves ``auto``."""
+    arm_lift_s: float = 2.0
+    arm_lift_hold_s: float = 0.5
+    """four_wheels: the arm lift's ramp and hold [s] (:mod:`wheelarm_sim.arm_lift`)."""
+    mujoco_integrator: str = "implicitfast"
+    floor_friction: float = 1.0
+    skid_friction: float = 0.1
+    """mujoco: the wheels' and the body's friction on the floor [-]."""
+
+    @property
+    def four_wheels(self) -> bool:
+        """The run starts on four wheels with the arm lift (``start_mode``)."""
+        if self.start_mode == "auto":
+            return self.physics == "mujoco"
+        return self.start_mode == "four_wheels"
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> Self:
@@ -273,6 +313,19 @@ class SimulatorParams:
         rule("command_timeout_s", f["command_timeout_s"] > 0, "must be > 0")
         rule("physics", v["physics"] in PHYSICS, f"must be one of {', '.join(PHYSICS)}")
         rule("duration_s", f["duration_s"] >= 0, "must be >= 0")
+        start = v["start_mode"]
+        rule("start_mode", start in START_MODES, f"must be one of {', '.join(START_MODES)}")
+        rule(
+            "start_mode",
+            start != "four_wheels" or v["physics"] == "mujoco",
+            "needs physics mujoco (the floor the body rests on)",
+        )
+        rule("arm_lift_s", f["arm_lift_s"] > 0, "must be > 0")
+        rule("arm_lift_hold_s", f["arm_lift_hold_s"] >= 0, "must be >= 0")
+        integ = v["mujoco_integrator"]
+        rule("mujoco_integrator", integ in _INTEGRATORS, "must be implicitfast or RK4")
+        rule("floor_friction", f["floor_friction"] > 0, "must be > 0")
+        rule("skid_friction", f["skid_friction"] >= 0, "must be >= 0")
         seed = v["seed"]
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ParamError(f"{_SEC}.seed = {seed!r}: must be an integer >= 0")
@@ -308,6 +361,8 @@ class SimulatorParams:
             sensors=SensorParams.from_mapping({k: v[k] for k in SENSOR_KEYS}),
             plant_scale=scale,
             physics=v["physics"],
+            start_mode=start,
+            mujoco_integrator=integ,
         )
 
     @classmethod

@@ -27,11 +27,16 @@ from wheelarm_control.model import model_constants
 from wheelarm_control.params import RobotParams, load_robot_params
 from wheelarm_control.share import config_file
 
+from .arm_lift import ArmLift
+from .mjcf import MjcfOptions
 from .plant import rk4_steps
 from .sensors import DelayLine, SensorModel, SensorParams
 from .sim_params import SimulatorParams
 
-__all__ = ["SUMMARY_COUNTERS", "SimConfig", "SimRun"]
+__all__ = ["LIFT_I_MAX_A", "SUMMARY_COUNTERS", "SimConfig", "SimRun"]
+
+#: The arm lift's current limits [A] (arm, wheel): the paper's drives (Section V).
+LIFT_I_MAX_A = (4.0, 12.0)
 
 #: The simulator node's counters, which it adds to :meth:`SimRun.summary` by these names.
 SUMMARY_COUNTERS = (
@@ -87,6 +92,18 @@ class SimConfig:
     physics: str = "model"
     """The plant: ``model`` (RK4 of Eq. (1)-(6)), ``mujoco`` or ``mujoco_ideal``
     (:class:`wheelarm_sim.mujoco_plant.MujocoStepper`)."""
+    mjcf: MjcfOptions | None = None
+    """The MuJoCo model (None with ``physics: model``)."""
+    arm_lift: ArmLift | None = None
+    """The four-wheeled start: the arm-lift phase before the sensors start (None: the
+    plant is held at x0 until the first live command)."""
+
+    @property
+    def lift_steps(self) -> int:
+        """Physics steps of the arm-lift phase (0 without one): the sensors start then."""
+        if self.arm_lift is None:
+            return 0
+        return round(self.arm_lift.duration_s * 1e9 / self.dt_ns)
 
     @classmethod
     def from_params(cls, p: SimulatorParams, robot: RobotParams | None = None) -> Self:
@@ -109,8 +126,35 @@ class SimConfig:
             robot = load_robot_params(p.robot_params_file or str(config_file("robot.yaml")))
         physics = p.physics_rate_hz
         push_start = round(p.push_start_s * physics)
+        scaled = robot.scaled(p.plant_scale_factors)
+        i_arm = p.plant_i_max_arm_a if p.plant_i_max_arm_a > 0 else math.inf
+        i_wheel = p.plant_i_max_wheel_a if p.plant_i_max_wheel_a > 0 else math.inf
+        x0 = (math.radians(p.initial_q1_deg), 0.0, math.radians(p.initial_q3_deg), 0.0, 0.0, 0.0)
+        lift = None
+        if p.four_wheels:
+            # at rest on four wheels: the body on the floor, the arms along it (q3 = 0)
+            lift = ArmLift(
+                scaled,
+                q3_start_rad=0.0,
+                q3_target_rad=x0[2],
+                ramp_s=p.arm_lift_s,
+                hold_s=p.arm_lift_hold_s,
+                i_max_arm_a=min(i_arm, LIFT_I_MAX_A[0]),
+                i_max_wheel_a=min(i_wheel, LIFT_I_MAX_A[1]),
+            )
+            x0 = (math.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0)
+        mj = None
+        if p.physics == "mujoco_ideal":
+            mj = MjcfOptions.idealised(timestep_s=1.0 / physics, integrator=p.mujoco_integrator)
+        elif p.physics == "mujoco":
+            mj = MjcfOptions(
+                timestep_s=1.0 / physics,
+                integrator=p.mujoco_integrator,  # type: ignore[arg-type]
+                friction=p.floor_friction,
+                body_friction=p.skid_friction,
+            )
         return cls(
-            robot=robot.scaled(p.plant_scale_factors),
+            robot=scaled,
             lockstep=p.clock_mode == "lockstep",
             publishes_clock=p.clock_mode == "lockstep" or p.publish_clock,
             dt_ns=round(1e9 / physics),
@@ -119,7 +163,7 @@ class SimConfig:
             every_gyro=round(physics / p.gyro_rate_hz),
             every_joints=round(physics / p.joint_states_rate_hz),
             every_true=round(physics / p.true_state_rate_hz),
-            x0=(math.radians(p.initial_q1_deg), 0.0, math.radians(p.initial_q3_deg), 0.0, 0.0, 0.0),
+            x0=x0,
             duration_steps=round(p.duration_s * physics),
             command_timeout_s=p.command_timeout_s,
             timeout_zero=p.command_timeout_action == "zero",
@@ -130,10 +174,12 @@ class SimConfig:
             push_torque_nm=p.push_torque_nm,
             push_start_step=push_start,
             push_end_step=push_start + round(p.push_duration_s * physics),
-            i_max_arm_a=p.plant_i_max_arm_a if p.plant_i_max_arm_a > 0 else math.inf,
-            i_max_wheel_a=p.plant_i_max_wheel_a if p.plant_i_max_wheel_a > 0 else math.inf,
+            i_max_arm_a=i_arm,
+            i_max_wheel_a=i_wheel,
             effort=_effort_map(p, robot),
             physics=p.physics,
+            mjcf=mj,
+            arm_lift=lift,
         )
 
     @property
@@ -174,10 +220,33 @@ class SimRun:
     """
 
     __slots__ = (
-        "_gyro_q", "_imu_q", "_joint_q", "_k", "_lifted", "_on_gyro", "_on_imu", "_on_joints",
-        "_on_true", "_sensors", "_stepper", "cfg", "clipped", "diverged", "diverged_s",
-        "fault_reason", "fault_s", "fell_s", "j", "live_j", "max_abs_q2", "t0_ns", "u",
-        "upright_since_s", "x",
+        "_gyro_q",
+        "_imu_q",
+        "_joint_q",
+        "_k",
+        "_lift_end",
+        "_lifted",
+        "_on_gyro",
+        "_on_imu",
+        "_on_joints",
+        "_on_true",
+        "_sensors",
+        "_stepper",
+        "cfg",
+        "clipped",
+        "diverged",
+        "diverged_s",
+        "fault_reason",
+        "fault_s",
+        "fell_s",
+        "j",
+        "lift_peak_a",
+        "live_j",
+        "max_abs_q2",
+        "t0_ns",
+        "u",
+        "upright_since_s",
+        "x",
     )  # fmt: skip
 
     def __init__(
@@ -217,6 +286,8 @@ class SimRun:
         self.upright_since_s: float | None = None  # inside metrics.UPRIGHT since
         self.clipped = 0  # commands the plant's drive limits clipped
         self._stepper = None  # the MuJoCo plant, or None: RK4 of the model
+        self._lift_end = cfg.lift_steps  # the sensors start at this step (arm lift before)
+        self.lift_peak_a = (0.0, 0.0)  # the arm lift's largest |currents| (arm, wheel) [A]
         if cfg.physics != "model":
             try:  # only here: nothing else needs mujoco
                 from .mujoco_plant import MujocoStepper
@@ -226,7 +297,7 @@ class SimRun:
                     f"(requirements/requirements.txt): {err}"
                 ) from None
             self._stepper = MujocoStepper(
-                cfg.robot, cfg.x0, cfg.dt_ns * 1e-9, ideal=cfg.physics == "mujoco_ideal"
+                cfg.robot, cfg.x0, cfg.mjcf, watch=cfg.physics == "mujoco"
             )
 
     def start(self) -> None:
@@ -327,6 +398,23 @@ class SimRun:
                     nxt = n
             live = self.live_j
             tau = 0.0
+            lift = cfg.arm_lift if live is None else None
+            if lift is not None:
+                # the arm lift (and its hold until the first live command), one law
+                # output per controller period on the true state
+                per = cfg.steps_per_period
+                if j % per == 0:
+                    self.u = lift.currents(j * cfg.dt_ns * 1e-9, self.x)
+                    pa, pw = self.lift_peak_a
+                    self.lift_peak_a = (max(pa, abs(self.u[0])), max(pw, abs(self.u[1])))
+                nxt = min(nxt, (j // per + 1) * per)
+                if not self.diverged:
+                    x = self._stepper.advance(self.u, nxt - j)  # type: ignore[union-attr]
+                    if all(math.isfinite(v) for v in x):
+                        self.x = x
+                    else:
+                        self.diverged_s = 0.0
+                        self.diverged = "the plant state became non-finite in the arm lift"
             if live is not None:
                 p = j - live
                 if cfg.push_torque_nm != 0.0:
@@ -366,8 +454,13 @@ class SimRun:
         return False
 
     def _sample(self, j: int) -> None:
-        """Take the samples due at step j (noise drawn in a fixed order) and queue them."""
+        """Take the samples due at step j (noise drawn in a fixed order) and queue them.
+
+        None during the arm lift: the controller starts when the arms are up.
+        """
         cfg = self.cfg
+        if j < self._lift_end:
+            return
         x = self.x
         t_ns = self.t0_ns + j * cfg.dt_ns
         s = self._sensors
@@ -395,6 +488,47 @@ class SimRun:
             if not s.dropped():
                 self._on_joints(t_ns, wheel, arm, wheel_rate, arm_rate)
 
+    def floor_summary(self) -> dict[str, Any]:
+        """The four-wheeled start and the floor (``physics: mujoco``), {} otherwise.
+
+        ``arm_lift``: its length [s], where q3 ended [deg], its peak currents [A];
+        ``body_left_floor_s``: the plant time [s] (from the controller's first command)
+        the body's last contact with the floor ended (None: it never left);
+        ``body_touched_floor_s``: its first contact again after that (None: none);
+        ``slip``: the rear wheels' largest slip speed ``|dx - r dq2|`` [m/s] and largest
+        drift ``|x - r q2|`` from the start [m] over the run, and whether that speed
+        passed :data:`~wheelarm_sim.mujoco_plant.SLIP_SPEED_M_S` or that drift
+        :data:`~wheelarm_sim.mujoco_plant.SLIP_DRIFT_M`.
+        """
+        st = self._stepper
+        fw = getattr(st, "floor", None)
+        out: dict[str, Any] = {}
+        lift = self.cfg.arm_lift
+        if lift is not None:
+            out["arm_lift"] = {
+                "duration_s": lift.duration_s,
+                "q3_target_deg": math.degrees(lift.q3_target_rad),
+                "peak_arm_current_a": self.lift_peak_a[0],
+                "peak_wheel_current_a": self.lift_peak_a[1],
+            }
+        if fw is None:
+            return out
+        from .mujoco_plant import SLIP_DRIFT_M, SLIP_SPEED_M_S
+
+        live_s = 0.0 if self.live_j is None else self.live_j * self.cfg.dt_ns * 1e-9
+
+        def plant_s(t: float) -> float | None:
+            return None if math.isnan(t) else round(t - live_s, 6)
+
+        out["body_left_floor_s"] = plant_s(fw.left_s)
+        out["body_touched_floor_s"] = plant_s(fw.landed_s)
+        out["slip"] = {
+            "max_speed_m_s": fw.max_slip_m_s,
+            "max_drift_m": fw.max_drift_m,
+            "slipped": fw.max_slip_m_s > SLIP_SPEED_M_S or fw.max_drift_m > SLIP_DRIFT_M,
+        }
+        return out
+
     def summary(self, wall_s: float, **counters: int) -> dict[str, Any]:
         """The run's summary: final state [deg], max |q2|, the verdict, counters, speed.
 
@@ -420,6 +554,7 @@ class SimRun:
             "plant_clipped_commands": self.clipped,
             "verdict": v.to_json(),
             "diverged": self.diverged,
+            **self.floor_summary(),
             **counters,
             "wall_time_s": wall_s,
             "sim_s_per_wall_s": plant_t / wall_s if wall_s > 0 else math.inf,
