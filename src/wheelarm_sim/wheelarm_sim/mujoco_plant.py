@@ -206,9 +206,8 @@ class FloorWatch:
         if self.body_contact and not on:
             self.left_s = t
             self.landed_s = math.nan
-        elif on and not self.body_contact and math.isnan(self.landed_s):
-            if not math.isnan(self.left_s):
-                self.landed_s = t
+        elif on and not self.body_contact and math.isnan(self.landed_s) and t > self.left_s:
+            self.landed_s = t  # (t > nan is False: never before a lift-off)
         self.body_contact = on
         drift = abs(self._drift(plant) - self.x0_drift)
         if drift > self.max_drift_m:
