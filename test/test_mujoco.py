@@ -57,6 +57,8 @@ def test_masses_inertias_and_lengths_are_the_files(robot):
         assert b.mass[0] == pytest.approx(mass, rel=1e-12), name
         assert b.inertia[1] == pytest.approx(j_yy, rel=1e-12), name  # about the axle axis +y
         assert b.ipos[2] == pytest.approx(cog, abs=1e-12) and b.ipos[0] == 0.0, name
+    total = robot.m1 + 2.0 * (robot.m2 + robot.m3 + robot.m4)
+    assert sum(m.body_mass) == pytest.approx(total, rel=1e-12)  # the world body has none
     assert m.body("front_left").pos[2] == pytest.approx(robot.L, rel=1e-12)
     assert m.body("body").pos[2] == pytest.approx(robot.r, rel=1e-12)  # axle at wheel height
     for g in ("wheel_left", "front_right"):
@@ -258,6 +260,7 @@ def _sim_run(physics: str):
     from wheelarm_sim.sim_run import SimConfig, SimRun
 
     values = {**SimulatorParams.defaults().to_mapping(), "physics": physics}
+    values["mujoco_integrator"] = "RK4"  # as the model's plant
     cfg = SimConfig.from_params(SimulatorParams.from_mapping(values))
 
     def ignore(*_a) -> None:
@@ -333,3 +336,104 @@ def test_from_four_wheels_on_the_floor(numpy_run, body_friction, stands_up):
     else:
         assert res.mode[-1] == 1 and res.q[:, 0].min() > 85.0 * DEG
         assert np.abs(res.q[:, 1]).max() < 5.0 * DEG
+
+
+# ------------------------------------------------------------------ the whole transformation
+
+
+def _four_wheels_run(duration_s: float = 0.0, **extra):
+    from wheelarm_sim.sim_params import SimulatorParams
+    from wheelarm_sim.sim_run import SimConfig, SimRun
+
+    values = {
+        **SimulatorParams.defaults().to_mapping(),
+        "physics": "mujoco",
+        "duration_s": duration_s,
+        **extra,
+    }
+    cfg = SimConfig.from_params(SimulatorParams.from_mapping(values))
+    got: list = []
+
+    def note(*a) -> None:
+        got.append(a[0])
+
+    run = SimRun(cfg, 0, on_imu=note, on_gyro=note, on_joints=note, on_true=lambda *_a: None)
+    run.start()
+    return cfg, run, got
+
+
+def test_the_arm_lift_raises_the_arms_while_the_body_rests():
+    """physics: mujoco starts on four wheels (q1 = 90 deg, q3 = 0: the front wheels on the
+    floor); before any command the simulator lifts the arms to initial_q3_deg (-120) in
+    2.5 s with the body on the floor and the wheel held, and delivers no sensor sample
+    until then (the controller idles). Measured: q3 -119.98 deg, q1 90.0 deg, wheel
+    0.003 deg, peak 2.2 A (the arms' gravity torque at the start, 1.9 A)."""
+    cfg, run, got = _four_wheels_run()
+    assert cfg.x0[2] == 0.0 and cfg.arm_lift is not None and cfg.lift_steps == 2500
+    run.advance_to(cfg.lift_steps - 10)
+    assert got == [] and not run.live  # no sensor sample in the lift
+    q1, q2, q3, dq1, _dq2, dq3 = run.x
+    assert abs(q3 + 120.0 * DEG) < 1.0 * DEG and abs(dq3) < 1.0 * DEG
+    assert abs(q1 - 90.0 * DEG) < 1.0 * DEG and abs(dq1) < 1.0 * DEG  # on the floor
+    assert abs(q2) < 1.0 * DEG
+    assert 1.5 < run.lift_peak_a[0] <= 4.0
+    run.advance_to(cfg.lift_steps + 20)
+    assert got and min(got) >= cfg.lift_steps * cfg.dt_ns  # the sensors start at its end
+    s = run.floor_summary()
+    assert s["arm_lift"]["duration_s"] == pytest.approx(2.5)
+    assert s["body_left_floor_s"] is None and not s["slip"]["slipped"]
+
+
+def test_four_wheels_needs_the_floor():
+    from wheelarm_sim.sim_params import SimulatorParams
+
+    values = {**SimulatorParams.defaults().to_mapping(), "start_mode": "four_wheels"}
+    with pytest.raises(ParamError, match=r"simulator\.start_mode = 'four_wheels': needs physics"):
+        SimulatorParams.from_mapping(values)
+    assert not SimulatorParams.from_mapping({**values, "start_mode": "auto"}).four_wheels
+    held = {**values, "physics": "mujoco", "start_mode": "held"}
+    assert not SimulatorParams.from_mapping(held).four_wheels
+    assert SimulatorParams.from_mapping({**held, "start_mode": "auto"}).four_wheels
+
+
+def _robust_params() -> dict:
+    text = yaml.safe_load(config_file("controller_robust.yaml").read_text())
+    return {k: v for k, v in text["/**"]["ros__parameters"].items() if k != "robot_params_file"}
+
+
+def test_nodes_stand_the_robot_up_from_four_wheels(ros):
+    """Done-when of issue 22: the simulator node (physics: mujoco, lockstep) and the
+    controller node on the robust design (use_sim_time) from the four-wheeled rest: the
+    arm lift, then the SMC lifts the body off the floor, the LQR holds it upright.
+    Measured (in-process twin, run_lockstep): body off the floor 0.04 s after the first
+    command, never back; switch 4.26 s; upright from 10.9 s; drift 0.6 mm."""
+    from test_closed_loop import run_loop
+
+    sim, ctrl, _u = run_loop(
+        ros, 15.0, sim_params={"physics": "mujoco"}, ctrl_params=_robust_params()
+    )
+    s = sim.summary
+    assert s["upright"] and ctrl.supervisor_state.mode == 2, s["verdict"]
+    assert s["arm_lift"]["q3_target_deg"] == pytest.approx(-120.0)
+    assert s["body_left_floor_s"] is not None and 0.0 <= s["body_left_floor_s"] < 1.0
+    assert s["body_touched_floor_s"] is None
+    assert not s["slip"]["slipped"] and s["slip"]["max_drift_m"] < 0.005
+
+
+def test_lockstep_twin_matches_the_nodes_figures():
+    """run_lockstep (the nodes' loop without ROS) on the same set-up: upright, the paper's
+    design too (measured: switch 3.35 s, upright from 6.33 s, 218.1 deg of wheel)."""
+    from wheelarm_control.params import load_controller_params
+    from wheelarm_control.supervisor import make_config
+    from wheelarm_sim.lockstep import run_lockstep
+
+    cfg, _run, _ = _four_wheels_run(10.0)
+    run, info = run_lockstep(cfg, make_config(ROBOT, ControllerParams.defaults()))
+    s = run.summary(1.0)
+    assert s["upright"] and info["mode"] == "LQR"
+    assert 3.0 < info["switch_time_s"] < 3.7
+    assert s["max_abs_q2_deg"] == pytest.approx(218.1, rel=0.05)
+    assert 0.0 <= s["body_left_floor_s"] < 0.5
+    with pytest.raises(ValueError, match="drive_delay_steps"):
+        run_lockstep(cfg, make_config(ROBOT, load_controller_params(
+            config_file("controller_robust.yaml"))), drive_delay_steps=10)  # fmt: skip
