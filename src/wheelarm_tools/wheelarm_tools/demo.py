@@ -303,6 +303,11 @@ def merged_params(base: Path, partial: Path) -> dict[str, Any]:
     return {"/**": {"ros__parameters": params}}
 
 
+def _sim_params(path: Path) -> dict[str, Any]:
+    """The ros__parameters of a simulator parameter file (a copy)."""
+    return dict(ros_parameters(read_param_file(path)))
+
+
 def check_param_files(
     sources: dict[str, Path], merged: dict[str, dict[str, Any]] | None = None
 ) -> None:
@@ -346,8 +351,12 @@ def run_demo(
     timeout_s: float = 60.0,
     keep_failed: bool = False,
     files: dict[str, Path] | None = None,
+    sim_set: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run one transformation; return the summary with the paths (see module doc).
+
+    ``sim_set``: simulator parameters on top of everything (``--physics``), written
+    into the run's simulator.yaml (so the bag's copy says what ran).
 
     ``files`` goes on top of single parameter files by name (``{"controller.yaml":
     path}``: ``--params-file``; ``"simulator.yaml"``: ``--sim-params-file``): a partial
@@ -362,6 +371,11 @@ def run_demo(
         if not Path(path).is_file():
             raise BagError(f"{path}: no such parameter file")
         merged[name] = merged_params(sources[name], Path(path))
+    if sim_set:
+        name = "simulator.yaml"
+        base = merged.get(name) or {"/**": {"ros__parameters": _sim_params(sources[name])}}
+        base["/**"]["ros__parameters"].update(sim_set)
+        merged[name] = base
     check_param_files(sources, merged)
     outputs = preflight.plan_outputs(runs_dir, option="--runs-dir")
     preflight.check_disk(
@@ -537,6 +551,13 @@ def main(argv: list[str] | None = None) -> int:
         "--keep-failed", action="store_true", help="keep the run directory of a failed run"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--physics",
+        choices=("model", "mujoco", "mujoco_ideal"),
+        default=None,
+        help="the simulator's plant (simulator.physics); mujoco starts on four wheels with "
+        "the arm lift (docs/MUJOCO.md)",
+    )
     args = p.parse_args(argv)
     with contextlib.suppress(ValueError):  # ValueError: not the main thread (a test)
         INTERRUPTS.install()  # SIGTERM as Ctrl-C: stop the children, clean up
@@ -580,6 +601,7 @@ def _main(args: argparse.Namespace) -> int:
         args.timeout_s,
         args.keep_failed,
         files,
+        {"physics": args.physics} if args.physics else None,
     )
     verdict = summary["verdict"]
     code = EXIT_CODES[verdict["outcome"]]
