@@ -436,4 +436,4 @@ def test_lockstep_twin_matches_the_nodes_figures():
     assert 0.0 <= s["body_left_floor_s"] < 0.5
     with pytest.raises(ValueError, match="drive_delay_steps"):
         run_lockstep(cfg, make_config(ROBOT, load_controller_params(
-            config_file("controller_robust.yaml"))), drive_delay_steps=10)  # fmt: skip
+            config_file("controller_robust.yaml"))), drive_delay_steps=11)  # fmt: skip

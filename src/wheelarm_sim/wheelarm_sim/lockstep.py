@@ -12,7 +12,7 @@ the estimator, the start-up gating and the mode machine, on any plant of ``physi
 
 One thing the nodes do not have: ``drive_delay_s``, the drives' own delay between a
 command's stamp and the current it sets (a whole number of physics steps, less than a
-period), for the randomised physics of ``wheelarm robustness --physics mujoco``.
+period at most), for the randomised physics of ``wheelarm robustness --physics mujoco``.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def run_lockstep(
     cfg : ControllerConfig
         The controller's design (its rate must be the simulator's controller rate).
     drive_delay_steps : int
-        The drives' delay [physics steps], in [0, steps_per_period).
+        The drives' delay [physics steps], in [0, steps_per_period].
     on_period : callable or None
         Called as ``on_period(run, tick_output)`` after each period (recording).
 
@@ -58,8 +58,8 @@ def run_lockstep(
     per = sim.steps_per_period
     if sim.duration_steps <= 0:
         raise ValueError("run_lockstep needs duration_s > 0")
-    if not 0 <= drive_delay_steps < per:
-        raise ValueError(f"drive_delay_steps = {drive_delay_steps}: must be in [0, {per})")
+    if not 0 <= drive_delay_steps <= per:
+        raise ValueError(f"drive_delay_steps = {drive_delay_steps}: must be in [0, {per}]")
     sm = Samples()
 
     def on_imu(t_ns: int, q1: float, _rate: float) -> None:

@@ -147,11 +147,14 @@ def full_options(
 
 
 class FloorWatch:
-    """What the floor saw, per MuJoCo step: the body's contact, the rear wheels' slip.
+    """What the floor saw: the body's contact, the rear wheels' slip.
 
-    Times are MuJoCo's (since the reset) [s]. Slip is the axle's speed over the floor
-    minus the wheels' rolling speed, ``dx - r dq2`` (both wheels alike: the motion is
-    planar); its integral is the drift ``x - r q2`` from the start.
+    Sampled at the end of each stretch of steps the simulator asks for (every sensor
+    sample and command: at least 100 Hz; stepping one step at a time in Python would
+    cost a third of MuJoCo's own time). Times are MuJoCo's (since the reset) [s]. Slip
+    is the axle's speed over the floor minus the wheels' rolling speed, ``dx - r dq2``
+    (both wheels alike: the motion is planar); its integral is the drift ``x - r q2``
+    from the start.
     """
 
     __slots__ = (
@@ -193,14 +196,12 @@ class FloorWatch:
         dq2 = v[self._pitch] + 0.5 * (v[self._wl] + v[self._wr])
         return float(v[self._bx] - self.r * dq2)
 
-    def after_step(self, plant: MujocoPlant) -> None:
-        s = abs(self.slip(plant.data))
+    def after_chunk(self, plant: MujocoPlant) -> None:
+        """At the end of a stretch of steps: contact edges, the slip speed, the drift."""
+        d = plant.data
+        s = abs(self.slip(d))
         if s > self.max_slip_m_s:
             self.max_slip_m_s = s
-
-    def after_chunk(self, plant: MujocoPlant) -> None:
-        """At the end of a stretch of steps: contact edges and the drift."""
-        d = plant.data
         on = self._touching(d)
         t = float(d.time)
         if self.body_contact and not on:
@@ -229,7 +230,7 @@ class MujocoStepper:
         paper's drives either way; the simulator clips the currents itself (no
         ctrlrange).
     watch : bool
-        Keep a :class:`FloorWatch` (body contact, slip), stepping one step at a time.
+        Keep a :class:`FloorWatch` (body contact, slip).
     """
 
     def __init__(
@@ -255,15 +256,9 @@ class MujocoStepper:
         warnings = p.data.warning[self._bad].number
         p.set_currents(*u)
         p.set_push(tau_nm)
-        fw = self.floor
-        if fw is None:
-            p.step(n)
-        else:
-            m, d = p.model, p.data
-            for _ in range(n):
-                mujoco.mj_step(m, d)
-                fw.after_step(p)
-            fw.after_chunk(p)
+        p.step(n)
+        if self.floor is not None:
+            self.floor.after_chunk(p)
         if p.data.warning[self._bad].number != warnings:
             return _NAN6
         return p.x

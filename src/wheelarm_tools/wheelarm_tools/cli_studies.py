@@ -89,6 +89,23 @@ def add_robustness(p: argparse.ArgumentParser) -> None:
     add_workers(p)
     p.add_argument("--engine", choices=("process", "dask"), default="process")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default LocalCluster)")
+    p.add_argument(
+        "--physics",
+        choices=("model", "mujoco"),
+        default="model",
+        help="model: the batched numpy plant; mujoco: the full MuJoCo robot from four wheels "
+        "with friction, damping and drive delay drawn too (docs/MUJOCO.md)",
+    )
+    p.add_argument(
+        "--starts-step",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="mujoco: also the q3(0) = -180..0 deg starts on this grid (0.1 = 1801; 0 = none)",
+    )
+    p.add_argument(
+        "--beside", type=Path, default=None, help="mujoco: another design's json in the figure"
+    )
     add_out(p, "write robustness.json and .png here")
     add_json(p)
 
@@ -98,6 +115,10 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from . import robustness as rb
 
     _check_robustness_args(args)
+    if args.physics == "mujoco":
+        from .cli_mj_study import cmd_mj_robustness
+
+        return cmd_mj_robustness(args)
     robot, ctrl = load_robot_controller(args)
     outputs = plan_outputs(args, *ROBUSTNESS_FILES) if args.out is not None else None
     kw = {"n_runs": args.n, "mismatch": args.mismatch, "seed": args.seed}
