@@ -437,3 +437,38 @@ def test_lockstep_twin_matches_the_nodes_figures():
     with pytest.raises(ValueError, match="drive_delay_steps"):
         run_lockstep(cfg, make_config(ROBOT, load_controller_params(
             config_file("controller_robust.yaml"))), drive_delay_steps=11)  # fmt: skip
+
+
+# ------------------------------------------------------------------ the randomised study
+
+
+def test_mj_study_is_seeded_and_independent_of_the_split():
+    """A small study (3 runs, 2 s after the lift): its draws lie in their ranges, and
+    the same seed gives the same runs whether they run in one chunk or one by one; another
+    seed draws other physics."""
+    from wheelarm_tools import mj_robustness as mr
+
+    spec = mr.MjStudySpec(ROBOT, ControllerParams.defaults(), n_runs=3, seed=5, duration_s=2.0)
+    a, _ = mr.run_mj_study(spec, chunk_runs=3)
+    b, _ = mr.run_mj_study(spec, chunk_runs=1)
+    for name, x, y in zip(mr.MjRuns._fields, a, b, strict=True):
+        np.testing.assert_array_equal(x, y, err_msg=name)
+    assert a.index.tolist() == [0, 1, 2]
+    assert np.all((a.friction >= 0.4) & (a.friction <= 1.2))
+    assert np.all((a.delay_ms >= 0) & (a.delay_ms <= 10)) and a.factors.shape == (3, 8)
+    assert np.all(np.abs(a.factors - 1.0) <= 0.1)
+    assert np.all(np.isfinite(a.final_x)) and np.all(a.max_drift_m >= 0.0)
+    other = mr.draw_mj_run(mr.MjStudySpec(ROBOT, ControllerParams.defaults(), seed=6), 0)
+    assert other.friction != a.friction[0]
+    s = mr.mj_summary(spec, a, 1.0, 1)
+    assert s["runs"] == 3 and sum(s["outcomes"].values()) == 3
+    assert sum(b["runs"] for b in s["by_friction"]) == 3
+    assert sum(b["runs"] for b in s["by_delay_ms"]) == 3
+    assert s["mismatch_keys"] == ["m1", "m2", "m3", "m4", "J1", "J2", "J3", "J4"]
+
+
+def test_mj_study_cli_refuses_what_it_does_not_do(capsys):
+    for extra in (["--levels", "0.05"], ["--engine", "dask"], ["--starts-step", "200"]):
+        assert main(["robustness", "--physics", "mujoco", "--n", "1", *extra]) == 1
+        err = capsys.readouterr().err
+        assert err.startswith("wheelarm robustness: error: ") and err.count("\n") == 1, err
