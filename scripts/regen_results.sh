@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Re-run the studies whose files docs/results/ holds, with the commands that
 # docs/results/ROBUSTNESS.md lists (test/test_docs.py then holds the docs to them).
-# About 15 minutes on 2 cores. Arguments: none.
+# About 15 minutes on 2 cores, and the MuJoCo study's (~10 min on 2 free cores). Arguments: none.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/scripts/setup.sh"
@@ -30,4 +30,11 @@ for design in "" robust; do
   rm -rf "$tmp"
 done
 $w sweep --json > $r/sweep.json.new && mv $r/sweep.json.new $r/sweep.json
+# the randomised physics on the full MuJoCo robot from four wheels (docs/MUJOCO.md),
+# seed 22 (nothing was tuned on it); the paper's design first, drawn beside the robust one
+mj=$r/mujoco
+$w robustness --physics mujoco --controller config/controller.yaml --n 400 --mismatch 0.1 \
+  --seed 22 --starts-step 5 --workers 2 --out $mj/paper --force > /dev/null
+$w robustness --physics mujoco --controller $robust --n 400 --mismatch 0.1 --seed 22 \
+  --starts-step 5 --workers 2 --beside $mj/paper/mj_robustness.json --out $mj --force > /dev/null
 echo "regen_results: done; git diff --stat docs/results shows what moved" >&2
