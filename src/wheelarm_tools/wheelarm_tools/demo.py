@@ -560,8 +560,9 @@ def main(argv: list[str] | None = None) -> int:
         "--physics",
         choices=PHYSICS,
         default=None,
-        help="the simulator's plant (default: its parameter file's, model); mujoco and "
-        "mujoco_ideal also write video.mp4 (or .gif) and frames.png",
+        help="the simulator's plant (default: its parameter file's, model); mujoco starts on "
+        "four wheels with the arm lift (docs/MUJOCO.md); mujoco and mujoco_ideal also write "
+        "video.mp4 (or .gif) and frames.png",
     )
     p.add_argument(
         "--video",
