@@ -4,8 +4,10 @@ the MuJoCo plant (wheelarm_sim.mujoco_plant) against the numpy model (issue 22).
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
+os.environ.setdefault("MUJOCO_GL", "egl")  # as mujoco_plant: the backend is chosen at import
 import mujoco
 import numpy as np
 import pytest

@@ -1,7 +1,7 @@
 """The plant in MuJoCo: the generated model (:mod:`wheelarm_sim.mjcf`) stepped by mujoco.
 
-The only module with ``import mujoco``; nothing else in the project needs mujoco
-installed (the simulator imports it only for ``physics: mujoco``).
+With :mod:`wheelarm_sim.render`, the only modules with ``import mujoco``; nothing else in
+the project needs mujoco installed (the simulator imports it only for ``physics: mujoco``).
 
 :class:`MujocoPlant` holds one MjModel and MjData: set the project's state
 (:meth:`~MujocoPlant.reset`), hold the drive currents (:meth:`~MujocoPlant.set_currents`),
@@ -16,8 +16,12 @@ with ``physics: mujoco`` or ``mujoco_ideal``.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 
+# mujoco picks its OpenGL backend once, at import: headless EGL, so that a renderer made
+# later in the same process (render.py, report --video) works
+os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 import numpy as np
 
