@@ -19,8 +19,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from wheelarm_bag.player import Player, play, select_topics
 from wheelarm_bag.reader import iter_raw, topic_types
-from wheelarm_bag.rerun import analyse, run_params
-from wheelarm_bag.series import load_run, run_robot
+from wheelarm_bag.rerun import analyse
+from wheelarm_bag.series import load_run, run_params, run_robot
 from wheelarm_bag.topics import SENSOR_TOPICS
 
 DURATION_S = 10.0

@@ -10,8 +10,7 @@ import pytest
 import yaml
 
 from conftest import CONFIG_DIR, REPO_ROOT
-from wheelarm_bag.rerun import run_params
-from wheelarm_bag.series import BagRun
+from wheelarm_bag.series import BagRun, run_params
 from wheelarm_control.params import ControllerParams, load_controller_params
 
 #: The ROS parameter files of the stack's nodes (robot.yaml is a plain mapping, read by

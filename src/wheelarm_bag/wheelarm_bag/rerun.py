@@ -45,14 +45,17 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
+from wheelarm_control.controller_config import ControllerConfig, make_config
+from wheelarm_control.conventions import JointMap
+from wheelarm_control.node_params import sensor_setup
 from wheelarm_control.param_schema import CONTROLLER_KEYS
-from wheelarm_control.params import ControllerParams
-from wheelarm_control.supervisor import ControllerConfig, Mode, initial_state, make_config
+from wheelarm_control.sensor_decoding import SensorSetup, decode_sensor
+from wheelarm_control.supervisor import Mode, initial_state
 from wheelarm_control.supervisor import step as supervisor_step
-from wheelarm_control.tick import Samples, initial_tick_state, tick, tick_config
+from wheelarm_control.tick import Samples, TickConfig, initial_tick_state, tick, tick_config
 
 from .errors import BagError
-from .series import BagRun, SensorSeries, StateSeries, load_run, run_robot
+from .series import BagRun, SensorStream, StateSeries, load_run, run_params, run_robot
 from .tool import OneLineParser, run
 
 PROG = "rerun"
@@ -75,21 +78,23 @@ def _latest(stamps: np.ndarray, ticks: np.ndarray) -> np.ndarray:
 
 
 def rerun(
-    cfg: ControllerConfig,
-    tau_s: float,
-    sensors: SensorSeries,
+    tc: TickConfig,
+    setup: SensorSetup,
+    sensors: SensorStream,
     tick_ns: np.ndarray,
     epoch_ns: int,
 ) -> RerunResult:
-    """Run the node's tick (:func:`wheelarm_control.tick.tick`) on the recorded sensors.
+    """Run the node's decoding and tick (:func:`wheelarm_control.tick.tick`) on the
+    recorded sensors.
 
     Parameters
     ----------
-    cfg : ControllerConfig
-    tau_s : float
-        Velocity filter time constant [s] (``velocity_filter_tau_s``).
-    sensors : SensorSeries
-        Samples sorted by stamp.
+    tc : TickConfig
+        As the node builds it (``tick_config(cfg, setup.use_encoder_velocities)``).
+    setup : SensorSetup
+        The run's sensor setup (:func:`wheelarm_control.node_params.sensor_setup`).
+    sensors : SensorStream
+        The recorded messages in stamp order.
     tick_ns : ndarray (T,), ns
         Tick times (the recorded ``controller/state`` stamps).
     epoch_ns : int
@@ -98,37 +103,37 @@ def rerun(
     Returns
     -------
     RerunResult
-        Ticks before all three sensors have a sample are IDLE with zero current, as in
-        the node. Stale-sensor faults are not re-checked (receive times at the node are
-        not in the bag): every sample counts as received at the tick that uses it.
+        Before each tick, the messages stamped at or before it go through
+        :func:`wheelarm_control.sensor_decoding.decode_sensor` (the node's checks and
+        conventions), received at that tick. Ticks before every sensor has a sample
+        are IDLE with zero current, as in the node. Stale-sensor faults are not
+        re-checked (receive times at the node are not in the bag): a sensor's last
+        sample counts as received at every tick that uses it.
     """
-    i_imu = _latest(sensors.imu_stamp_ns, tick_ns)
-    i_gyro = _latest(sensors.gyro_stamp_ns, tick_ns)
-    i_joint = _latest(sensors.joint_stamp_ns, tick_ns)
+    fed = _latest(sensors.stamp_ns, tick_ns) + 1  # messages [0, fed[k]) by tick k
     n = tick_ns.size
     u = np.zeros((n, 2))
     mode = np.zeros(n, dtype=np.int64)
     xs = np.full((n, 6), np.nan)
     s = np.full((n, 2), np.nan)
-    tc = tick_config(cfg)._replace(tau_s=tau_s)
     state = initial_tick_state(epoch_ns)
     samples = Samples()
-    x_prev: tuple[float, ...] = ()
+    joints = JointMap(setup.joint_names)
+    i = 0
     for k in range(n):
         now = int(tick_ns[k])
-        for idx, attr in ((i_imu[k], "imu_rx_ns"), (i_gyro[k], "gyro_rx_ns")):
-            setattr(samples, attr, now if idx >= 0 else None)
-        if i_imu[k] >= 0:
-            samples.q1_rad = float(sensors.q1[i_imu[k]])
-        if i_gyro[k] >= 0:
-            samples.dq1_rad_s = float(sensors.dq1[i_gyro[k]])
-        if i_joint[k] >= 0:
-            samples.joint_pos_rad[:] = (float(v) for v in sensors.joint_pos[i_joint[k]])
-            samples.joint_stamp_ns = int(sensors.joint_stamp_ns[i_joint[k]])
-            samples.joint_rx_ns = now
+        for j in range(i, int(fed[k])):
+            topic = sensors.topic[j]
+            bad = decode_sensor(setup, tc, joints, samples, topic, sensors.msgs[j], now)
+            if bad:
+                samples.refuse(f"{topic}: {bad}")
+        i = max(i, int(fed[k]))
+        for attr in ("imu_rx_ns", "gyro_rx_ns", "joint_rx_ns"):
+            if getattr(samples, attr) is not None:
+                setattr(samples, attr, now)
         was_fault = state.sup.mode == Mode.FAULT
-        out = tick(tc, samples, state, now, x_prev)
-        state, x_prev = out.state, out.x
+        out = tick(tc, samples, state, now)
+        state = out.state
         mode[k] = int(out.mode)
         if not was_fault and out.mode != Mode.IDLE:  # this tick made an estimate
             xs[k] = out.x
@@ -182,26 +187,6 @@ def _switch_time(state_switch: np.ndarray) -> float | None:
 
 def _nan_none(v: float) -> float | None:
     return None if not math.isfinite(v) else float(v)
-
-
-def run_params(run: BagRun) -> tuple[ControllerParams, dict[str, Any]]:
-    """The run's controller parameters: ``controller.yaml`` of the bag over the defaults."""
-    values = ControllerParams.defaults().to_mapping()
-    text = run.params.get("controller.yaml")
-    extra: dict[str, Any] = {}
-    if text is not None:
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise BagError(f"controller.yaml stored with the bag: {err}") from None
-        if isinstance(data, dict) and len(data) == 1:
-            (inner,) = data.values()
-            if isinstance(inner, dict) and "ros__parameters" in inner:
-                data = inner["ros__parameters"]
-        if isinstance(data, dict):
-            values.update({k: v for k, v in data.items() if k in CONTROLLER_KEYS})
-            extra = {k: v for k, v in data.items() if k not in CONTROLLER_KEYS}
-    return ControllerParams.from_mapping(values), extra
 
 
 #: A number as YAML 1.2 (the core schema) reads it. PyYAML follows YAML 1.1, whose float
@@ -267,15 +252,23 @@ def parse_set(items: list[str]) -> dict[str, Any]:
 def analyse(run: BagRun, changes: dict[str, Any], closed_loop: bool = False) -> dict[str, Any]:
     """Determinism check and (with ``changes``) the what-if of a run; a JSON-able dict."""
     if run.state is None or run.sensors is None:
-        raise BagError("the bag needs controller/state and the three sensor topics for a re-run")
+        raise BagError(
+            "the bag needs controller/state, imu/data and joint_states (and gyro/data "
+            "unless rate_from_imu) for a re-run"
+        )
+    if "gyro/data" not in run.sensors.topic and not run_params(run)[1].get("rate_from_imu"):
+        raise BagError("the bag has no gyro/data, and the run's rate_from_imu is false")
     robot = run_robot(run)
-    ctrl, _ = run_params(run)
+    ctrl, node = run_params(run)
+    setup = sensor_setup(node)  # the robot's sensors as the node decoded them
     cfg = make_config(robot, ctrl)
     new_ctrl = ctrl.replace(**changes) if changes else ctrl  # a refused value: before any work
     state = run.state
     live = state.mode != int(Mode.IDLE)
     epoch = int(state.stamp_ns[0])
-    base = rerun(cfg, ctrl.velocity_filter_tau_s, run.sensors, state.stamp_ns, epoch)
+    use_vel = setup.use_encoder_velocities
+    tc = tick_config(cfg, use_encoder_velocities=use_vel)
+    base = rerun(tc, setup, run.sensors, state.stamp_ns, epoch)
     out: dict[str, Any] = {
         "supervisor": compare_commands(
             supervisor_replay(cfg, state)[live], state.u[live], state.mode[live], state.mode[live]
@@ -287,13 +280,8 @@ def analyse(run: BagRun, changes: dict[str, Any], closed_loop: bool = False) -> 
         "rerun_switch_time_s": _nan_none(base.switch_time_s),
     }
     if changes:
-        new = rerun(
-            make_config(robot, new_ctrl),
-            new_ctrl.velocity_filter_tau_s,
-            run.sensors,
-            state.stamp_ns,
-            epoch,
-        )
+        new_tc = tick_config(make_config(robot, new_ctrl), use_encoder_velocities=use_vel)
+        new = rerun(new_tc, setup, run.sensors, state.stamp_ns, epoch)
         diff = compare_commands(new.u[live], base.u[live], new.mode[live], base.mode[live])
         diff["changes"] = changes
         diff["switch_time_s"] = _nan_none(new.switch_time_s)

@@ -10,15 +10,19 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from wheelarm_control.conventions import JointMap, pitch_from_quaternion, stamp_ns
-from wheelarm_control.params import RobotParams, load_robot_params
+from wheelarm_control.conventions import JointMap, stamp_ns
+from wheelarm_control.node_params import NODE_DEFAULTS
+from wheelarm_control.param_schema import CONTROLLER_KEYS
+from wheelarm_control.params import ControllerParams, RobotParams, load_robot_params, ros_parameters
+from wheelarm_control.sensor_decoding import SensorSetup, decode_sensor
 from wheelarm_control.share import config_file
+from wheelarm_control.tick import Samples, TickConfig
 
 from .errors import BagError
 from .metadata import read_metadata
@@ -74,22 +78,39 @@ class TrueSeries(NamedTuple):
     dq: F  # (T, 3) rad/s
 
 
-class SensorSeries(NamedTuple):
-    """The sensor stream the controller consumes, already in the model's variables.
+class SensorStream(NamedTuple):
+    """The recorded sensor messages as the controller got them, in stamp order.
 
-    ``rx_ns`` are the recorder's receive times, ``stamp_ns`` the sample times.
-    ``joint_pos`` has columns in ``joint_names`` order (wheel L/R, arm L/R).
+    ``topic`` is the controller's name of each message's topic (``imu/data``,
+    ``gyro/data``, ``joint_states``); decode them with
+    :func:`wheelarm_control.sensor_decoding.decode_sensor` (:func:`sensor_series`,
+    ``rerun``), which applies the run's sensor setup.
+    """
+
+    stamp_ns: I64  # (N,) header stamps [ns]
+    rx_ns: I64  # (N,) the recorder's receive times [ns]
+    topic: tuple[str, ...]  # (N,)
+    msgs: tuple[Any, ...]  # (N,) sensor_msgs/Imu or JointState
+
+
+class SensorSeries(NamedTuple):
+    """The sensor stream decoded into the model's variables, one row per accepted sample.
+
+    From :func:`sensor_series`: q1 (pitch of base_link, the IMU's mounting applied),
+    dq1 (from gyro/data, or from imu/data with a combined IMU), the four encoder angles
+    (and velocities, NaN when the message has none) in the slots of
+    ``conventions.JOINT_SLOTS`` (wheel L/R, arm L/R), by the configured joint names.
+    ``refused`` holds (stamp [ns], reason) of each message the node would refuse.
     """
 
     imu_stamp_ns: I64
-    imu_rx_ns: I64
-    q1: F  # pitch from the orientation quaternion [rad]
+    q1: F  # [rad]
     gyro_stamp_ns: I64
-    gyro_rx_ns: I64
-    dq1: F  # angular_velocity.y [rad/s]
+    dq1: F  # [rad/s]
     joint_stamp_ns: I64
-    joint_rx_ns: I64
     joint_pos: F  # (N, 4) [rad]
+    joint_vel: F  # (N, 4) [rad/s]
+    refused: tuple[tuple[int, str], ...]
 
 
 class BagRun(NamedTuple):
@@ -99,7 +120,7 @@ class BagRun(NamedTuple):
     state: StateSeries | None
     command: CommandSeries | None
     true: TrueSeries | None
-    sensors: SensorSeries | None
+    sensors: SensorStream | None
     params: dict[str, str]  # params file name -> text (stored beside the bag)
 
 
@@ -129,35 +150,63 @@ def _state(msgs, t0_ns: int) -> StateSeries:
     )
 
 
-def _sensors(msgs: dict, joint_names: tuple[str, ...]) -> SensorSeries | None:
-    imu, gyro, joints = msgs.get(IMU_TOPIC), msgs.get(GYRO_TOPIC), msgs.get(JOINT_TOPIC)
-    if not (imu and gyro and joints):
+def _stream(msgs: dict) -> SensorStream | None:
+    """The three sensor topics merged in stamp order (None: imu/data or joint_states not
+    recorded; gyro/data may be missing: a combined IMU)."""
+    if not (msgs.get(IMU_TOPIC) and msgs.get(JOINT_TOPIC)):
         return None
-    pos = []
-    decoder = JointMap(joint_names)
-    for _, m in joints:
-        row = [math.nan] * 4
-        reason = decoder.decode(m, row)
-        if reason:
-            raise BagError(f"joint_states: {reason}")
-        pos.append(row)
+    rows = [
+        (_ns(m.header.stamp), t, topic.lstrip("/"), m)
+        for topic in (IMU_TOPIC, GYRO_TOPIC, JOINT_TOPIC)
+        for t, m in msgs.get(topic, ())
+    ]
+    rows.sort(key=lambda r: r[0])  # stable: within a topic, arrival order on a tie
+    return SensorStream(
+        np.array([r[0] for r in rows], dtype=np.int64),
+        np.array([r[1] for r in rows], dtype=np.int64),
+        tuple(r[2] for r in rows),
+        tuple(r[3] for r in rows),
+    )
+
+
+def sensor_series(stream: SensorStream, setup: SensorSetup, tc: TickConfig) -> SensorSeries:
+    """Decode ``stream`` as the node does (:func:`decode_sensor`), each sample counted as
+    received at its stamp; a refused message is listed in ``refused``, not raised."""
+    joints = JointMap(setup.joint_names)
+    sm = Samples()
+    imu: list[tuple[int, float]] = []
+    gyro: list[tuple[int, float]] = []
+    jst: list[int] = []
+    pos: list[list[float]] = []
+    vel: list[list[float]] = []
+    refused: list[tuple[int, str]] = []
+    for stamp, topic, msg in zip(stream.stamp_ns, stream.topic, stream.msgs, strict=True):
+        seen = (sm.imu_rx_ns, sm.gyro_rx_ns, sm.joint_rx_ns)
+        sm.imu_rx_ns = sm.gyro_rx_ns = sm.joint_rx_ns = None
+        bad = decode_sensor(setup, tc, joints, sm, topic, msg, int(stamp))
+        if bad:
+            refused.append((int(stamp), f"{topic}: {bad}"))
+        if sm.imu_rx_ns is not None:
+            imu.append((int(stamp), sm.q1_rad))
+        if sm.gyro_rx_ns is not None:
+            gyro.append((int(stamp), sm.dq1_rad_s))
+        if sm.joint_rx_ns is not None:
+            jst.append(sm.joint_stamp_ns)
+            pos.append(list(sm.joint_pos_rad))
+            vel.append(list(sm.joint_vel_rad_s) if sm.joint_has_vel else [math.nan] * 4)
+        sm.imu_rx_ns, sm.gyro_rx_ns, sm.joint_rx_ns = (
+            new if new is not None else old
+            for new, old in zip((sm.imu_rx_ns, sm.gyro_rx_ns, sm.joint_rx_ns), seen, strict=True)
+        )
     return SensorSeries(
-        imu_stamp_ns=np.array([_ns(m.header.stamp) for _, m in imu], dtype=np.int64),
-        imu_rx_ns=np.array([t for t, _ in imu], dtype=np.int64),
-        q1=np.array(
-            [
-                pitch_from_quaternion(
-                    m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w
-                )
-                for _, m in imu
-            ]
-        ),
-        gyro_stamp_ns=np.array([_ns(m.header.stamp) for _, m in gyro], dtype=np.int64),
-        gyro_rx_ns=np.array([t for t, _ in gyro], dtype=np.int64),
-        dq1=np.array([m.angular_velocity.y for _, m in gyro], dtype=np.float64),
-        joint_stamp_ns=np.array([_ns(m.header.stamp) for _, m in joints], dtype=np.int64),
-        joint_rx_ns=np.array([t for t, _ in joints], dtype=np.int64),
+        imu_stamp_ns=np.array([r[0] for r in imu], dtype=np.int64),
+        q1=np.array([r[1] for r in imu], dtype=np.float64),
+        gyro_stamp_ns=np.array([r[0] for r in gyro], dtype=np.int64),
+        dq1=np.array([r[1] for r in gyro], dtype=np.float64),
+        joint_stamp_ns=np.array(jst, dtype=np.int64),
         joint_pos=np.array(pos, dtype=np.float64).reshape(-1, 4),
+        joint_vel=np.array(vel, dtype=np.float64).reshape(-1, 4),
+        refused=tuple(refused),
     )
 
 
@@ -173,19 +222,18 @@ def _params(bag: Path) -> dict[str, str]:
     return out
 
 
-def load_run(
-    bag: Path | str,
-    joint_names: tuple[str, ...] = ("wheel_left", "wheel_right", "arm_left", "arm_right"),
-) -> BagRun:
+def load_run(bag: Path | str) -> BagRun:
     """Read and decode a run from ``bag``.
 
     ``t0_ns`` is the stamp of the first ``controller/state`` (the controller's epoch),
-    else of the first true state, else 0.
+    else of the first true state, else 0. The sensor messages stay as recorded
+    (:class:`SensorStream`): how to decode them is the run's node parameters
+    (:func:`run_params`, :func:`wheelarm_control.node_params.sensor_setup`).
 
     Raises
     ------
     BagError
-        The bag cannot be read, or a joint name is missing from joint_states.
+        The bag cannot be read.
     """
     bag = Path(bag)
     types = topic_types(bag)
@@ -228,7 +276,7 @@ def load_run(
             np.array([m.position[:3] for m in tr], dtype=np.float64).reshape(-1, 3),
             np.array([m.velocity[:3] for m in tr], dtype=np.float64).reshape(-1, 3),
         )
-    return BagRun(t0, state, command, true, _sensors(msgs, joint_names), _params(bag))
+    return BagRun(t0, state, command, true, _stream(msgs), _params(bag))
 
 
 def run_robot(run: BagRun) -> RobotParams:
@@ -240,3 +288,28 @@ def run_robot(run: BagRun) -> RobotParams:
         except yaml.YAMLError as err:
             raise BagError(f"robot.yaml stored with the bag: {err}") from None
     return load_robot_params(config_file("robot.yaml"))
+
+
+def run_params(run: BagRun) -> tuple[ControllerParams, dict[str, Any]]:
+    """The run's parameters: ``controller.yaml`` stored with the bag over the defaults.
+
+    Returns
+    -------
+    ControllerParams
+        The law's parameters.
+    dict
+        The node's own parameters (:data:`wheelarm_control.node_params.NODE_DEFAULTS`
+        with the recorded values on top), and any other key the file carries.
+    """
+    values = ControllerParams.defaults().to_mapping()
+    node: dict[str, Any] = dict(NODE_DEFAULTS)
+    text = run.params.get("controller.yaml")
+    if text is not None:
+        try:
+            data = ros_parameters(yaml.safe_load(text))
+        except yaml.YAMLError as err:
+            raise BagError(f"controller.yaml stored with the bag: {err}") from None
+        if isinstance(data, dict):
+            values.update({k: v for k, v in data.items() if k in CONTROLLER_KEYS})
+            node.update({k: v for k, v in data.items() if k not in CONTROLLER_KEYS})
+    return ControllerParams.from_mapping(values), node

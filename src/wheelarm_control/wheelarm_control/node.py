@@ -317,7 +317,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         sensors = (
             (Imu, "imu/data", self._on_imu),
             (JointState, "joint_states", self._on_joints),
-            *(() if self._rt.rate_from_imu else ((Imu, "gyro/data", self._on_gyro),)),
+            *(() if self._rt.sensors.rate_from_imu else ((Imu, "gyro/data", self._on_gyro),)),
         )
         for msg_type, topic, callback in sensors:
             if topic not in self._subs:

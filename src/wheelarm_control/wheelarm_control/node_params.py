@@ -12,7 +12,7 @@ import difflib
 import math
 import os
 import re
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,7 +31,8 @@ from .param_schema import (
     check_value,
     name_pair,
 )
-from .params import ControllerParams, RobotParams, load_robot_params
+from .params import ControllerParams, RobotParams, load_robot_params, params_file_sections
+from .sensor_decoding import SensorSetup
 from .share import config_file
 from .supervisor import ControllerConfig, make_config
 from .tick import TickConfig, tick_config
@@ -53,10 +54,10 @@ __all__ = [
     "node_key_matches",
     "one_line",
     "override_problem",
-    "params_file_sections",
     "params_file_warning",
     "params_files",
     "plain",
+    "sensor_setup",
     "unknown_parameter_warning",
 ]
 
@@ -138,17 +139,13 @@ class Runtime:
         Theorem 1's gamma (NaN if Assumption 1 cannot be evaluated).
     assumption1 : dict[str, float]
         Margins of Assumption 1 (each must be > 0).
-    imu_mount : ImuMount
-        The IMU's mounting rotation in base_link.
-    rate_from_imu : bool
-        dq1 from imu/data (one combined IMU), no gyro/data.
-    imu_frame_id : str
-        The frame imu/data must carry ('' = any).
     command_interface : str
         ``motor_command`` or ``effort`` (:data:`wheelarm_control.effort.COMMAND_INTERFACES`).
     effort : EffortMap
         Currents -> joint efforts in ``command_joints`` order (on ``effort``; on
         ``motor_command`` unused, in the order of the joint names).
+    sensors : SensorSetup
+        How the sensors are decoded (:mod:`wheelarm_control.sensor_decoding`).
     """
 
     cfg: ControllerConfig
@@ -159,9 +156,7 @@ class Runtime:
     assumption1: dict[str, float]
     command_interface: str
     effort: EffortMap
-    imu_mount: ImuMount
-    rate_from_imu: bool
-    imu_frame_id: str
+    sensors: SensorSetup
 
 
 _robot_cache: dict[tuple[str, float], RobotParams] = {}
@@ -253,13 +248,9 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
     check_drive_limits(ctrl)
     check_input_matrix(robot, ctrl, robot_file)
     cfg = _make_config(robot, ctrl)
-    wheels = name_pair("controller", "wheel_joints", values["wheel_joints"])
-    arms = name_pair("controller", "arm_joints", values["arm_joints"])
-    names = (*wheels, *arms)
-    if len(set(names)) != 4:
-        raise ParamError(
-            f"controller.wheel_joints/arm_joints = {list(names)!r}: the 4 names must differ"
-        )
+    sensors = sensor_setup(values)
+    names = sensors.joint_names
+    wheels, arms = names[:2], names[2:]
     if not isinstance(values["autostart"], bool):
         raise ParamError(f"controller.autostart = {values['autostart']!r}: must be a bool")
     interface = check_command_interface("controller", values["command_interface"])
@@ -277,26 +268,43 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
     sec = stability.section4(robot, ctrl)
     return Runtime(
         cfg=cfg,
-        tick=tick_config(cfg, use_encoder_velocities=_flag("use_encoder_velocities", values)),
+        tick=tick_config(cfg, use_encoder_velocities=sensors.use_encoder_velocities),
         robot_file=robot_file,
         joint_names=names,  # type: ignore[arg-type]
         gamma=sec.gamma,
         assumption1=stability.assumption1_margins(sec),
         command_interface=interface,
         effort=effort,
-        imu_mount=ImuMount(*(math.radians(v) for v in _rpy(values["imu_mount_rpy_deg"]))),
-        rate_from_imu=_flag("rate_from_imu", values),
-        imu_frame_id=_text("imu_frame_id", values),
+        sensors=sensors,
     )
 
 
-def _flag(key: str, values: dict[str, Any]) -> bool:
+def sensor_setup(values: Mapping[str, Any]) -> SensorSetup:
+    """The sensor setup of the node's parameter values (the node's keys of
+    :data:`NODE_SCHEMA` that decoding reads); ParamError naming a bad one."""
+    wheels = name_pair("controller", "wheel_joints", values["wheel_joints"])
+    arms = name_pair("controller", "arm_joints", values["arm_joints"])
+    names = (*wheels, *arms)
+    if len(set(names)) != 4:
+        raise ParamError(
+            f"controller.wheel_joints/arm_joints = {list(names)!r}: the 4 names must differ"
+        )
+    return SensorSetup(
+        joint_names=names,  # type: ignore[arg-type]
+        imu_mount=ImuMount(*(math.radians(v) for v in _rpy(values["imu_mount_rpy_deg"]))),
+        rate_from_imu=_flag("rate_from_imu", values),
+        imu_frame_id=_text("imu_frame_id", values),
+        use_encoder_velocities=_flag("use_encoder_velocities", values),
+    )
+
+
+def _flag(key: str, values: Mapping[str, Any]) -> bool:
     if not isinstance(values[key], bool):
         raise ParamError(f"controller.{key} = {values[key]!r}: must be a bool")
     return values[key]
 
 
-def _text(key: str, values: dict[str, Any]) -> str:
+def _text(key: str, values: Mapping[str, Any]) -> str:
     if not isinstance(values[key], str):
         raise ParamError(f"controller.{key} = {values[key]!r}: must be a string")
     return values[key]
@@ -430,19 +438,6 @@ def node_key_matches(key: str, fqn: str) -> bool:
         else:
             parts.append("/" + re.escape(token))
     return re.fullmatch("".join(parts), fqn) is not None
-
-
-def params_file_sections(data: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
-    """(node key, its ros__parameters) of each node section of a params file's YAML."""
-    if not isinstance(data, Mapping):
-        return
-    for key, value in data.items():
-        name = f"{prefix}/{str(key).strip('/')}" if prefix else str(key)
-        if isinstance(value, Mapping):
-            if "ros__parameters" in value:
-                yield name, value["ros__parameters"]
-            else:
-                yield from params_file_sections(value, name)
 
 
 def _flat_names(params: Any, prefix: str = "") -> list[str]:

@@ -16,7 +16,7 @@ checked by :func:`wheelarm_control.supervisor.make_config`.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Self
@@ -42,6 +42,8 @@ __all__ = [
     "RobotParams",
     "load_controller_params",
     "load_robot_params",
+    "params_file_sections",
+    "ros_parameters",
 ]
 
 
@@ -377,11 +379,32 @@ def load_controller_params(path: str | Path) -> ControllerParams:
     (:data:`NODE_ONLY_KEYS`) are ignored. ParamError if the file cannot be read or
     parsed, or a value breaks a rule.
     """
-    data = _read_yaml(path)
-    if isinstance(data, Mapping) and len(data) == 1:
-        (inner,) = data.values()
-        if isinstance(inner, Mapping) and "ros__parameters" in inner:
-            data = inner["ros__parameters"]
+    data = ros_parameters(_read_yaml(path))
     if not isinstance(data, Mapping):
         raise ParamError(f"{path}: expected a mapping of controller parameters")
     return ControllerParams.from_mapping({k: v for k, v in data.items() if k not in NODE_ONLY_KEYS})
+
+
+def ros_parameters(data: Any) -> Any:
+    """The parameters of a parameter file's YAML: the ``ros__parameters`` of its one node
+    entry (``{"/**": {"ros__parameters": {...}}}``), else the data as it is (a flat
+    mapping of parameters, or something a caller refuses)."""
+    if isinstance(data, Mapping) and len(data) == 1:
+        (inner,) = data.values()
+        if isinstance(inner, Mapping) and "ros__parameters" in inner:
+            return inner["ros__parameters"]
+    return data
+
+
+def params_file_sections(data: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
+    """(node key, its ros__parameters) of each node section of a params file's YAML
+    (nested namespaces' keys joined with '/')."""
+    if not isinstance(data, Mapping):
+        return
+    for key, value in data.items():
+        name = f"{prefix}/{str(key).strip('/')}" if prefix else str(key)
+        if isinstance(value, Mapping):
+            if "ros__parameters" in value:
+                yield name, value["ros__parameters"]
+            else:
+                yield from params_file_sections(value, name)

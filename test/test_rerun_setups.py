@@ -1,0 +1,123 @@
+"""``rerun`` and ``series`` decode every robot setup the controller node accepts.
+
+Each case records one short demo run (controller, simulator, recorder as processes,
+lockstep) with the robot's sensors set up another way, told to the controller by its
+parameters, which the bag stores (the simulator publishes gyro/data in every case;
+the combined IMU's case drops it, as that robot has none). The re-run of the
+recorded sensors through the pure decoding and tick must give the recorded commands
+exactly (max |du| = 0), and the decoded series must give the controller's recorded q1.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import next_domain_id
+from wheelarm_bag.rerun import analyse
+from wheelarm_bag.series import BagRun, load_run, run_params, run_robot, sensor_series
+from wheelarm_control.controller_config import make_config
+from wheelarm_control.node_params import sensor_setup
+from wheelarm_control.tick import tick_config
+
+DURATION_S = 6.0
+
+#: case -> (simulator parameters, controller parameters) on top of the shipped files
+SETUPS = {
+    "one combined IMU, rolled 180 and turned 90 deg, no gyro/data": (
+        {"imu_mount_rpy_deg": [180.0, 0.0, 90.0]},
+        {"rate_from_imu": True, "imu_mount_rpy_deg": [180.0, 0.0, 90.0]},
+    ),
+    "IMU mounted upside down, gyro/data": (
+        {"imu_mount_rpy_deg": [180.0, 0.0, 0.0]},
+        {"imu_mount_rpy_deg": [180.0, 0.0, 0.0]},
+    ),
+    "broadcaster-shaped joint_states": ({"joint_states_style": "broadcaster"}, {}),
+    "encoder velocities": (
+        {"joint_states_style": "broadcaster"},
+        {"use_encoder_velocities": True},
+    ),
+}
+
+
+def _params_file(path: Path, params: dict) -> Path:
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    return path
+
+
+@pytest.fixture(scope="module", params=list(SETUPS))
+def recorded(request, tmp_path_factory):
+    sim, ctrl = SETUPS[request.param]
+    d = tmp_path_factory.mktemp("setup")
+    cmd = [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "demo"),
+           "--duration-s", str(DURATION_S), "--runs-dir", str(d / "runs"),
+           "--domain-id", str(next_domain_id()), "--json",
+           "--sim-params-file", str(_params_file(d / "sim.yaml", sim))]  # fmt: skip
+    if ctrl:
+        cmd += ["--params-file", str(_params_file(d / "ctl.yaml", ctrl))]
+    out = subprocess.run(cmd, capture_output=True, timeout=240, check=False)
+    # 0 upright, 6 not yet inside the band at the end: either way a whole recorded run
+    assert out.returncode in (0, 6), out.stderr.decode()[-3000:]
+    return request.param, _recorded_part(load_run(Path(json.loads(out.stdout)["files"]["bag"])))
+
+
+def _recorded_part(run: BagRun) -> BagRun:
+    """The run up to the last tick the bag has every sensor's samples for.
+
+    The recorder is stopped once the simulator has exited; the sensor samples of the
+    last few periods may still be on their way to it (the controller got them), so
+    the ticks after the last recorded sample of a topic cannot be re-run.
+    """
+    setup = sensor_setup(run_params(run)[1])
+    topics = np.array(run.sensors.topic)
+    end = min(run.sensors.stamp_ns[topics == t].max() for t in setup.topics())
+    keep = run.state.stamp_ns <= end
+    state = type(run.state)(*(np.asarray(a)[keep] for a in run.state))
+    sensors = run.sensors
+    if setup.rate_from_imu:  # a robot with one combined IMU has no gyro/data to record
+        mine = np.flatnonzero(topics != "gyro/data")
+        sensors = type(sensors)(
+            sensors.stamp_ns[mine],
+            sensors.rx_ns[mine],
+            tuple(sensors.topic[i] for i in mine),
+            tuple(sensors.msgs[i] for i in mine),
+        )
+    return run._replace(state=state, sensors=sensors)
+
+
+def test_rerun_reproduces_the_recorded_commands_exactly(recorded):
+    case, run = recorded
+    result = analyse(run, {})
+    pipe = result["pipeline"]
+    assert pipe["ticks"] > 0.5 * DURATION_S * 100, case
+    assert pipe["max_abs_du_arm_a"] == 0.0, case
+    assert pipe["max_abs_du_wheel_a"] == 0.0, case
+    assert pipe["mode_agreement"] == 1.0, case
+    assert result["rerun_switch_time_s"] == result["recorded_switch_time_s"], case
+
+
+def test_the_series_decodes_the_q1_the_controller_used(recorded):
+    """With q1_filter_tau_s = 0 the estimate's q1 is the newest decoded IMU sample."""
+    case, run = recorded
+    ctrl, node = run_params(run)
+    assert ctrl.q1_filter_tau_s == 0.0
+    setup = sensor_setup(node)
+    tc = tick_config(make_config(run_robot(run), ctrl), setup.use_encoder_velocities)
+    series = sensor_series(run.sensors, setup, tc)
+    assert series.refused == ()
+    state = run.state
+    live = np.flatnonzero(state.mode != 0)
+    i = np.searchsorted(series.imu_stamp_ns, state.stamp_ns[live], side="right") - 1
+    assert np.all(i >= 0)
+    np.testing.assert_array_equal(series.q1[i], state.q[live, 0], err_msg=case)
+    if setup.use_encoder_velocities:
+        assert np.all(np.isfinite(series.joint_vel))
+    # near upright at the end: the decoded pitch is the body's, whatever the mounting
+    assert abs(series.q1[-1]) < math.radians(5.0), case
