@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from wheelarm_control.estimator import EstimatorState, estimate, initial_estimator_state
@@ -50,3 +51,51 @@ def test_non_finite_input_is_passed_through():
     st = EstimatorState(0.0, 0.0, 0.0, 0.0, 0.0)
     x, _ = estimate(st, math.nan, 0.0, 0.01, 0.0, 0.01, 0.0)
     assert math.isnan(x[0])
+
+
+@pytest.mark.parametrize(
+    ("dq2_source", "q1_tau_s"), [("angle", 0.0), ("gyro", 0.0), ("angle", 0.05), ("gyro", 0.05)]
+)
+@pytest.mark.parametrize("tau_s", [0.0, 0.02])
+def test_the_batched_estimator_is_estimate_run_by_run(dq2_source, q1_tau_s, tau_s):
+    """BatchEstimator (the batched closed loop's) == estimate on each run's samples,
+    with held joint samples (no new one on some ticks)."""
+    from wheelarm_control.estimator import BatchEstimator
+
+    rng = np.random.default_rng(3)
+    n, ticks, period = 4, 80, 0.01
+    batch = BatchEstimator(n, tau_s, dq2_source, q1_tau_s)
+    est = [initial_estimator_state() for _ in range(n)]
+    stamp = [math.nan] * n
+    wheel, arm = np.zeros(n), np.zeros(n)
+    for k in range(ticks):
+        q1 = 0.3 * np.sin(0.1 * k + np.arange(n)) + 0.01 * rng.standard_normal(n)
+        dq1 = rng.standard_normal(n)
+        new = rng.random(n) > 0.3 if k else np.ones(n, dtype=bool)
+        wheel[new] = (0.05 * k + rng.standard_normal(n))[new]
+        arm[new] = (-2.0 + 0.01 * k + 0.1 * rng.standard_normal(n))[new]
+        t = k * period - 0.003
+        got = batch.estimate(q1, dq1, wheel, arm, new, t)
+        for i in range(n):
+            if new[i]:
+                stamp[i] = t
+            x, est[i] = estimate(
+                est[i],
+                q1[i],
+                dq1[i],
+                wheel[i] + q1[i],
+                arm[i],
+                stamp[i],
+                tau_s,
+                dq2_source,
+                q1_tau_s,
+            )
+            np.testing.assert_allclose(got[i], x, rtol=1e-12, atol=1e-12, err_msg=f"{k}, {i}")
+
+
+def test_the_batched_estimator_refuses_an_unknown_dq2_source():
+    from wheelarm_control.errors import ParamError
+    from wheelarm_control.estimator import BatchEstimator
+
+    with pytest.raises(ParamError, match="dq2_source"):
+        BatchEstimator(1, 0.0, "imu")

@@ -20,7 +20,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["DQ2_SOURCES", "EstimatorState", "estimate", "initial_estimator_state"]
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import ParamError
+
+__all__ = [
+    "DQ2_SOURCES",
+    "BatchEstimator",
+    "EstimatorState",
+    "estimate",
+    "initial_estimator_state",
+]
 
 #: The dq2 estimates :func:`estimate` knows (the ``dq2_source`` parameter).
 DQ2_SOURCES = ("angle", "gyro")
@@ -174,3 +185,84 @@ def _estimate_ext(
     dq2 = vw + dq1 if gyro_dq2 else vw
     new = EstimatorState(t_s, q2e, q3, dq2, v3, wheel, vw if gyro_dq2 else vw - dq1, q1e)
     return (q1e, q2e, q3, dq1, dq2, v3), new
+
+
+class BatchEstimator:
+    """:func:`estimate` for N runs at once (the batched closed loop's controllers).
+
+    The same rule on arrays: x = [q1, q2, q3, dq1, dq2, dq3] from the held samples,
+    dq2, dq3 the difference quotients over the joint samples' times, filtered with
+    ``tau_s``; ``dq2_source`` and ``q1_tau_s`` as :func:`estimate` takes them. A test
+    checks it against :func:`estimate` run by run.
+
+    Parameters
+    ----------
+    n : int
+        Runs.
+    tau_s : float, s
+    dq2_source : {"angle", "gyro"}
+    q1_tau_s : float, s
+
+    Raises
+    ------
+    ParamError
+        ``dq2_source`` not one of :data:`DQ2_SOURCES`.
+    """
+
+    def __init__(self, n: int, tau_s: float, dq2_source: str = "angle", q1_tau_s: float = 0.0):
+        if dq2_source not in DQ2_SOURCES:
+            raise ParamError(f"dq2_source = {dq2_source!r}: must be one of {DQ2_SOURCES}")
+        self.tau_s = tau_s
+        self.gyro_dq2 = dq2_source == "gyro"
+        self.q1_tau_s = q1_tau_s
+        self.q1f = np.full(n, math.nan)  # the complementary filter's q1 (q1_tau_s > 0)
+        self.last_q23 = np.zeros((n, 2))  # q2, q3 of the last joint sample taken
+        self.vel = np.zeros((n, 2))
+        self.t_joint = np.full(n, math.nan)
+
+    def estimate(
+        self,
+        q1: NDArray[np.float64],
+        dq1: NDArray[np.float64],
+        wheel: NDArray[np.float64],
+        arm: NDArray[np.float64],
+        new: NDArray[np.bool_],
+        t_sample: float,
+    ) -> NDArray[np.float64]:
+        """The estimate x (N, 6) from the newest samples of each run.
+
+        Parameters
+        ----------
+        q1, dq1 : (N,), rad, rad/s
+            The IMU's pitch and the gyro's rate.
+        wheel, arm : (N,), rad
+            The wheel encoder reading (q2 - q1) and the arm angle q3.
+        new : (N,) bool
+            The joint sample is new this tick (else the last one is held).
+        t_sample : float, s
+            The stamp of a new joint sample.
+        """
+        q2_raw = wheel + q1  # the model's q2 from the IMU's q1
+        first = new & np.isnan(self.t_joint)
+        upd = new & ~first
+        dt = t_sample - self.t_joint[upd]
+        q1e, q2 = q1, q2_raw
+        if self.q1_tau_s > 0.0:  # the complementary filter, row by row
+            f = self.q1f
+            f[first] = q1[first]
+            b = self.q1_tau_s / (self.q1_tau_s + dt)
+            f[upd] = b * (f[upd] + dt * dq1[upd]) + (1.0 - b) * q1[upd]
+            q1e = f.copy()
+            q2 = (q2_raw - q1) + q1e
+        # what is differenced: q2 (the paper's) or the wheel encoder reading q2 - q1
+        q23 = np.stack([q2_raw - q1 if self.gyro_dq2 else q2, arm], axis=-1)
+        if np.any(upd):
+            raw = (q23[upd] - self.last_q23[upd]) / dt[:, None]
+            if self.tau_s > 0.0:
+                a = (dt / (self.tau_s + dt))[:, None]
+                raw = self.vel[upd] + a * (raw - self.vel[upd])
+            self.vel[upd] = raw
+        self.last_q23[new] = q23[new]
+        self.t_joint[new] = t_sample
+        dq2 = self.vel[:, 0] + dq1 if self.gyro_dq2 else self.vel[:, 0]
+        return np.stack([q1e, q2, arm, dq1, dq2, self.vel[:, 1]], -1)

@@ -17,9 +17,9 @@ with a probability, independently per message.
 
 :class:`SensorModel` is one run's chain as the simulator node uses it (message by
 message); :class:`BatchSensorChain` is the same chain for N runs in the batched
-closed loop, ending in the controller's estimate (the node's estimator: held samples,
-difference quotients of the encoder angles, the low-pass filter). A test runs both
-on the same draws.
+closed loop, ending in the controller's estimate
+(:class:`wheelarm_control.estimator.BatchEstimator`, the node's estimator on arrays).
+A test runs both on the same draws.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wheelarm_control.errors import ParamError
-from wheelarm_control.estimator import DQ2_SOURCES
+from wheelarm_control.estimator import BatchEstimator
 from wheelarm_control.param_schema import check_keys, finite_float
 
 __all__ = [
@@ -255,14 +255,9 @@ class BatchSensorChain:
         dq2_source: str = "angle",
         q1_tau_s: float = 0.0,
     ) -> None:
-        if dq2_source not in DQ2_SOURCES:
-            raise ParamError(f"dq2_source = {dq2_source!r}: must be one of {DQ2_SOURCES}")
         n = len(rngs)
+        self.est = BatchEstimator(n, tau_s, dq2_source, q1_tau_s)
         self.p = p
-        self.tau_s = tau_s
-        self.gyro_dq2 = dq2_source == "gyro"
-        self.q1_tau_s = q1_tau_s
-        self.q1f = np.full(n, math.nan)  # the complementary filter's q1 (q1_tau_s > 0)
         shape = (n, n_ticks)
         imu = np.zeros(shape)
         gyro = np.zeros(shape)
@@ -283,9 +278,6 @@ class BatchSensorChain:
         self.hist = np.empty((self.depth, n, 6))
         self.res = 2.0 * math.pi / p.encoder_counts_per_rev if p.encoder_counts_per_rev else 0.0
         self.held = np.zeros((n, 4))  # q1, dq1, wheel encoder (q2 - q1), arm encoder (q3)
-        self.last_q23 = np.zeros((n, 2))  # q2, q3 of the last joint sample the estimator took
-        self.vel = np.zeros((n, 2))
-        self.t_joint = np.full(n, math.nan)
 
     def observe(self, i_step: int, x_true: NDArray[np.float64]) -> None:
         """Keep the true state (N, 6) of plant step i_step (for the latencies)."""
@@ -312,28 +304,5 @@ class BatchSensorChain:
         h[~d[:, 1], 1] = dq1[~d[:, 1]]
         new = ~d[:, 2]
         h[new, 2:] = enc[new]
-        q2_raw = h[:, 2] + h[:, 0]  # the model's q2 from the IMU's q1
         t_sample = t_s - p.joint_latency_s  # the joint message's stamp
-        first = new & np.isnan(self.t_joint)
-        upd = new & ~first
-        dt = t_sample - self.t_joint[upd]
-        q1e, q2 = h[:, 0], q2_raw
-        if self.q1_tau_s > 0.0:  # the estimator's complementary filter, row by row
-            f = self.q1f
-            f[first] = h[first, 0]
-            b = self.q1_tau_s / (self.q1_tau_s + dt)
-            f[upd] = b * (f[upd] + dt * h[upd, 1]) + (1.0 - b) * h[upd, 0]
-            q1e = f.copy()
-            q2 = (q2_raw - h[:, 0]) + q1e
-        # what is differenced: q2 (the paper's) or the wheel encoder reading q2 - q1
-        q23 = np.stack([q2_raw - h[:, 0] if self.gyro_dq2 else q2, h[:, 3]], axis=-1)
-        if np.any(upd):
-            raw = (q23[upd] - self.last_q23[upd]) / dt[:, None]
-            if self.tau_s > 0.0:
-                a = (dt / (self.tau_s + dt))[:, None]
-                raw = self.vel[upd] + a * (raw - self.vel[upd])
-            self.vel[upd] = raw
-        self.last_q23[new] = q23[new]
-        self.t_joint[new] = t_sample
-        dq2 = self.vel[:, 0] + h[:, 1] if self.gyro_dq2 else self.vel[:, 0]
-        return np.stack([q1e, q2, h[:, 3], h[:, 1], dq2, self.vel[:, 1]], -1)
+        return self.est.estimate(h[:, 0], h[:, 1], h[:, 2], h[:, 3], new, t_sample)
