@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG_DIR
+from wheelarm_control.outcome import Outcome
 from wheelarm_control.params import load_controller_params
 from wheelarm_tools import limits_sweep as ls
 from wheelarm_tools.cli import main
-from wheelarm_tools.outcome import Outcome
 
 #: 19 starts, -180 ... 0 deg in 10 deg.
 COARSE = np.radians(np.linspace(-180.0, 0.0, 19))

@@ -123,7 +123,7 @@ def test_the_closed_loop_reports_a_fall(cfg, robot):
 
 
 def test_the_monte_carlo_outcome_of_a_fall_is_fell(cfg, robot):
-    from wheelarm_tools.outcome import Outcome, SuccessCriterion, evaluate
+    from wheelarm_control.outcome import Outcome, SuccessCriterion, evaluate
 
     x0 = plant.initial_state(np.radians([-120.0]))
     res = closed_loop(cfg, x0, 3.0, plant_robots=[robot.scaled(MISMATCH)])

@@ -8,9 +8,9 @@ import pytest
 
 from wheelarm_control import model, stability
 from wheelarm_control.errors import ParamError
+from wheelarm_control.outcome import Outcome
 from wheelarm_tools import roa
 from wheelarm_tools.cli import main
-from wheelarm_tools.outcome import Outcome
 
 
 def test_initial_states_grid():

@@ -1,4 +1,4 @@
-"""Tests of wheelarm_tools.outcome, .robustness: criterion, CI, mismatch, sensors, engines."""
+"""Tests of wheelarm_control.outcome, .robustness: criterion, CI, mismatch, sensors, engines."""
 
 import math
 
@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 
 from wheelarm_control.errors import ParamError
-from wheelarm_control.supervisor import Mode, make_config
-from wheelarm_sim import plant
-from wheelarm_sim.closed_loop import closed_loop, simulate
-from wheelarm_sim.sensors import BatchSensorChain, SensorParams, quantize
-from wheelarm_tools import robustness
-from wheelarm_tools.outcome import (
+from wheelarm_control.outcome import (
     Outcome,
     SuccessCriterion,
     confidence_interval,
     evaluate,
     evaluate_trajectory,
 )
+from wheelarm_control.supervisor import Mode, make_config
+from wheelarm_sim import plant
+from wheelarm_sim.closed_loop import closed_loop, simulate
+from wheelarm_sim.sensors import BatchSensorChain, SensorParams, quantize
+from wheelarm_tools import robustness
 from wheelarm_tools.robustness import StudySpec, run_study
 
 CRIT = SuccessCriterion()

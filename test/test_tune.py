@@ -16,10 +16,10 @@ import pytest
 
 from conftest import CONFIG_DIR
 from wheelarm_control.errors import WheelarmError
+from wheelarm_control.outcome import Outcome
 from wheelarm_control.params import ControllerParams, load_controller_params
 from wheelarm_tools import cli
 from wheelarm_tools.optimise import minimise
-from wheelarm_tools.outcome import Outcome
 from wheelarm_tools.robustness import ChunkResult
 from wheelarm_tools.tune import ObjectiveWeights, TuneSettings, estimate_wall_s, objective_terms
 from wheelarm_tools.tune_space import (

@@ -12,7 +12,7 @@ The paper (Section VI) reports the largest wheel angle during the transformation
 job's report, the simulator node's summary): :data:`UPRIGHT`, |q1| and |q3| within
 0.5 deg and |dq2| within 0.5 deg/s; a run is **upright at t** (:func:`settle_time`)
 when it is inside that band from t to its end. (The Monte Carlo's *success*,
-``wheelarm_tools.outcome.SuccessCriterion``, is another, named rule: 1 deg, 1 deg/s on
+``wheelarm_control.outcome.SuccessCriterion``, is another, named rule: 1 deg, 1 deg/s on
 every rate, at the deadline, never clipped.)
 
 **The verdict** (:func:`verdict`, :class:`Verdict`) is the one line a run ends with:

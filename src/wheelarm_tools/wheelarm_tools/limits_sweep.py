@@ -8,7 +8,7 @@ current limits (``i_max_arm_a`` / ``i_max_wheel_a``, 4 A / 12 A in both shipped
 files): the command is clipped, as on the robot, and the plant's drives have the same
 limits.
 
-A start **comes upright** when :class:`~wheelarm_tools.outcome.SuccessCriterion`
+A start **comes upright** when :class:`~wheelarm_control.outcome.SuccessCriterion`
 holds at the deadline with ``allow_clipping=True`` (upright and at rest; the
 question is whether it gets up, not whether it stayed inside the limits); of those,
 the ones whose command was never clipped are counted apart. For reference each design
@@ -27,12 +27,12 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from wheelarm_control.outcome import Outcome, SuccessCriterion, evaluate
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import make_config
 from wheelarm_sim.closed_loop import LoopResult, closed_loop
 from wheelarm_sim.sweep import sweep_q3_grid
 
-from .outcome import Outcome, SuccessCriterion, evaluate
 from .roa import initial_states
 
 __all__ = [

@@ -11,7 +11,7 @@ controller bring upright and to rest by the deadline? Three variants:
 * ``smc+switch+limits``: the same with the configured current limits (commands
   are clipped; clipping is allowed here, the question is only whether it gets up).
 
-Success is :class:`wheelarm_tools.outcome.SuccessCriterion` on the true state with
+Success is :class:`wheelarm_control.outcome.SuccessCriterion` on the true state with
 ``allow_clipping=True``. The initial state is compared with E through
 :func:`wheelarm_control.stability.in_E` at ``(theta_g(0), dtheta_g(0))``.
 """
@@ -28,11 +28,10 @@ from numpy.typing import NDArray
 
 from wheelarm_control import model, stability
 from wheelarm_control.errors import ParamError
+from wheelarm_control.outcome import Outcome, SuccessCriterion, evaluate
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import make_config
 from wheelarm_sim.closed_loop import closed_loop
-
-from .outcome import Outcome, SuccessCriterion, evaluate
 
 __all__ = ["VARIANTS", "RoaResult", "initial_states", "plot_roa", "region_of_attraction"]
 

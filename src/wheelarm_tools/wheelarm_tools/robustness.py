@@ -17,10 +17,10 @@ the models of :mod:`wheelarm_sim.sensors`): q1 from the IMU, dq1 from the gyro
 quotients (the estimator of :mod:`wheelarm_control.estimator`), each message
 delayed by its latency and dropped with a probability (the last value is held).
 
-**Success** is :class:`~wheelarm_tools.outcome.SuccessCriterion` on the true plant
-state (:mod:`wheelarm_tools.outcome`: upright and at rest at the deadline, finite, no
+**Success** is :class:`~wheelarm_control.outcome.SuccessCriterion` on the true plant
+state (:mod:`wheelarm_control.outcome`: upright and at rest at the deadline, finite, no
 fault, never clipped at a current limit). The success rate comes with a 95 % Wilson
-(or Clopper-Pearson) interval (:func:`~wheelarm_tools.outcome.confidence_interval`);
+(or Clopper-Pearson) interval (:func:`~wheelarm_control.outcome.confidence_interval`);
 the figure is :func:`wheelarm_tools.plots.plot_robustness`. The runs are simulated in
 vectorised chunks (the one batched closed loop,
 :func:`wheelarm_sim.closed_loop.closed_loop`, with one set of plant constants and
@@ -49,14 +49,13 @@ from numpy.typing import NDArray
 
 from wheelarm_control.errors import ParamError, WheelarmError
 from wheelarm_control.laws import LAWS
+from wheelarm_control.outcome import Outcome, SuccessCriterion, confidence_interval, evaluate
 from wheelarm_control.params import ROBOT_KEYS, ControllerParams, RobotParams
 from wheelarm_control.supervisor import make_config
 from wheelarm_sim import plant
 from wheelarm_sim.closed_loop import closed_loop
 from wheelarm_sim.sensors import SensorParams
 from wheelarm_sim.sweep import process_pool
-
-from .outcome import Outcome, SuccessCriterion, confidence_interval, evaluate
 
 __all__ = [
     "CHUNK_RUNS",

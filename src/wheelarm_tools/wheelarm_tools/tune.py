@@ -6,7 +6,7 @@ mismatch, sensor noise, q3(0) ~ U(-130, -110) deg) for one design and scores it
 
     J = (1 - success rate) + w_travel_per_rev * wheel travel [rev] + w_current * peak current
 
-* success rate: :class:`~wheelarm_tools.outcome.SuccessCriterion` (upright and at rest
+* success rate: :class:`~wheelarm_control.outcome.SuccessCriterion` (upright and at rest
   at the deadline, no fault, never clipped at a current limit);
 * wheel travel: the mean over the runs of max |q2| in wheel revolutions, each run
   capped at ``travel_cap_rev``; ``w_travel_per_rev`` = 0.005;
@@ -38,13 +38,13 @@ from typing import Any
 import numpy as np
 
 from wheelarm_control.errors import WheelarmError
+from wheelarm_control.outcome import Outcome
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import ControllerConfig, make_config
 from wheelarm_sim.closed_loop import simulate
 from wheelarm_sim.plant import initial_state
 
 from .optimise import Iteration, OptimiseResult, minimise
-from .outcome import Outcome
 from .robustness import CHUNK_RUNS, DEFAULT_SENSORS, ChunkResult, StudyResult, StudySpec, run_chunk
 from .tune_space import Dimension, changed_values, controller_at, start_point
 

@@ -28,9 +28,9 @@ import numpy as np
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
-from wheelarm_control.errors import ParamError
-from wheelarm_control.floor import fell_index
-from wheelarm_control.supervisor import Mode
+from .errors import ParamError
+from .floor import fell_index
+from .supervisor import Mode
 
 __all__ = [
     "Outcome",
