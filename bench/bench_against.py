@@ -78,7 +78,7 @@ _CORE = textwrap.dedent(
     if final_path:
         np.save(final_path, np.asarray(res.final_x))
 
-    cfg = supervisor.make_config(robot, ctrl)
+    cfg = controller_config.make_config(robot, ctrl)
     cases = {
         "SMC": (tuple(float(v) for v in plant.initial_state(math.radians(-120.0))),
                 supervisor.initial_state()),

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from wheelarm_control import model, model_lean, supervisor
+from wheelarm_control import controller_config, model, model_lean, supervisor
 from wheelarm_control.params import ControllerParams, load_robot_params
 from wheelarm_sim import plant, sweep
 
@@ -41,7 +41,7 @@ def timed(fn, repeat: int) -> np.ndarray:
 
 
 def ivp_run(
-    cfg: supervisor.ControllerConfig, q3_0: float, duration_s: float, lean: bool = True
+    cfg: controller_config.ControllerConfig, q3_0: float, duration_s: float, lean: bool = True
 ) -> np.ndarray:
     """One closed-loop run with solve_ivp (RK45, rtol 1e-6) restarted at every 10 ms tick.
 
@@ -105,7 +105,7 @@ def main() -> None:
         print(f"  (final states: solve_ivp vs the RK4 sweep differ by at most {dev:.1e})")
 
     print("\n== controller step, supervisor.step on one state")
-    cfg = supervisor.make_config(robot, ctrl)
+    cfg = controller_config.make_config(robot, ctrl)
     x_smc = tuple(plant.initial_state(math.radians(-120.0)))
     s_smc = supervisor.initial_state()
     x_lqr = (0.01, 3.0, -0.02, 0.01, 0.02, -0.01)

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import mujoco
 
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.model import model_constants
 from wheelarm_control.params import ControllerParams, load_robot_params
-from wheelarm_control.supervisor import make_config
 from wheelarm_sim import closed_loop, mujoco_plant, plant
 from wheelarm_sim.mjcf import MjcfOptions
 

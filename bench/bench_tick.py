@@ -135,7 +135,6 @@ class TickCase:
         # and the q1 filter of the robust design), velocities zero
         est = EstimatorState(t_prev, q2, q3, 0.0, 0.0, wheel_encoder_from_q2(q2, q1), 0.0, q1)
         self.state = TickState(sup, est, True, 0)
-        self.x = (math.nan,) * 6
         self.i = 0
         self.modes: set[str] = set()
 
@@ -161,10 +160,9 @@ class TickCase:
         for k in range(n):
             self._feed()
             t0 = pc()
-            out = tick(self.tc, self.samples, self.state, self.t_ns, self.x)
+            out = tick(self.tc, self.samples, self.state, self.t_ns)
             ts[k] = pc() - t0
             self.state = out.state
-            self.x = out.x
         assert out is not None
         self.modes.add(out.mode.name)
         return ts, out
@@ -172,18 +170,20 @@ class TickCase:
 
 def bench_pure(args: argparse.Namespace, table: Table):
     """Section 1; returns an SMC TickOutput (realistic values to publish)."""
-    from wheelarm_control import supervisor
+    from wheelarm_control import controller_config, supervisor
     from wheelarm_control.params import ControllerParams, load_controller_params, load_robot_params
     from wheelarm_control.supervisor import Mode, SupervisorState
     from wheelarm_control.tick import tick_config
 
     robot = load_robot_params(CONFIG / "robot.yaml")
-    cfg = supervisor.make_config(robot, ControllerParams.defaults())
+    cfg = controller_config.make_config(robot, ControllerParams.defaults())
     tc = tick_config(cfg)
     smc = TickCase("SMC", tc, math.pi / 2, 0.0, math.radians(-120.0), SupervisorState(Mode.SMC))
     lqr = TickCase("LQR", tc, 0.01, 3.0, -0.02, SupervisorState(Mode.LQR, 3.0, 4.0))
     # the robust design (observer, saturation-aware reaching, gyro dq2, q1 filter) in SMC
-    cfg_r = supervisor.make_config(robot, load_controller_params(CONFIG / "controller_robust.yaml"))
+    cfg_r = controller_config.make_config(
+        robot, load_controller_params(CONFIG / "controller_robust.yaml")
+    )
     robust = TickCase(
         "robust", tick_config(cfg_r), math.pi / 2, 0.0, math.radians(-120.0),
         SupervisorState(Mode.SMC),

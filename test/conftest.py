@@ -150,7 +150,7 @@ def ctrl() -> Any:
 @pytest.fixture(scope="session")
 def cfg(robot: Any, ctrl: Any) -> Any:
     """The SMC + LQR controller configuration: make_config(robot, ctrl)."""
-    from wheelarm_control.supervisor import make_config
+    from wheelarm_control.controller_config import make_config
 
     return make_config(robot, ctrl)
 
@@ -158,7 +158,7 @@ def cfg(robot: Any, ctrl: Any) -> Any:
 @pytest.fixture(scope="session")
 def cfg_baseline(robot: Any, ctrl: Any) -> Any:
     """The baseline law with the same design: make_config(robot, ctrl, law="baseline")."""
-    from wheelarm_control.supervisor import make_config
+    from wheelarm_control.controller_config import make_config
 
     return make_config(robot, ctrl, law="baseline")
 

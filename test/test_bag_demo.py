@@ -71,7 +71,7 @@ def test_demo_bag_counts_match_the_simulator(demo_run):
 
 
 def test_report_agrees_with_the_core_simulation(demo_run):
-    from wheelarm_control.supervisor import make_config
+    from wheelarm_control.controller_config import make_config
     from wheelarm_sim.closed_loop import simulate
     from wheelarm_sim.plant import initial_state
 

@@ -67,11 +67,12 @@ def run_loop(ros, duration_s=10.0, sim_params=None, ctrl_params=None):
 
 def core_pipeline(n_periods: int, q3_0_deg: float = -120.0) -> np.ndarray:
     """The node's data path rebuilt from the core alone: RK4 1 kHz, estimator, supervisor."""
+    from wheelarm_control.controller_config import make_config
     from wheelarm_control.estimator import estimate, initial_estimator_state
     from wheelarm_control.model import model_constants
     from wheelarm_control.params import ControllerParams, load_robot_params
     from wheelarm_control.share import config_file
-    from wheelarm_control.supervisor import initial_state, make_config, step
+    from wheelarm_control.supervisor import initial_state, step
     from wheelarm_sim.plant import rk4_steps
 
     cfg = make_config(load_robot_params(config_file("robot.yaml")), ControllerParams.defaults())
@@ -113,9 +114,9 @@ def test_commands_agree_with_the_core(ros):
        within 0.001 deg (q1, q3) and 0.2 deg (q2). Tolerances: max 0.2 A, rms 0.02 A,
        final q1, q3 within 0.01 deg, q2 within 1 deg.
     """
+    from wheelarm_control.controller_config import make_config
     from wheelarm_control.params import ControllerParams, load_robot_params
     from wheelarm_control.share import config_file
-    from wheelarm_control.supervisor import make_config
     from wheelarm_sim.closed_loop import simulate
     from wheelarm_sim.plant import initial_state
 

@@ -195,7 +195,7 @@ def test_cli_writes_a_loadable_file_and_refuses_to_replace_it(tmp_path: Path, ca
 def numpy_run():
     """The oracle: the numpy model's closed loop (1 kHz RK4, 100 Hz controller on the true
     state), the paper's design from q3(0) = -120 deg."""
-    from wheelarm_control.supervisor import make_config
+    from wheelarm_control.controller_config import make_config
     from wheelarm_sim.closed_loop import simulate
     from wheelarm_sim.plant import initial_state
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from wheelarm_control import model, model_lean, supervisor
+from wheelarm_control import controller_config, model, model_lean, supervisor
 from wheelarm_control.errors import ParamError, ShapeError
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.supervisor import Mode
@@ -23,8 +23,8 @@ HALF_DEG = math.radians(0.5)
 
 
 @pytest.fixture(scope="module")
-def cfg_smc(robot: RobotParams, ctrl: ControllerParams) -> supervisor.ControllerConfig:
-    return supervisor.make_config(robot, ctrl.replace(switch_enabled=False))
+def cfg_smc(robot: RobotParams, ctrl: ControllerParams) -> controller_config.ControllerConfig:
+    return controller_config.make_config(robot, ctrl.replace(switch_enabled=False))
 
 
 def random_states(n: int, seed: int = 1) -> np.ndarray:
@@ -161,7 +161,7 @@ def test_rk4_fourth_order_against_solve_ivp(robot: RobotParams) -> None:
 # ------------------------------------------------------------------ batched supervisor
 
 
-def test_batch_step_matches_supervisor_step(cfg: supervisor.ControllerConfig) -> None:
+def test_batch_step_matches_supervisor_step(cfg: controller_config.ControllerConfig) -> None:
     rng = np.random.default_rng(5)
     x = random_states(60, seed=6)
     x[:10] *= 0.02  # near upright: these switch
@@ -216,7 +216,7 @@ def test_u_is_held_between_controller_ticks(nominal) -> None:
 
 
 def test_sdot_follows_the_reaching_law_with_continuous_control(
-    cfg_smc: supervisor.ControllerConfig,
+    cfg_smc: controller_config.ControllerConfig,
 ) -> None:
     ctrl = cfg_smc.ctrl
     r = simulate(cfg_smc, plant.initial_state(math.radians(-120.0)), 2.0, rate_hz=None)
@@ -228,7 +228,7 @@ def test_sdot_follows_the_reaching_law_with_continuous_control(
     assert np.max(np.abs(law)) > 0.5  # the test is not trivial
 
 
-def test_simulate_batched_equals_single(cfg: supervisor.ControllerConfig) -> None:
+def test_simulate_batched_equals_single(cfg: controller_config.ControllerConfig) -> None:
     q30 = np.radians([-150.0, -120.0, -60.0])
     batch = simulate(cfg, plant.initial_state(q30), 2.0)
     assert batch.q.shape == (3, 2001, 3) and batch.mode.shape == (3, 2001)

@@ -16,9 +16,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import CONFIG_DIR
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.errors import ParamError
 from wheelarm_control.estimator import estimate, initial_estimator_state
-from wheelarm_control.laws import PaperSmc, make_law
+from wheelarm_control.laws import make_law
 from wheelarm_control.node_params import (
     DESCRIPTIONS,
     SCHEMA,
@@ -26,6 +27,7 @@ from wheelarm_control.node_params import (
     build_runtime,
     params_file_warning,
 )
+from wheelarm_control.paper_smc import PaperSmc
 from wheelarm_control.params import ControllerParams, load_controller_params
 from wheelarm_control.robust import RobustSmc, reaching_scale, reaching_scale_batch
 from wheelarm_control.smc import sliding_lean
@@ -33,7 +35,6 @@ from wheelarm_control.supervisor import (
     Mode,
     initial_batch_state,
     initial_state,
-    make_config,
     step,
     step_batch,
 )

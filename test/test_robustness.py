@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.errors import ParamError
 from wheelarm_control.outcome import (
     Outcome,
@@ -13,7 +14,7 @@ from wheelarm_control.outcome import (
     evaluate,
     evaluate_trajectory,
 )
-from wheelarm_control.supervisor import Mode, make_config
+from wheelarm_control.supervisor import Mode
 from wheelarm_sim import plant
 from wheelarm_sim.closed_loop import closed_loop, simulate
 from wheelarm_sim.sensors import BatchSensorChain, SensorParams, quantize

@@ -17,10 +17,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wheelarm_control import supervisor
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.conventions import JointMap
 from wheelarm_control.errors import ParamError
 from wheelarm_control.params import ControllerParams
-from wheelarm_control.supervisor import Mode, make_config
+from wheelarm_control.supervisor import Mode
 from wheelarm_control.tick import (
     Samples,
     initial_tick_state,
@@ -47,11 +48,10 @@ def samples_at(t_ns: int, q1=1.2, dq1=0.0, joints=(0.1, 0.1, -2.0, -2.0)) -> Sam
 
 def run_ticks(tc, sample_list):
     state = initial_tick_state()
-    x = ()
     outs = []
     for k, sm in enumerate(sample_list):
-        out = tick(tc, sm, state, k * PERIOD, x)
-        state, x = out.state, out.x
+        out = tick(tc, sm, state, k * PERIOD)
+        state = out.state
         outs.append(out)
     return outs
 
@@ -202,7 +202,7 @@ def test_rejected_joint_samples_go_stale_with_the_reason(tc):
         t += PERIOD
         sm.imu_rx_ns = sm.gyro_rx_ns = t
         assert not sm.accept_stamp("joint_states", t + 10**12, t, 100_000_000)
-        out = tick(tc, sm, state, t, out.x)
+        out = tick(tc, sm, state, t)
         state = out.state
     assert out.mode == Mode.FAULT
     assert "joint_states stale" in out.fault_reason and "in the future" in out.fault_reason
@@ -269,10 +269,9 @@ def test_every_command_is_finite_bounded_and_zero_outside_smc_lqr(configs, strea
     cfg = configs[which]
     tc = tick_config(cfg)
     state = initial_tick_state()
-    x = ()
     for k, sm in enumerate(streams):
-        out = tick(tc, sm, state, k * PERIOD, x)
+        out = tick(tc, sm, state, k * PERIOD)
         assert_safe(out, cfg)
-        state, x = out.state, out.x
+        state = out.state
         if sm.input_fault:
             assert out.mode == Mode.FAULT

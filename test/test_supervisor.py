@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from wheelarm_control import smc
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.errors import ParamError, ShapeError
 from wheelarm_control.supervisor import (
     Mode,
     SupervisorState,
     fault,
     initial_state,
-    make_config,
     step,
 )
 

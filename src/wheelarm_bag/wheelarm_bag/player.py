@@ -31,6 +31,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
+from wheelarm_control.conventions import set_stamp
+
 from .errors import BagError
 from .reader import RawRecord, iter_raw, topic_types
 from .tool import OneLineParser, held_stderr, ros_tool_main, stop_on_signals
@@ -97,7 +99,7 @@ class Player(Node):
         """Publish /clock = ``stamp_ns``."""
         if self._clock_pub is None:
             return
-        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
+        set_stamp(self._clock_msg.clock, stamp_ns)
         self._clock_pub.publish(self._clock_msg)
         self.last_clock_ns = stamp_ns
 

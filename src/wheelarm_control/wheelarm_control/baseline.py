@@ -43,7 +43,7 @@ holds the modes, faults, switch and clipping for it as for the SMC.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple, Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,9 +51,6 @@ from numpy.typing import ArrayLike, NDArray
 from . import model
 from .params import ControllerParams, RobotParams
 from .smc import SmcLean
-
-if TYPE_CHECKING:
-    from .laws import LawStep
 
 __all__ = ["BaselineTerms", "VelocityBlind", "baseline_control", "baseline_terms"]
 
@@ -181,7 +178,7 @@ class VelocityBlind:
         self.consts = model.model_constants(robot)
         self.det_B_min = det_B_min_rel * abs(float(baseline_terms(self, np.zeros(6)).det_B))
 
-    def step(self, x: tuple[float, ...]) -> LawStep:
+    def step(self, x: tuple[float, ...]) -> SmcLean:
         u, terms, valid = baseline_control(self, np.array(x), self.det_B_min)
         th, dth = float(terms.theta_g), float(terms.dtheta_g)
         s1, s2 = float(terms.s[0]), float(terms.s[1])

@@ -47,6 +47,8 @@ class ControllerConfig:
         What mode SMC commands (:mod:`wheelarm_control.laws`).
     i_max : ndarray (2,), A, read-only
         (arm, wheel) current limits.
+    K_rows : 2 tuples of 6 floats
+        The rows of K_lq as floats (the scalar tick's LQR, no numpy).
     """
 
     robot: RobotParams
@@ -58,7 +60,7 @@ class ControllerConfig:
     proposition1_margin: float
     law: Level1Law
     i_max: NDArray[np.float64]
-    _K_rows: tuple[tuple[float, ...], tuple[float, ...]]
+    K_rows: tuple[tuple[float, ...], tuple[float, ...]]
 
 
 def make_config(
@@ -106,7 +108,7 @@ def make_config(
         proposition1_margin=margin,
         law=level1,
         i_max=i_max,
-        _K_rows=(tuple(float(v) for v in K[0]), tuple(float(v) for v in K[1])),
+        K_rows=(tuple(float(v) for v in K[0]), tuple(float(v) for v in K[1])),
     )
 
 

@@ -44,6 +44,7 @@ __all__ = [
     "EFFORT_TOPIC",
     "EffortMap",
     "check_command_interface",
+    "check_command_joints",
     "joint_efforts",
 ]
 
@@ -76,6 +77,36 @@ def check_command_interface(section: str, value: Any) -> str:
             f"{section}.command_interface = {value!r}: must be " + " or ".join(COMMAND_INTERFACES)
         )
     return value
+
+
+def check_command_joints(
+    section: str, value: Any, interface: str, names: Sequence[str]
+) -> tuple[str, ...]:
+    """``command_joints`` as a tuple of 4 different joint names; on ``effort`` each of the
+    configured wheel and arm joints ``names`` exactly once. ParamError otherwise, naming
+    ``section.command_joints`` (the controller's and the simulator's one rule)."""
+    listed = not isinstance(value, str | bytes) and hasattr(value, "__len__")
+    joints = tuple(value) if listed else ()
+    if interface == "effort":
+        if (
+            not listed
+            or not all(isinstance(n, str) for n in joints)
+            or (sorted(joints) != sorted(names))
+        ):
+            raise ParamError(
+                f"{section}.command_joints = {_plain(value)!r}: must name each of "
+                f"the wheel and arm joints {list(names)!r} once"
+            )
+        return joints
+    if not listed:
+        raise ParamError(f"{section}.command_joints = {value!r}: must be a list of joint names")
+    if not all(isinstance(n, str) and n for n in joints):
+        raise ParamError(f"{section}.command_joints = {list(joints)!r}: must be joint names")
+    if len(joints) != 4 or len(set(joints)) != 4:
+        raise ParamError(
+            f"{section}.command_joints = {list(joints)!r}: must be 4 different joint names"
+        )
+    return joints
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,19 +142,8 @@ class EffortMap:
             Unless ``command_joints`` names each of the two wheel and two arm joints once.
         """
         wheels, arms = tuple(wheel_joints), tuple(arm_joints)
-        names = (*wheels, *arms)
-        if (
-            isinstance(command_joints, str | bytes)
-            or not hasattr(command_joints, "__len__")
-            or len(command_joints) != 4
-            or not all(isinstance(n, str) for n in command_joints)
-            or sorted(command_joints) != sorted(names)
-        ):
-            raise ParamError(
-                f"{section}.command_joints = {_plain(command_joints)!r}: must name each of "
-                f"the wheel and arm joints {list(names)!r} once"
-            )
-        order = tuple(str(n) for n in command_joints)
+        joints = check_command_joints(section, command_joints, "effort", (*wheels, *arms))
+        order = tuple(str(n) for n in joints)
         kinds = tuple(_WHEEL if n in wheels else _ARM for n in order)
         return cls(
             joints=order,  # type: ignore[arg-type]

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ShapeError
+from .supervisor import Mode
 
 __all__ = [
     "EXIT_CODES",
@@ -52,9 +53,9 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: Values of ``Mode.LQR`` and ``Mode.FAULT`` in wheelarm_control.supervisor and wheelarm_msgs.
-MODE_LQR = 2
-MODE_FAULT = 3
+#: Values of ``Mode.LQR`` and ``Mode.FAULT`` (wheelarm_control.supervisor, wheelarm_msgs).
+MODE_LQR = int(Mode.LQR)
+MODE_FAULT = int(Mode.FAULT)
 
 _HALF_DEG = math.radians(0.5)
 

@@ -33,7 +33,6 @@ restarts the transformation when active; ``~/stop`` deactivates (zero current);
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -356,7 +355,6 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         if self._rt is not None:
             self._subscribe_sensors()  # again, those a flood closed
         self._joints = JointMap(self._rt.joint_names if self._rt else ("",) * 4)
-        self._x: tuple[float, ...] = (math.nan,) * 6
         # counters (diagnostics, controller/state)
         self._ticks = 0
         self._saturated_ticks = 0
@@ -394,9 +392,8 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             return
         if self._flooded:
             self._close_flooded()
-        out = tick(rt.tick, self._samples, self._state, now_ns, self._x)
+        out = tick(rt.tick, self._samples, self._state, now_ns)
         self._state = out.state
-        self._x = out.x
         self._ticks += 1
         if out.saturated:
             self._saturated_ticks += 1
@@ -453,7 +450,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         """The ~1 Hz /diagnostics status (mode, counters, per-side joints, design)."""
         sup = self._state.sup
         level, message, values = controller_status(
-            rt, mode, sup, self._x, self._samples.joint_pos_rad,
+            rt, mode, sup, self._state.x, self._samples.joint_pos_rad,
             self._ticks, self._saturated_ticks, self._compute_max_s, self._samples,
         )  # fmt: skip
         status = DiagnosticStatus()

@@ -20,8 +20,15 @@ import numpy as np
 import yaml
 
 from . import stability
+from .controller_config import ControllerConfig, make_config
 from .conventions import ImuMount
-from .effort import COMMAND_INTERFACES, DEFAULT_COMMAND_JOINTS, EffortMap, check_command_interface
+from .effort import (
+    COMMAND_INTERFACES,
+    DEFAULT_COMMAND_JOINTS,
+    EffortMap,
+    check_command_interface,
+    check_command_joints,
+)
 from .errors import ParamError
 from .param_schema import (
     CONTROLLER_KEYS,
@@ -34,7 +41,6 @@ from .param_schema import (
 from .params import ControllerParams, RobotParams, load_robot_params, params_file_sections
 from .sensor_decoding import SensorSetup
 from .share import config_file
-from .supervisor import ControllerConfig, make_config
 from .tick import TickConfig, tick_config
 
 __all__ = [
@@ -255,14 +261,8 @@ def build_runtime(values: dict[str, Any]) -> Runtime:
         raise ParamError(f"controller.autostart = {values['autostart']!r}: must be a bool")
     interface = check_command_interface("controller", values["command_interface"])
     # command_joints: 4 distinct names on either interface; on effort each configured
-    # joint once (EffortMap.make); a motor_command node with renamed joints may keep
-    # the default names
-    joints = check_value("controller", "command_joints", NODE_SCHEMA["command_joints"],
-                         plain(values["command_joints"]))  # fmt: skip
-    if len(set(joints)) != len(joints):
-        raise ParamError(
-            f"controller.command_joints = {list(joints)!r}: the {len(joints)} names must differ"
-        )
+    # joint once; a motor_command node with renamed joints may keep the default names
+    joints = check_command_joints("controller", plain(values["command_joints"]), interface, names)
     order = joints if interface == "effort" else names
     effort = EffortMap.make(robot, order, wheels, arms)
     sec = stability.section4(robot, ctrl)

@@ -10,7 +10,7 @@ default, meaning, unit and range).
 
 Only the rules that need nothing but the values themselves are checked here; rules that
 need the robot and the controller together (Proposition 1's inertia condition) are
-checked by :func:`wheelarm_control.supervisor.make_config`.
+checked by :func:`wheelarm_control.controller_config.make_config`.
 """
 
 from __future__ import annotations

@@ -32,8 +32,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .laws import LawStep, PaperSmc
 from .model import whole_body
+from .paper_smc import PaperSmc
 from .params import ControllerParams, RobotParams
 from .smc import SmcLean, _terms, sliding_lean
 
@@ -119,11 +119,11 @@ class RobustSmc(PaperSmc):
 
     # ---------------------------------------------------------------- scalar (the tick)
 
-    def step(self, x: tuple[float, ...]) -> LawStep:
+    def step(self, x: tuple[float, ...]) -> SmcLean:
         """The command with a fresh observer (d_hat = 0), as at mode entry."""
         return self.step_z(x, ())[0]
 
-    def step_z(self, x: tuple[float, ...], z: tuple[float, ...]) -> tuple[LawStep, tuple]:
+    def step_z(self, x: tuple[float, ...], z: tuple[float, ...]) -> tuple[SmcLean, tuple]:
         """The command for one state and the observer state for the next tick.
 
         Parameters
@@ -135,10 +135,10 @@ class RobustSmc(PaperSmc):
 
         Returns
         -------
-        LawStep, tuple
+        SmcLean, tuple
             The next z (``()`` while the observer is off; unchanged on a fault).
         """
-        l1, l2, l3, k1, k2, c = self.gains
+        l1, l2, l3, k1, k2, c = self.gains  # SmcGains: lambda1, lambda2, lambda3, k1, k2, c
         s1, s2, th, dth, A1, A2, B11, B12, g31, g32, det = sliding_lean(self.consts, l1, l2, l3, x)
         if not abs(det) > self.det_B_min:
             reason = f"det B = {det:.3g} below {self.det_B_min:.3g}: B near singular, no command"

@@ -98,8 +98,27 @@ class SmcCommand(NamedTuple):
     valid: NDArray[np.bool_]
 
 
-#: (lambda1, lambda2, lambda3, k1, k2, c) of a ControllerParams, for the lean path's unpacking.
-SmcGains = tuple[float, float, float, float, float, float]
+class SmcGains(NamedTuple):
+    """The SMC design parameters of a ControllerParams as floats, for the lean path.
+
+    Attributes
+    ----------
+    lambda1 : float, 1/s
+    lambda2 : float
+    lambda3 : float, 1/s
+        The sliding surfaces' weights of Eq. (7).
+    k1, k2 : float, rad/s^2
+        The reaching gains K of Eq. (11).
+    c : float, s/rad
+        The slope of tanh(c s) in place of sgn(s) in Eq. (11); 0 = sgn.
+    """
+
+    lambda1: float
+    lambda2: float
+    lambda3: float
+    k1: float
+    k2: float
+    c: float
 
 
 class SmcLean(NamedTuple):
@@ -129,7 +148,7 @@ class SmcLean(NamedTuple):
 
 def smc_gains(ctrl: ControllerParams) -> SmcGains:
     """The SMC design parameters of ``ctrl`` as floats, for :func:`smc_lean`."""
-    return (ctrl.lambda1, ctrl.lambda2, ctrl.lambda3, ctrl.k1, ctrl.k2, ctrl.c)
+    return SmcGains(ctrl.lambda1, ctrl.lambda2, ctrl.lambda3, ctrl.k1, ctrl.k2, ctrl.c)
 
 
 def proposition1_margin(robot: RobotParams, lambda2: float) -> float:
@@ -380,7 +399,7 @@ def smc_lean(k: ModelConstants, gains: SmcGains, x: Sequence[float], det_B_min: 
     -------
     SmcLean
     """
-    l1, l2, l3, k1, k2, c = gains
+    l1, l2, l3, k1, k2, c = gains  # SmcGains: lambda1, lambda2, lambda3, k1, k2, c
     s1, s2, th, dth, A1, A2, B11, B12, g31, g32, det = sliding_lean(k, l1, l2, l3, x)
     if not abs(det) > det_B_min:
         reason = f"det B = {det:.3g} below {det_B_min:.3g}: B near singular, no SMC command"

@@ -40,14 +40,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .controller_config import DET_B_MIN_REL, ControllerConfig, make_config, with_law
+from .controller_config import ControllerConfig
 from .errors import ShapeError
+from .robust import ESO_STATE_SIZE
 
 __all__ = [
-    "DET_B_MIN_REL",
     "BatchOutput",
     "BatchState",
-    "ControllerConfig",
     "Mode",
     "StepOutput",
     "SupervisorState",
@@ -55,10 +54,8 @@ __all__ = [
     "initial_batch_state",
     "initial_state",
     "law_batch",
-    "make_config",
     "step",
     "step_batch",
-    "with_law",
 ]
 
 
@@ -163,7 +160,7 @@ _M_IDLE, _M_SMC, _M_LQR, _M_FAULT = Mode.IDLE, Mode.SMC, Mode.LQR, Mode.FAULT
 def _lqr_u(cfg: ControllerConfig, x: tuple[float, ...], q2_ref: float) -> tuple[float, float]:
     """u = -Klq (x - xr), xr = [0, q2_ref, 0, 0, 0, 0]."""
     e = (x[0], x[1] - q2_ref, x[2], x[3], x[4], x[5])
-    k0, k1 = cfg._K_rows
+    k0, k1 = cfg.K_rows
     u1 = -(k0[0] * e[0] + k0[1] * e[1] + k0[2] * e[2] + k0[3] * e[3] + k0[4] * e[4] + k0[5] * e[5])
     u2 = -(k1[0] * e[0] + k1[1] * e[1] + k1[2] * e[2] + k1[3] * e[3] + k1[4] * e[4] + k1[5] * e[5])
     return u1, u2
@@ -177,7 +174,7 @@ def step(
     Parameters
     ----------
     cfg : ControllerConfig
-        From :func:`make_config`.
+        From :func:`wheelarm_control.controller_config.make_config`.
     state : SupervisorState
         From :func:`initial_state` or the previous step's ``out.state``.
     x : sequence of 6 floats
@@ -267,7 +264,7 @@ def step(
 # simulations); a test checks it against :func:`step` state by state.
 
 _SMC = np.int8(Mode.SMC)
-_LAW_Z = 4  # floats of a stateful law's state (wheelarm_control.robust.ESO_STATE_SIZE)
+_LAW_Z = ESO_STATE_SIZE  # floats of a stateful law's state (the robust law's observer)
 _LQR = np.int8(Mode.LQR)
 _FAULT = np.int8(Mode.FAULT)
 

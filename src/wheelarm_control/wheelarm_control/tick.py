@@ -33,10 +33,11 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
+from .controller_config import ControllerConfig
 from .conventions import JOINT_SLOTS, q2_from_wheel_encoders, q3_from_arm_encoders
 from .estimator import EstimatorState, estimate, initial_estimator_state
 from .log_text import cut
-from .supervisor import ControllerConfig, Mode, SupervisorState, fault, initial_state, step
+from .supervisor import Mode, SupervisorState, fault, initial_state, step
 
 if TYPE_CHECKING:
     from .params import ControllerParams
@@ -259,6 +260,9 @@ class TickState:
         The receive times of the sensors' samples the last tick saw.
     missed : 3 ints
         Ticks in a row without a new sample, per sensor.
+    x : tuple of 6 floats
+        The last state estimate [rad, rad/s] (NaN before the first), which a tick that
+        computes none reports.
     """
 
     sup: SupervisorState
@@ -267,6 +271,7 @@ class TickState:
     epoch_ns: int | None = None
     seen_rx: tuple[int | None, int | None, int | None] = (None, None, None)
     missed: tuple[int, int, int] = (0, 0, 0)
+    x: tuple[float, ...] = (_NAN,) * 6
 
 
 def initial_tick_state(epoch_ns: int | None = None) -> TickState:
@@ -361,9 +366,7 @@ def _guard(mode: Mode, u: tuple[float, float], i_max: tuple[float, float]) -> st
     return ""
 
 
-def tick(
-    tc: TickConfig, samples: Samples, state: TickState, now_ns: int, x_prev: tuple = ()
-) -> TickOutput:
+def tick(tc: TickConfig, samples: Samples, state: TickState, now_ns: int) -> TickOutput:
     """One control period at time now_ns [ns] (the controller's clock).
 
     Parameters
@@ -374,8 +377,6 @@ def tick(
     state : TickState
         From :func:`initial_tick_state` or the previous ``out.state``.
     now_ns : int, ns
-    x_prev : tuple of 6 floats
-        The estimate to report when this tick computes none (the last one).
 
     Returns
     -------
@@ -405,14 +406,14 @@ def tick(
             reason = _stale(tc, samples, now_ns, missed)
             if reason:
                 sup = fault(sup, reason)
-    x = x_prev or (_NAN,) * 6
+    x = state.x
     if sup.mode == Mode.FAULT or waiting:
-        new = TickState(sup, est, running, epoch, rxs, missed)
+        new = TickState(sup, est, running, epoch, rxs, missed, x)
         mode = Mode.IDLE if waiting else sup.mode
         return TickOutput(mode, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     reason = _implausible(tc.limits, samples)
     if reason:
-        new = TickState(fault(sup, reason), est, running, epoch, rxs, missed)
+        new = TickState(fault(sup, reason), est, running, epoch, rxs, missed, x)
         return TickOutput(Mode.FAULT, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     q1 = samples.q1_rad
     p = samples.joint_pos_rad
@@ -435,7 +436,7 @@ def tick(
         reason = (
             f"joint_states: estimated |dq2|, |dq3| = {x[4]:.4g}, {x[5]:.4g} rad/s beyond {rate:.4g}"
         )
-        new = TickState(fault(sup, reason), est, running, epoch, rxs, missed)
+        new = TickState(fault(sup, reason), est, running, epoch, rxs, missed, x)
         return TickOutput(Mode.FAULT, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     out = step(tc.cfg, sup, x, (now_ns - epoch) * 1e-9)
     sup = out.state
@@ -443,7 +444,7 @@ def tick(
     reason = _guard(sup.mode, out.u_a, (ctrl.i_max_arm_a, ctrl.i_max_wheel_a))
     if reason:
         sup = fault(sup, f"output guard: {reason}")
-    new = TickState(sup, est, running, epoch, rxs, missed)
+    new = TickState(sup, est, running, epoch, rxs, missed, x)
     if sup.mode == Mode.FAULT:
         return TickOutput(sup.mode, (0.0, 0.0), x, _NAN, _NAN, _NAN, _NAN, _NAN, False, new)
     return TickOutput(

@@ -24,18 +24,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wheelarm_control import model
+from wheelarm_control.controller_config import ControllerConfig, with_law
 from wheelarm_control.errors import ParamError
-from wheelarm_control.laws import paper_surface
 from wheelarm_control.model_lean import accel_rows
+from wheelarm_control.paper_smc import paper_surface
 from wheelarm_control.params import RobotParams
 from wheelarm_control.supervisor import (
     BatchState,
-    ControllerConfig,
     Mode,
     initial_batch_state,
     law_batch,
     step_batch,
-    with_law,
 )
 
 from .observers import Observer, OutcomeStats, Recorder, with_progress
@@ -231,7 +230,7 @@ def simulate(
     Parameters
     ----------
     cfg : ControllerConfig
-        From :func:`wheelarm_control.supervisor.make_config`; its robot is the
+        From :func:`wheelarm_control.controller_config.make_config`; its robot is the
         controller's model.
     x0 : array_like (..., 6)
         Initial states [rad, rad/s], e.g. :func:`wheelarm_sim.plant.initial_state`.

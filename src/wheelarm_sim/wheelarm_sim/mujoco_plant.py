@@ -23,7 +23,7 @@ import numpy as np
 from wheelarm_control import supervisor
 from wheelarm_control.controller_config import ControllerConfig
 from wheelarm_control.errors import ParamError
-from wheelarm_control.laws import paper_surface
+from wheelarm_control.paper_smc import paper_surface
 from wheelarm_control.params import RobotParams
 
 from .closed_loop import SimResult
@@ -158,7 +158,7 @@ def simulate(
     Parameters
     ----------
     cfg : ControllerConfig
-        From :func:`wheelarm_control.supervisor.make_config` (the controller's model).
+        From :func:`wheelarm_control.controller_config.make_config` (the controller's model).
     x0 : 6 floats
         Initial state [rad, rad/s].
     duration_s : float

@@ -18,6 +18,7 @@ from wheelarm_control.effort import (
     COMMAND_INTERFACES,
     DEFAULT_COMMAND_JOINTS,
     check_command_interface,
+    check_command_joints,
 )
 from wheelarm_control.errors import ParamError
 from wheelarm_control.param_schema import check_keys, check_rule, finite_float, name_pair
@@ -258,7 +259,9 @@ class SimulatorParams:
         interface = check_command_interface(_SEC, v["command_interface"])
         wheels = name_pair(_SEC, "wheel_joints", v["wheel_joints"])
         arms = name_pair(_SEC, "arm_joints", v["arm_joints"])
-        command_joints = _command_joints(v["command_joints"], interface, (*wheels, *arms))
+        command_joints = check_command_joints(
+            _SEC, v["command_joints"], interface, (*wheels, *arms)
+        )
         physics = f["physics_rate_hz"]
         rule("physics_rate_hz", physics > 0, "must be > 0")
         whole_ns = abs(round(1e9 / physics) - 1e9 / physics) <= 1e-6
@@ -333,23 +336,3 @@ class SimulatorParams:
     def plant_scale_factors(self) -> dict[str, float]:
         """The plant_scale factors that are not 1, by robot key (for RobotParams.scaled)."""
         return {k: f for k, f in zip(ROBOT_KEYS, self.plant_scale, strict=True) if f != 1.0}
-
-
-def _command_joints(value: Any, interface: str, names: tuple[str, ...]) -> tuple[str, ...]:
-    """command_joints as a tuple of 4 distinct names; on 'effort' each configured joint
-    exactly once."""
-    if isinstance(value, str | bytes) or not hasattr(value, "__len__"):
-        raise ParamError(f"{_SEC}.command_joints = {value!r}: must be a list of joint names")
-    joints = tuple(value)
-    if not all(isinstance(n, str) and n for n in joints):
-        raise ParamError(f"{_SEC}.command_joints = {list(joints)!r}: must be joint names")
-    if interface == "effort" and sorted(joints) != sorted(names):
-        raise ParamError(
-            f"{_SEC}.command_joints = {list(joints)!r}: must name each of the wheel and arm "
-            f"joints {list(names)!r} once"
-        )
-    if len(joints) != 4 or len(set(joints)) != 4:
-        raise ParamError(
-            f"{_SEC}.command_joints = {list(joints)!r}: must be 4 different joint names"
-        )
-    return joints

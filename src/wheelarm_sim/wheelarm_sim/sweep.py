@@ -20,11 +20,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wheelarm_control import model, stability
+from wheelarm_control.controller_config import ControllerConfig, make_config
 from wheelarm_control.errors import ParamError
 from wheelarm_control.model import whole_body
 from wheelarm_control.params import ControllerParams, RobotParams
 from wheelarm_control.stability import SectionIV
-from wheelarm_control.supervisor import ControllerConfig, make_config
 
 from .closed_loop import run, with_progress
 from .plant import PlantOptions, _check_positive, initial_state, n_steps_of, steps_per_period

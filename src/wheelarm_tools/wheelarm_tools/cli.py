@@ -232,14 +232,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     Ends with the verdict line; the exit code is the verdict's (0 only when upright).
     """
-    from wheelarm_control import metrics, supervisor
+    from wheelarm_control import controller_config, metrics
     from wheelarm_sim import plant
     from wheelarm_sim.closed_loop import simulate
 
     rate = _check_simulate_args(args)
     robot, ctrl = load_robot_controller(args)
     ctrl = ctrl.replace(c=args.c, switch_enabled=not args.no_switch)
-    cfg = supervisor.make_config(robot, ctrl)
+    cfg = controller_config.make_config(robot, ctrl)
     if args.physics != "model" and rate is None:
         raise WheelarmError("--rate 0 (continuous control): only with --physics model")
     name = f"simulate_q3_{args.q3_0:g}_c{args.c:g}_{args.rate:g}hz"
@@ -370,7 +370,7 @@ PLOT_FILES = ("fig4_region_e.png", "fig5_transformation.png", "fig6_switch.png")
 
 
 def _plot(outputs: preflight.OutputPlan, robot: RobotParams, ctrl: ControllerParams) -> list[Path]:
-    from wheelarm_control import stability, supervisor
+    from wheelarm_control import controller_config, stability
     from wheelarm_sim import plant
     from wheelarm_sim.closed_loop import simulate
     from wheelarm_sim.sweep import section5_config
@@ -396,7 +396,7 @@ def _plot(outputs: preflight.OutputPlan, robot: RobotParams, ctrl: ControllerPar
         outputs.path("fig5_transformation.png"),
         title="Fig. 5: SMC alone from q3(0) = -120 deg (simulation, 100 Hz controller)",
     )
-    cfg = supervisor.make_config(robot, ctrl.replace(c=1.0, switch_enabled=True))
+    cfg = controller_config.make_config(robot, ctrl.replace(c=1.0, switch_enabled=True))
     fig6 = plots.plot_transformation(
         [("c = 1, switch to LQR", simulate(cfg, x0, 10.0))],
         outputs.path("fig6_switch.png"),

@@ -16,9 +16,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.outcome import Outcome, SuccessCriterion, evaluate
 from wheelarm_control.params import ControllerParams, RobotParams
-from wheelarm_control.supervisor import make_config
 from wheelarm_sim.closed_loop import closed_loop
 from wheelarm_sim.plant import initial_state
 

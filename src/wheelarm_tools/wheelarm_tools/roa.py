@@ -27,10 +27,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wheelarm_control import model, stability
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.errors import ParamError
 from wheelarm_control.outcome import Outcome, SuccessCriterion, evaluate
 from wheelarm_control.params import ControllerParams, RobotParams
-from wheelarm_control.supervisor import make_config
 from wheelarm_sim.closed_loop import closed_loop
 
 __all__ = ["VARIANTS", "RoaResult", "initial_states", "plot_roa", "region_of_attraction"]

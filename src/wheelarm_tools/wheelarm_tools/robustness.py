@@ -47,11 +47,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.errors import ParamError, WheelarmError
 from wheelarm_control.laws import LAWS
 from wheelarm_control.outcome import Outcome, SuccessCriterion, confidence_interval, evaluate
 from wheelarm_control.params import ROBOT_KEYS, ControllerParams, RobotParams
-from wheelarm_control.supervisor import make_config
 from wheelarm_sim import plant
 from wheelarm_sim.closed_loop import closed_loop
 from wheelarm_sim.sensors import SensorParams

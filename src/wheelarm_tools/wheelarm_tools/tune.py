@@ -37,10 +37,10 @@ from typing import Any
 
 import numpy as np
 
+from wheelarm_control.controller_config import ControllerConfig, make_config
 from wheelarm_control.errors import WheelarmError
 from wheelarm_control.outcome import Outcome
 from wheelarm_control.params import ControllerParams, RobotParams
-from wheelarm_control.supervisor import ControllerConfig, make_config
 from wheelarm_sim.closed_loop import simulate
 from wheelarm_sim.plant import initial_state
 
