@@ -99,7 +99,7 @@ _CORE = textwrap.dedent(
     """
 )
 
-_CONTROLLER = "import sys; from wheelarm_control.node import main; sys.exit(main(sys.argv))"
+_CONTROLLER = "import sys; from wheelarm_control.ros.node import main; sys.exit(main(sys.argv))"
 _SIMULATOR = "import sys; from wheelarm_sim.node import main; sys.exit(main(sys.argv))"
 
 

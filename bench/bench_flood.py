@@ -28,7 +28,7 @@ VENV = Path(sys.prefix)
 FLOODER = """
 import sys, time, rclpy
 from sensor_msgs.msg import Imu
-from wheelarm_control.qos import SENSOR_PUB_QOS
+from wheelarm_control.ros.qos import SENSOR_PUB_QOS
 rclpy.init()
 node = rclpy.create_node("flooder")
 pub = node.create_publisher(Imu, "imu/data", SENSOR_PUB_QOS)
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from wheelarm_control.qos import COMMAND_QOS, STATE_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS, STATE_QOS
     from wheelarm_msgs.msg import ControllerState, MotorCommand
 
     procs = [

@@ -145,7 +145,7 @@ def realtime(duration_s: float, executor: str, domain_id: int) -> dict:
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from wheelarm_control.qos import SENSOR_SUB_QOS, STATE_QOS
+    from wheelarm_control.ros.qos import SENSOR_SUB_QOS, STATE_QOS
     from wheelarm_msgs.msg import ControllerState, MotorCommand
 
     env = ros_env(domain_id)

@@ -55,7 +55,7 @@ class Watch:
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
 
-        from wheelarm_control.qos import SENSOR_SUB_QOS, STATE_QOS
+        from wheelarm_control.ros.qos import SENSOR_SUB_QOS, STATE_QOS
         from wheelarm_msgs.msg import ControllerState
 
         self.context = rclpy.Context()

@@ -50,8 +50,8 @@ _SUBSCRIBER = textwrap.dedent(
     import json, signal, sys
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from wheelarm_control.qos import COMMAND_QOS, STATE_QOS
-    from wheelarm_control.spin import make_executor
+    from wheelarm_control.ros.qos import COMMAND_QOS, STATE_QOS
+    from wheelarm_control.ros.spin import make_executor
     from wheelarm_msgs.msg import ControllerState, MotorCommand
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -291,8 +291,8 @@ def bench_publish(args: argparse.Namespace, table: Table, out, children: list) -
     from rclpy.parameter import Parameter
 
     from wheelarm_control.conventions import set_stamp
-    from wheelarm_control.node import ControllerNode
-    from wheelarm_control.qos import COMMAND_QOS, STATE_QOS, no_events_pub
+    from wheelarm_control.ros.node import ControllerNode
+    from wheelarm_control.ros.qos import COMMAND_QOS, STATE_QOS, no_events_pub
     from wheelarm_msgs.msg import ControllerState, MotorCommand
 
     ctx = rclpy.Context()

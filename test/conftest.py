@@ -170,7 +170,7 @@ def cfg_baseline(robot: Any, ctrl: Any) -> Any:
 def ros() -> Iterator[RosWorld]:
     import rclpy
 
-    from wheelarm_control.spin import default_executor, make_executor
+    from wheelarm_control.ros.spin import default_executor, make_executor
 
     context = rclpy.Context()
     domain_id = next_domain_id()

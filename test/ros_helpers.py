@@ -44,7 +44,7 @@ class ScriptedRobot:
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu, JointState
 
-        from wheelarm_control.qos import CLOCK_PUB_QOS, COMMAND_QOS, SENSOR_PUB_QOS, STATE_QOS
+        from wheelarm_control.ros.qos import CLOCK_PUB_QOS, COMMAND_QOS, SENSOR_PUB_QOS, STATE_QOS
         from wheelarm_msgs.msg import ControllerState, MotorCommand
 
         self.ros = ros

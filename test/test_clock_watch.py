@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from wheelarm_control.clock_watch import CLOCK_TIMEOUT_S, clock_stopped
+from wheelarm_control.ros.clock_watch import CLOCK_TIMEOUT_S, clock_stopped
 
 LIVE_MODES = (1, 2)
 FAULT = 3
@@ -22,8 +22,8 @@ def lockstep_pair(ros):
     import rclpy
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.node import ControllerNode
+    from wheelarm_control.ros.qos import COMMAND_QOS
     from wheelarm_msgs.msg import MotorCommand
     from wheelarm_sim.node import SimulatorNode
 
@@ -66,7 +66,7 @@ def test_a_clock_publisher_that_dies_faults_the_controller_with_zero_current(ros
 def test_use_sim_time_cannot_change_while_active(ros, value):
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
 
     ctrl = ros.add(
         ControllerNode(

@@ -24,8 +24,8 @@ def run_loop(ros, duration_s=10.0, sim_params=None, ctrl_params=None):
     import rclpy
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.node import ControllerNode
+    from wheelarm_control.ros.qos import COMMAND_QOS
     from wheelarm_msgs.msg import MotorCommand
     from wheelarm_sim.node import SimulatorNode
 

@@ -152,7 +152,7 @@ def _effort_probe(ros, node):
     """Subscribe ``node`` to the effort commands; return the list they are appended to."""
     from std_msgs.msg import Float64MultiArray
 
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS
 
     got: list = []
     node.create_subscription(
@@ -164,7 +164,7 @@ def _effort_probe(ros, node):
 def _effort_controller(ros, **params):
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
 
     overrides = [
         Parameter("use_sim_time", value=True),
@@ -258,7 +258,7 @@ def test_closed_loop_through_the_effort_path_stands_up(ros):
     from rclpy.parameter import Parameter
     from test_closed_loop import core_pipeline
 
-    from wheelarm_control.qos import COMMAND_QOS, STATE_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS, STATE_QOS
     from wheelarm_msgs.msg import ControllerState, MotorCommand
     from wheelarm_sim.node import SimulatorNode
 
@@ -304,7 +304,7 @@ def _watch(ros, node, got: list, tag: str):
     """Record (receive time [s, monotonic], is the watchdog's own, data) of effort commands."""
     from std_msgs.msg import Float64MultiArray
 
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS
 
     def on(m):
         own = len(m.layout.dim) > 0 and m.layout.dim[0].label == tag
@@ -320,8 +320,8 @@ def test_watchdog_zeros_when_commands_stop_and_yields_when_they_resume(ros):
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray
 
-    from wheelarm_control.effort_watchdog import EffortWatchdog
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.effort_watchdog import EffortWatchdog
+    from wheelarm_control.ros.qos import COMMAND_QOS
 
     # (0.25 s, not the default 0.1 s: a loaded test machine can stall a stream for 0.1 s)
     timeout_s, rate_hz = 0.25, 50.0

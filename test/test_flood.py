@@ -25,8 +25,8 @@ def test_a_flood_faults_closes_the_topic_and_reset_reopens_it(ros, monkeypatch):
     from sensor_msgs.msg import Imu
     from std_srvs.srv import Trigger
 
-    import wheelarm_control.node_inputs as node_inputs
-    from wheelarm_control.node import ControllerNode
+    import wheelarm_control.ros.node_inputs as node_inputs
+    from wheelarm_control.ros.node import ControllerNode
 
     ctrl = ros.add(ControllerNode(context=ros.context))  # active, waiting for its sensors
     assert ctrl.lifecycle_state() == "active" and "imu/data" in ctrl._subs
@@ -60,8 +60,8 @@ def test_a_flood_faults_closes_the_topic_and_reset_reopens_it(ros, monkeypatch):
 def test_a_steady_1khz_imu_is_no_flood(ros, monkeypatch):
     from sensor_msgs.msg import Imu
 
-    import wheelarm_control.node_inputs as node_inputs
-    from wheelarm_control.node import ControllerNode
+    import wheelarm_control.ros.node_inputs as node_inputs
+    from wheelarm_control.ros.node import ControllerNode
 
     ctrl = ros.add(ControllerNode(context=ros.context))
     now = [1000.0]

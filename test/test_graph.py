@@ -7,7 +7,7 @@ import pytest
 from ros_helpers import PERIOD_NS, ScriptedRobot
 from test_node_controller import make_controller
 
-from wheelarm_control.startup_watch import clock_sources, co_publishers, other_commanders
+from wheelarm_control.ros.startup_watch import clock_sources, co_publishers, other_commanders
 
 SMC, FAULT = 1, 3
 
@@ -39,7 +39,7 @@ def test_clock_sources_rule():
 
 
 def test_a_second_commander_faults_the_controller_and_is_named(ros):
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS
     from wheelarm_msgs.msg import MotorCommand
 
     ctrl = make_controller(ros)
@@ -73,7 +73,7 @@ def test_a_second_clock_source_is_named(ros, n_clocks):
     import rclpy
     from rosgraph_msgs.msg import Clock
 
-    from wheelarm_control.qos import CLOCK_PUB_QOS
+    from wheelarm_control.ros.qos import CLOCK_PUB_QOS
 
     ctrl = make_controller(ros)
     robot = ScriptedRobot(ros)  # one /clock publisher

@@ -22,7 +22,7 @@ FAULT, IDLE, SMC, LQR = 3, 0, 1, 2
 def make_controller(ros, *, autostart=True, params=None, cli_args=None):
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
 
     overrides = [Parameter("use_sim_time", value=True), Parameter("autostart", value=autostart)]
     overrides += [Parameter(k, value=v) for k, v in (params or {}).items()]
@@ -176,7 +176,7 @@ def test_configure_fails_on_invalid_parameters_and_node_stays(ros):
 def test_diagnostics_about_once_per_second(rig, ros):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-    from wheelarm_control.qos import DIAGNOSTICS_QOS
+    from wheelarm_control.ros.qos import DIAGNOSTICS_QOS
 
     _ctrl, robot = rig
     diags: list = []
@@ -371,7 +371,7 @@ def test_changed_params_file_changes_the_node(ros, tmp_path):
 
 
 def _from_params_file(ros, path):
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
 
     # as `ros2 run wheelarm_control controller --ros-args --params-file <path>`
     return ControllerNode(context=ros.context, cli_args=["--ros-args", "--params-file", str(path)])

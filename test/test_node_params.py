@@ -287,7 +287,7 @@ ERROR_LINE = "[ERROR]"
 def _node(ros, *, params=None, cli_args=None, **kwargs):
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
 
     overrides = [Parameter("use_sim_time", value=True)]
     overrides += [Parameter(k, value=v) for k, v in (params or {}).items()]
@@ -378,7 +378,7 @@ def test_a_refused_start_value_keeps_the_default_until_set(ros, capfd):
 def test_an_unforeseen_exception_in_configure_is_one_error_line(ros, capfd, monkeypatch):
     from rclpy.lifecycle import TransitionCallbackReturn
 
-    import wheelarm_control.node as node_mod
+    import wheelarm_control.ros.node as node_mod
 
     ctrl = _node(ros, params={"autostart": False})
 

@@ -21,7 +21,7 @@ class FakeController:
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu, JointState
 
-        from wheelarm_control.qos import COMMAND_QOS
+        from wheelarm_control.ros.qos import COMMAND_QOS
         from wheelarm_msgs.msg import MotorCommand
 
         self.ros = ros

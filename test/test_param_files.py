@@ -52,7 +52,7 @@ def test_rerun_reads_the_stored_controller_yaml_in_the_any_node_form():
 
 
 def test_rclpy_applies_the_files_under_a_namespace_and_another_name(ros, tmp_path: Path):
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
     from wheelarm_sim.node import SimulatorNode
 
     ctl, sim = tmp_path / "ctl.yaml", tmp_path / "sim.yaml"

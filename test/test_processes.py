@@ -37,7 +37,7 @@ def test_two_processes_complete_the_transformation_in_lockstep(ros, ros_env, tmp
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from wheelarm_control.qos import COMMAND_QOS, SENSOR_SUB_QOS, STATE_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS, SENSOR_SUB_QOS, STATE_QOS
     from wheelarm_msgs.msg import ControllerState, MotorCommand
 
     env = ros_env(ros.domain_id)

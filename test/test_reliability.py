@@ -194,7 +194,7 @@ def test_reset_is_refused_when_finalized(ros):
 def _controller(ros, name: str = "controller", **params):
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
 
     overrides = [Parameter("use_sim_time", value=True)]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
@@ -270,7 +270,7 @@ def test_the_effort_watchdogs_zeros_do_not_fault_the_controller(ros):
     """The watchdog is a co-publisher that sends zeros only: the controller drives on."""
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.effort_watchdog import EffortWatchdog
+    from wheelarm_control.ros.effort_watchdog import EffortWatchdog
 
     ctrl = _controller(ros, "ctl", command_interface="effort")
     # the pause below stops /clock for 2.5 s, which the clock watch faults (its own test is
@@ -294,7 +294,7 @@ def test_the_effort_watchdogs_zeros_do_not_fault_the_controller(ros):
 
 
 def test_co_publishers_are_told_by_gid_not_by_name():
-    from wheelarm_control.startup_watch import co_publishers, other_commanders
+    from wheelarm_control.ros.startup_watch import co_publishers, other_commanders
 
     me = "/controller"
     assert co_publishers([(me, "aa")], me) == []
@@ -316,7 +316,7 @@ def test_co_publishers_are_told_by_gid_not_by_name():
 def _dog(ros, **params):
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.effort_watchdog import EffortWatchdog
+    from wheelarm_control.ros.effort_watchdog import EffortWatchdog
 
     overrides = [Parameter(k, value=v) for k, v in params.items()]
     return ros.add(EffortWatchdog(context=ros.context, parameter_overrides=overrides))
@@ -326,7 +326,7 @@ def _commander(ros):
     import rclpy
     from std_msgs.msg import Float64MultiArray
 
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS
 
     node = ros.add(rclpy.create_node("commander", context=ros.context))
     pub = node.create_publisher(Float64MultiArray, "effort_controller/commands", COMMAND_QOS)
@@ -595,7 +595,7 @@ def test_the_simulator_cuts_the_log_line_of_a_huge_effort_command(ros, capfd):
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray
 
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS
     from wheelarm_sim.node import SimulatorNode
 
     sim = ros.add(

@@ -286,7 +286,7 @@ def test_no_request_kills_the_node_and_the_wire_stays_safe(context, interface, a
     import rclpy.publisher
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
     from wheelarm_msgs.msg import ControllerState, MotorCommand
 
     wire: list = []

@@ -26,7 +26,7 @@ import yaml
 from ros_helpers import call
 
 from conftest import CONFIG_DIR, next_domain_id
-from wheelarm_control.startup_watch import clock_mismatch, missing_sensors
+from wheelarm_control.ros.startup_watch import clock_mismatch, missing_sensors
 from wheelarm_sim.node import REALTIME_BEHIND
 
 LIB = Path(sys.prefix) / "lib"
@@ -109,7 +109,7 @@ class Robot:
         import rclpy
         from sensor_msgs.msg import JointState
 
-        from wheelarm_control.qos import SENSOR_SUB_QOS, STATE_QOS
+        from wheelarm_control.ros.qos import SENSOR_SUB_QOS, STATE_QOS
         from wheelarm_msgs.msg import ControllerState
 
         self.ns = ns
@@ -296,7 +296,7 @@ def test_two_robots_under_r1_and_r2_on_one_domain(ros, procs, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from rcl_interfaces.srv import GetParameters
 
-    from wheelarm_control.qos import DIAGNOSTICS_QOS
+    from wheelarm_control.ros.qos import DIAGNOSTICS_QOS
 
     shipped = {name: str(CONFIG_DIR / name) for name in ("simulator.yaml", "controller.yaml")}
     sim2 = _params_file(tmp_path / "sim2.yaml", "simulator.yaml", initial_q3_deg=-110.0)

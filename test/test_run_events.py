@@ -58,7 +58,7 @@ def test_run_log_says_each_event_once():
 def make_controller(ros):
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
 
     overrides = [Parameter("use_sim_time", value=True), Parameter("autostart", value=True)]
     return ros.add(ControllerNode(context=ros.context, parameter_overrides=overrides))

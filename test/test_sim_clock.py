@@ -20,7 +20,7 @@ LIVE_MODES = (1, 2)  # SMC, LQR
 def start_pair(ros, use_sim_time: bool):
     from rclpy.parameter import Parameter
 
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
     from wheelarm_sim.node import SimulatorNode
 
     sim = ros.add(

@@ -1,6 +1,6 @@
 """What the controller node says about a run: one line per event, pure (no rclpy).
 
-The node (:mod:`wheelarm_control.node`) feeds every tick's mode, time and estimate to
+The node (:mod:`wheelarm_control.ros.node`) feeds every tick's mode, time and estimate to
 :meth:`RunLog.tick` and logs the lines it returns, at their level:
 
 * ``SMC started at t = ...``: the first tick in SMC (every sensor has arrived);

@@ -1,6 +1,6 @@
 """One control tick, pure: newest samples in, command and state out.
 
-The controller node (:mod:`wheelarm_control.node`) keeps only the ROS objects; its
+The controller node (:mod:`wheelarm_control.ros.node`) keeps only the ROS objects; its
 subscriptions decode messages (:mod:`wheelarm_control.conventions`) into a
 :class:`Samples`, and its timer calls :func:`tick` once per period. ``rerun`` (the
 bag tool) and the tests call the same function on recorded or scripted samples::

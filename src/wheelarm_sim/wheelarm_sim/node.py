@@ -73,8 +73,8 @@ from std_msgs.msg import Float64MultiArray
 from wheelarm_control.conventions import ImuMount, pitch_quaternion, set_stamp, stamp_ns
 from wheelarm_control.effort import EFFORT_TOPIC
 from wheelarm_control.log_text import values_text
-from wheelarm_control.node_guard import guard_services
-from wheelarm_control.qos import (
+from wheelarm_control.ros.node_guard import guard_services
+from wheelarm_control.ros.qos import (
     CLOCK_PUB_QOS,
     COMMAND_QOS,
     SENSOR_PUB_QOS,
@@ -82,7 +82,7 @@ from wheelarm_control.qos import (
     no_events_pub,
     no_events_sub,
 )
-from wheelarm_control.spin import run_node
+from wheelarm_control.ros.spin import run_node
 from wheelarm_msgs.msg import MotorCommand
 
 from .sim_params import DESCRIPTIONS, SimulatorParams

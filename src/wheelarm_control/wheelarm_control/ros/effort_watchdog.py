@@ -40,10 +40,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .effort import EFFORT_TOPIC
-from .log_text import values_text
+from ..effort import EFFORT_TOPIC
+from ..log_text import values_text
+from ..param_schema import ParamSpec, check_value
 from .node_guard import guard_services
-from .param_schema import ParamSpec, check_value
 from .qos import COMMAND_QOS, no_events_pub, no_events_sub
 from .spin import run_node
 

@@ -1,7 +1,7 @@
 """The ``controller`` executable's entry: arguments, the spin, the exit (rclpy).
 
-``ros2 run wheelarm_control controller`` runs :func:`wheelarm_control.node.main`,
-which is :func:`run` with :class:`wheelarm_control.node.ControllerNode` (this module
+``ros2 run wheelarm_control controller`` runs :func:`wheelarm_control.ros.node.main`,
+which is :func:`run` with :class:`wheelarm_control.ros.node.ControllerNode` (this module
 does not import the node: it is handed the class).
 """
 
@@ -11,8 +11,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from ..supervisor import Mode
 from .spin import rcl_message, run_node
-from .supervisor import Mode
 
 __all__ = ["EXIT_ACK_TIMEOUT_S", "rcl_message", "run"]
 

@@ -207,7 +207,7 @@ class StartupWatch:
     sensors : sequence of str
         The sensor topics (relative names, resolved against the node).
     command_out : callable
-        Returns the node's :class:`~wheelarm_control.command_out.CommandOut` (None
+        Returns the node's :class:`~wheelarm_control.ros.command_out.CommandOut` (None
         when unconfigured): its interface, publisher and recent commands.
     refuse : callable
         Called with the line when another commander is found (the tick faults).

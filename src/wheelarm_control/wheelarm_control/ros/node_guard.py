@@ -25,7 +25,7 @@ from typing import Any
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import SetParametersResult
 
-from .log_text import cut
+from ..log_text import cut
 
 __all__ = ["change_state_refusal", "guard_services", "refuse_response"]
 

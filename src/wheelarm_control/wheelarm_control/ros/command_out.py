@@ -24,8 +24,8 @@ from std_msgs.msg import Float64MultiArray
 
 from wheelarm_msgs.msg import MotorCommand
 
-from .conventions import set_stamp
-from .effort import EFFORT_TOPIC, EffortMap
+from ..conventions import set_stamp
+from ..effort import EFFORT_TOPIC, EffortMap
 from .qos import COMMAND_QOS, no_events_pub
 
 __all__ = ["RECENT", "CommandOut"]

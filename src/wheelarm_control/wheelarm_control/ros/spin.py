@@ -120,7 +120,7 @@ def run_node(
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from .errors import ParamError
+    from ..errors import ParamError
 
     argv = list(sys.argv if argv is None else argv)
     try:

@@ -2,7 +2,7 @@
 
 :func:`descriptor` builds a parameter's ``ParameterDescriptor`` from its schema row
 (:data:`wheelarm_control.node_params.SCHEMA`); :class:`ParameterCallbacks` is the part
-of :class:`wheelarm_control.node.ControllerNode` that declares the parameters, warns
+of :class:`wheelarm_control.ros.node.ControllerNode` that declares the parameters, warns
 about start-up values that go nowhere and validates then applies ``ros2 param set``
 (pre-set: integers for doubles; on-set: validate the whole batch, change nothing;
 post-set: apply atomically). The rules themselves are pure, in ``node_params``.
@@ -20,9 +20,9 @@ from rcl_interfaces.msg import (
 )
 from rclpy.parameter import Parameter
 
-from .conventions import JointMap
-from .errors import ParamError
-from .node_params import (
+from ..conventions import JointMap
+from ..errors import ParamError
+from ..node_params import (
     SCHEMA,
     build_runtime,
     coerce_integers,
@@ -35,7 +35,7 @@ from .node_params import (
 )
 
 if TYPE_CHECKING:  # (annotations only)
-    from .param_schema import ParamSpec
+    from ..param_schema import ParamSpec
 
 __all__ = ["ParameterCallbacks", "descriptor"]
 

@@ -1,12 +1,12 @@
 """The controller node's services (rclpy, std_srvs/Trigger): ``~/start``, ``~/stop``, ``~/reset``.
 
-:class:`TriggerServices` is the part of :class:`wheelarm_control.node.ControllerNode`
+:class:`TriggerServices` is the part of :class:`wheelarm_control.ros.node.ControllerNode`
 that creates the three services and answers them. ``~/start`` configures and
 activates as needed, or restarts the transformation when active; ``~/stop``
 deactivates (zero current); ``~/reset`` clears a fault and restarts the estimator and
 supervisor. No handler raises: a failure is ``success = False`` with the reason, and
 every service of the node (the lifecycle and parameter services too) is guarded by
-:func:`wheelarm_control.node_guard.guard_services`: a request is always answered.
+:func:`wheelarm_control.ros.node_guard.guard_services`: a request is always answered.
 """
 
 from __future__ import annotations

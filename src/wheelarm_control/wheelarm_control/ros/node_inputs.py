@@ -1,6 +1,6 @@
 """The controller node's sensor callbacks (sensor_msgs): decode, store, never raise.
 
-:class:`SensorInputs` is the part of :class:`wheelarm_control.node.ControllerNode` that
+:class:`SensorInputs` is the part of :class:`wheelarm_control.ros.node.ControllerNode` that
 the ``imu/data``, ``gyro/data`` and ``joint_states`` subscriptions call. Each callback
 passes its message and the receive time (node clock) to the pure decoding that the bag
 tools use too (:func:`wheelarm_control.sensor_decoding.decode_sensor`), which fills the
@@ -15,7 +15,7 @@ from typing import Any
 
 from sensor_msgs.msg import Imu, JointState
 
-from .sensor_decoding import decode_sensor
+from ..sensor_decoding import decode_sensor
 
 __all__ = ["SensorInputs"]
 

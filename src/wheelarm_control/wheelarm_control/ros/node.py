@@ -10,9 +10,9 @@ per control period, fills reused messages and publishes them.
 The sensor conventions (frames, signs, what each field means) are those of
 :mod:`wheelarm_control.conventions`; the tick is :func:`wheelarm_control.tick.tick`;
 parameters and their validation are :mod:`wheelarm_control.node_params` (pure) and
-:mod:`wheelarm_control.node_param_callbacks` (declaration, the set-parameter callbacks);
-the services are :mod:`wheelarm_control.node_services`; the executable's run and exit
-are :mod:`wheelarm_control.controller_main`.
+:mod:`wheelarm_control.ros.node_param_callbacks` (declaration, the set-parameter callbacks);
+the services are :mod:`wheelarm_control.ros.node_services`; the executable's run and exit
+are :mod:`wheelarm_control.ros.controller_main`.
 
 Safety: a sensor not received within ``sensor_timeout_periods`` control periods,
 a NaN/Inf anywhere in an input, unknown/missing/duplicate joint names or
@@ -44,17 +44,20 @@ from sensor_msgs.msg import Imu, JointState
 
 from wheelarm_msgs.msg import ControllerState
 
+from ..conventions import JointMap, set_stamp
+from ..diagnostics import controller_status
+from ..errors import ParamError
+from ..flood import FloodGate
+from ..log_text import cut
+from ..node_params import Runtime, build_runtime, design_lines, one_line
+from ..run_log import RunLog
+from ..supervisor import Mode, SupervisorState, fault
+from ..tick import SENSORS, Samples, TickOutput, initial_tick_state, tick
 from .clock_watch import ClockWatch
 from .command_out import CommandOut
 from .controller_main import run
-from .conventions import JointMap, set_stamp
-from .diagnostics import controller_status
-from .errors import ParamError
-from .flood import FloodGate
-from .log_text import cut
 from .node_inputs import SensorInputs
 from .node_param_callbacks import ParameterCallbacks
-from .node_params import Runtime, build_runtime, design_lines, one_line
 from .node_services import TriggerServices
 from .qos import (
     DIAGNOSTICS_QOS,
@@ -64,10 +67,7 @@ from .qos import (
     no_events_pub,
     no_events_sub,
 )
-from .run_log import RunLog
 from .startup_watch import StartupWatch
-from .supervisor import Mode, SupervisorState, fault
-from .tick import SENSORS, Samples, TickOutput, initial_tick_state, tick
 
 __all__ = ["ControllerNode", "main"]
 
