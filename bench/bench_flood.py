@@ -42,7 +42,7 @@ import sys, time, rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Imu, JointState
 from wheelarm_control.conventions import pitch_quaternion
-from wheelarm_control.qos import SENSOR_PUB_QOS, SENSOR_SUB_QOS
+from wheelarm_control.ros.qos import SENSOR_PUB_QOS, SENSOR_SUB_QOS
 rclpy.init()
 node = rclpy.create_node("flooder")
 pub = node.create_publisher(Imu, "imu/data", SENSOR_PUB_QOS)
@@ -106,7 +106,7 @@ def run_rate(args: argparse.Namespace, env: dict[str, str], rate: float) -> None
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from wheelarm_control.qos import COMMAND_QOS, STATE_QOS
+    from wheelarm_control.ros.qos import COMMAND_QOS, STATE_QOS
     from wheelarm_msgs.msg import ControllerState, MotorCommand
 
     ctrl_cmd = [str(VENV / "lib/wheelarm_control/controller")]

@@ -199,7 +199,7 @@ def test_cli_writes_a_loadable_file_and_refuses_to_replace_it(tmp_path: Path, ca
 def numpy_run():
     """The oracle: the numpy model's closed loop (1 kHz RK4, 100 Hz controller on the true
     state), the paper's design from q3(0) = -120 deg."""
-    from wheelarm_control.supervisor import make_config
+    from wheelarm_control.controller_config import make_config
     from wheelarm_sim.closed_loop import simulate
     from wheelarm_sim.plant import initial_state
 
@@ -425,8 +425,8 @@ def test_nodes_stand_the_robot_up_from_four_wheels(ros):
 def test_lockstep_twin_matches_the_nodes_figures():
     """run_lockstep (the nodes' loop without ROS) on the same set-up: upright, the paper's
     design too (measured: switch 3.35 s, upright from 6.33 s, 218.1 deg of wheel)."""
+    from wheelarm_control.controller_config import make_config
     from wheelarm_control.params import load_controller_params
-    from wheelarm_control.supervisor import make_config
     from wheelarm_sim.lockstep import run_lockstep
 
     cfg, _run, _ = _four_wheels_run(10.0)

@@ -10,8 +10,7 @@ import pytest
 import yaml
 
 from conftest import CONFIG_DIR, REPO_ROOT
-from wheelarm_bag.rerun import run_params
-from wheelarm_bag.series import BagRun
+from wheelarm_bag.series import BagRun, run_params
 from wheelarm_control.params import ControllerParams, load_controller_params
 
 #: The ROS parameter files of the stack's nodes (robot.yaml is a plain mapping, read by
@@ -53,7 +52,7 @@ def test_rerun_reads_the_stored_controller_yaml_in_the_any_node_form():
 
 
 def test_rclpy_applies_the_files_under_a_namespace_and_another_name(ros, tmp_path: Path):
-    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.ros.node import ControllerNode
     from wheelarm_sim.node import SimulatorNode
 
     ctl, sim = tmp_path / "ctl.yaml", tmp_path / "sim.yaml"

@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 import time
 
-from wheelarm_control.clock_watch import CLOCK_TIMEOUT_S
 from wheelarm_control.period_watch import (
     DEGRADED_WINDOW_S,
     LOST_MIN_S,
@@ -20,6 +19,7 @@ from wheelarm_control.period_watch import (
     lost_after_s,
     period_lost,
 )
+from wheelarm_control.ros.clock_watch import CLOCK_TIMEOUT_S
 
 LIVE_MODES = (1, 2)
 FAULT = 3
@@ -191,8 +191,8 @@ def driving_pair(ros):
     """A controller (wall time) and a real-time simulator in this process, in SMC/LQR."""
     import rclpy
 
-    from wheelarm_control.node import ControllerNode
-    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_control.ros.node import ControllerNode
+    from wheelarm_control.ros.qos import COMMAND_QOS
     from wheelarm_msgs.msg import MotorCommand
     from wheelarm_sim.node import SimulatorNode
 

@@ -12,7 +12,7 @@ The paper (Section VI) reports the largest wheel angle during the transformation
 job's report, the simulator node's summary): :data:`UPRIGHT`, |q1| and |q3| within
 0.5 deg and |dq2| within 0.5 deg/s; a run is **upright at t** (:func:`settle_time`)
 when it is inside that band from t to its end. (The Monte Carlo's *success*,
-``wheelarm_tools.outcome.SuccessCriterion``, is another, named rule: 1 deg, 1 deg/s on
+``wheelarm_control.outcome.SuccessCriterion``, is another, named rule: 1 deg, 1 deg/s on
 every rate, at the deadline, never clipped.)
 
 **The verdict** (:func:`verdict`, :class:`Verdict`) is the one line a run ends with:
@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ShapeError
+from .supervisor import Mode
 
 __all__ = [
     "EXIT_CODES",
@@ -52,9 +53,9 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: Values of ``Mode.LQR`` and ``Mode.FAULT`` in wheelarm_control.supervisor and wheelarm_msgs.
-MODE_LQR = 2
-MODE_FAULT = 3
+#: Values of ``Mode.LQR`` and ``Mode.FAULT`` (wheelarm_control.supervisor, wheelarm_msgs).
+MODE_LQR = int(Mode.LQR)
+MODE_FAULT = int(Mode.FAULT)
 
 _HALF_DEG = math.radians(0.5)
 

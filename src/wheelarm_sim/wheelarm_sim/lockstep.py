@@ -85,12 +85,11 @@ def run_lockstep(
     run.start()
     tc = tick_config(cfg)
     state = initial_tick_state()
-    x_est: tuple[float, ...] = ()
     saturated = 0
     out = None
     while True:
-        out = tick(tc, sm, state, run.now_ns, x_est)
-        state, x_est = out.state, out.x
+        out = tick(tc, sm, state, run.now_ns)
+        state = out.state
         saturated += out.saturated
         if out.mode == Mode.FAULT:
             run.note_fault(out.fault_reason or "the controller reported FAULT")

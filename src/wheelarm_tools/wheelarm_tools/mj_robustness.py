@@ -19,7 +19,7 @@ design's SMC and LQR, the study's sensor chain
    the command's stamp);
 6. the seed of the run's sensor noise.
 
-Success is :class:`~wheelarm_tools.outcome.SuccessCriterion` at the deadline (upright
+Success is :class:`~wheelarm_control.outcome.SuccessCriterion` at the deadline (upright
 and at rest, no fall, no fault, finite; never clipped at a current limit unless
 ``allow_clipping``), as in today's study. MuJoCo's integrator is ``implicitfast``
 (3x RK4's speed; the agreement with the numpy model stays inside issue 22's
@@ -44,14 +44,14 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from wheelarm_control.controller_config import make_config
 from wheelarm_control.errors import ParamError
+from wheelarm_control.outcome import Outcome, SuccessCriterion, confidence_interval, evaluate
 from wheelarm_control.params import ControllerParams, RobotParams
-from wheelarm_control.supervisor import make_config
 from wheelarm_sim.sensors import SensorParams
 from wheelarm_sim.sim_params import SimulatorParams
 from wheelarm_sim.sweep import process_pool
 
-from .outcome import Outcome, SuccessCriterion, confidence_interval, evaluate
 from .robustness import DEFAULT_SENSORS
 
 __all__ = [

@@ -10,9 +10,9 @@ per control period, fills reused messages and publishes them.
 The sensor conventions (frames, signs, what each field means) are those of
 :mod:`wheelarm_control.conventions`; the tick is :func:`wheelarm_control.tick.tick`;
 parameters and their validation are :mod:`wheelarm_control.node_params` (pure) and
-:mod:`wheelarm_control.node_param_callbacks` (declaration, the set-parameter callbacks);
-the services are :mod:`wheelarm_control.node_services`; the executable's run and exit
-are :mod:`wheelarm_control.controller_main`.
+:mod:`wheelarm_control.ros.node_param_callbacks` (declaration, the set-parameter callbacks);
+the services are :mod:`wheelarm_control.ros.node_services`; the executable's run and exit
+are :mod:`wheelarm_control.ros.controller_main`.
 
 Safety: a sensor not received within ``sensor_timeout_periods`` control periods,
 a NaN/Inf anywhere in an input, unknown/missing/duplicate joint names or
@@ -33,7 +33,6 @@ restarts the transformation when active; ``~/stop`` deactivates (zero current);
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -43,21 +42,24 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Imu, JointState
 
+from wheelarm_control.period_watch import PeriodWatch, lost_after_s
 from wheelarm_msgs.msg import ControllerState
 
+from ..conventions import JointMap, set_stamp
+from ..diagnostics import controller_status
+from ..errors import ParamError
+from ..flood import FloodGate
+from ..log_text import cut
+from ..node_params import Runtime, build_runtime, design_lines, one_line
+from ..run_log import RunLog
+from ..supervisor import Mode, SupervisorState, fault
+from ..tick import SENSORS, Samples, TickOutput, initial_tick_state, tick
 from .clock_watch import ClockWatch
 from .command_out import CommandOut
 from .controller_main import run
-from .conventions import JointMap, set_stamp
-from .diagnostics import controller_status
-from .errors import ParamError
-from .flood import FloodGate
-from .log_text import cut
 from .node_inputs import SensorInputs
 from .node_param_callbacks import ParameterCallbacks
-from .node_params import Runtime, build_runtime, design_lines, one_line
 from .node_services import TriggerServices
-from .period_watch import PeriodWatch, lost_after_s
 from .qos import (
     DIAGNOSTICS_QOS,
     SENSOR_SUB_QOS,
@@ -66,10 +68,7 @@ from .qos import (
     no_events_pub,
     no_events_sub,
 )
-from .run_log import RunLog
 from .startup_watch import StartupWatch
-from .supervisor import Mode, SupervisorState, fault
-from .tick import SENSORS, Samples, TickOutput, initial_tick_state, tick
 
 __all__ = ["ControllerNode", "main"]
 
@@ -340,7 +339,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         sensors = (
             (Imu, "imu/data", self._on_imu),
             (JointState, "joint_states", self._on_joints),
-            *(() if self._rt.rate_from_imu else ((Imu, "gyro/data", self._on_gyro),)),
+            *(() if self._rt.sensors.rate_from_imu else ((Imu, "gyro/data", self._on_gyro),)),
         )
         for msg_type, topic, callback in sensors:
             if topic not in self._subs:
@@ -392,7 +391,6 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         if self._rt is not None:
             self._subscribe_sensors()  # again, those a flood closed
         self._joints = JointMap(self._rt.joint_names if self._rt else ("",) * 4)
-        self._x: tuple[float, ...] = (math.nan,) * 6
         # counters (diagnostics, controller/state)
         self._ticks = 0
         self._saturated_ticks = 0
@@ -431,9 +429,8 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             return
         if self._flooded:
             self._close_flooded()
-        out = tick(rt.tick, self._samples, self._state, now_ns, self._x)
+        out = tick(rt.tick, self._samples, self._state, now_ns)
         self._state = out.state
-        self._x = out.x
         self._ticks += 1
         if out.saturated:
             self._saturated_ticks += 1
@@ -496,7 +493,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         """The ~1 Hz /diagnostics status (mode, counters, per-side joints, design)."""
         sup = self._state.sup
         level, message, values = controller_status(
-            rt, mode, sup, self._x, self._samples.joint_pos_rad,
+            rt, mode, sup, self._state.x, self._samples.joint_pos_rad,
             self._ticks, self._saturated_ticks, self._compute_max_s, self._samples,
         )  # fmt: skip
         status = DiagnosticStatus()
