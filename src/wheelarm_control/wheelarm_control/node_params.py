@@ -340,7 +340,14 @@ def design_lines(rt: Runtime) -> list[tuple[bool, str]]:
             else f"Assumption 1 holds: {margins}",
         ),
         (True, f"Theorem 1: gamma = {rt.gamma:.6g}; K_lq = {rt.cfg.K_lq.round(4).tolist()}"),
-    ]
+    ] + (robust_lines(rt) if rt.cfg.law.name == "robust" else [])
+
+
+def robust_lines(rt: Runtime) -> list[tuple[bool, str]]:
+    """The robust law's checkable margins (:mod:`wheelarm_control.robust_margins`)."""
+    from .robust_margins import margin_lines, robust_margins
+
+    return margin_lines(robust_margins(rt.cfg.robot, rt.cfg.ctrl))
 
 
 # ------------------------------------------------------------------ start-up checks

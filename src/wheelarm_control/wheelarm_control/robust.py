@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from .laws import LawStep, PaperSmc
 from .model import whole_body
 from .params import ControllerParams, RobotParams
+from .robust_margins import check_robust_design, robust_margins
 from .smc import SmcLean, _terms, sliding_lean
 
 __all__ = ["ESO_STATE_SIZE", "RobustSmc", "reaching_scale", "reaching_scale_batch"]
@@ -102,6 +103,8 @@ class RobustSmc(PaperSmc):
 
     def __init__(self, robot: RobotParams, ctrl: ControllerParams, det_B_min_rel: float) -> None:
         super().__init__(robot, ctrl, det_B_min_rel)
+        # refuse an observer that is certainly unstable (the other margins are logged)
+        check_robust_design(robust_margins(robot, ctrl))
         T = 1.0 / ctrl.rate_hz
         w = ctrl.eso_bandwidth_rad_s
         self.T = T
