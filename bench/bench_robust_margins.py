@@ -65,7 +65,10 @@ def main() -> None:
             f"95 % {np.percentile(e, 95):.2f}, max {e.max():.2f} rad/s^2"
         )
     mus = np.concatenate(
-        [gamma_eigenvalues(robot, r, ctrl, start_state(q)) for r, q in zip(robots, q30, strict=True)]
+        [
+            gamma_eigenvalues(robot, r, ctrl, start_state(q))
+            for r, q in zip(robots, q30, strict=True)
+        ]
         + [gamma_eigenvalues(robot, r, ctrl, (0.0,) * 6) for r in robots]
     )
     print(

@@ -54,7 +54,9 @@ I_RATED_WHEEL_A = 20.0
 MAX_SENSOR_TIMEOUT_S = 0.5
 
 #: Largest observer bandwidth times control period of the robust law (its discrete
-#: error dynamics have a double pole at 1 - w T; beyond 0.4 the noise dominates d_hat).
+#: error dynamics, z^2 - (2 - 2 a - a^2) z + (1 - 2 a) with a = w T, are stable for
+#: a < 2 sqrt(2) - 2 = 0.83; at 0.4 their poles are 0.79 and 0.25, and beyond it the
+#: noise dominates d_hat; robust_margins.py).
 ESO_WT_MAX = 0.4
 
 #: Bound of the surface weights and reaching gains (lambda1..3, k1, k2).

@@ -294,7 +294,8 @@ class ControllerParams:
             "eso_bandwidth_rad_s",
             v["eso_bandwidth_rad_s"],
             f"must be <= {ESO_WT_MAX * f['rate_hz']:g} at rate_hz = {f['rate_hz']:g} "
-            f"(w T = {wt:g}; the observer's double pole 1 - w T needs w T <= {ESO_WT_MAX:g})",
+            f"(w T = {wt:g}; the cap {ESO_WT_MAX:g} keeps noise out of d_hat and the observer's "
+            "poles inside 0.79, far from its stability limit w T < 0.83)",
         )
         # the inverse of to_mapping: *_deg / *_deg_s keys become *_rad / *_rad_s fields
         out: dict[str, Any] = {}

@@ -1,3 +1,4 @@
+# ruff: noqa: N803, N806, N815 (the paper's symbols: w T, A, B)
 """The checkable assumptions of the robust law, as pure functions (configure logs them).
 
 The argument is in ``docs/ROBUST_DESIGN.md`` ("The stability argument"); each figure it

@@ -1,3 +1,4 @@
+# ruff: noqa: N806 (the paper's symbols: w T, A, B)
 """The lumped model error d of the sliding dynamics along a simulated run (measurement).
 
 On the plant, between two control ticks k and k+1 (period T, command u_k held),
