@@ -38,6 +38,7 @@ from wheelarm_control.supervisor import (
     with_law,
 )
 
+from .drives import DisturbedPlant, DriveEffects
 from .observers import Observer, OutcomeStats, Recorder, with_progress
 from .plant import (
     PlantOptions,
@@ -178,6 +179,23 @@ def run(
     return LoopEnd(final, state, nonfinite)
 
 
+def _with_effects(
+    plant: PlantOptions | None,
+    effects: DriveEffects | None,
+    rate_hz: float | None,
+    n: int,
+    observers: list[Observer],
+) -> Any:
+    """The plant with the drive effects (also watching the loop), or the plant itself."""
+    if effects is None or not effects.any:
+        return plant
+    if rate_hz is None:
+        raise ParamError("effects: the drive effects act per control tick; not with rate_hz None")
+    disturbed = DisturbedPlant(plant or PlantOptions(), effects, 1.0 / rate_hz, n)
+    observers.insert(0, disturbed)
+    return disturbed
+
+
 # ------------------------------------------------------------------ simulate
 
 
@@ -225,6 +243,7 @@ def simulate(
     plant: PlantOptions | None = None,
     record_every: int = 1,
     controller: str | None = None,
+    effects: DriveEffects | None = None,
 ) -> SimResult:
     """Closed-loop simulation of the controller and the plant, batched, with time series.
 
@@ -248,6 +267,8 @@ def simulate(
         Record every this many RK4 steps (>= 1).
     controller : str or None
         A level-1 law in place of cfg's (``"smc"``, ``"baseline"``); None = cfg's.
+    effects : DriveEffects or None
+        Unmatched disturbances and drive effects (:mod:`wheelarm_sim.drives`).
 
     Returns
     -------
@@ -263,6 +284,8 @@ def simulate(
     if controller is not None:
         cfg = with_law(cfg, controller)
     rec = Recorder(record_every)
+    observers: list[Observer] = [rec]
+    plant = _with_effects(plant, effects, rate_hz, x0a.reshape(-1, 6).shape[0], observers)
     end = run(
         cfg,
         x0a.reshape(-1, 6),
@@ -270,7 +293,7 @@ def simulate(
         dt_s=dt_s,
         rate_hz=rate_hz,
         plant=plant,
-        observers=[rec],
+        observers=observers,
     )
     n = x0a.reshape(-1, 6).shape[0]
     x_rec = rec.series("x", n, (6,))
@@ -358,6 +381,7 @@ def closed_loop(
     push: PlantOptions | None = None,
     dt_s: float = 1e-3,
     record_every: int | None = None,
+    effects: DriveEffects | None = None,
 ) -> LoopResult:
     """Closed loop of N runs: sampled controller (held), sensor chain, RK4 plant.
 
@@ -385,6 +409,8 @@ def closed_loop(
         RK4 step [s].
     record_every : int, optional
         Record every this many control ticks (None = no time series).
+    effects : DriveEffects, optional
+        Unmatched disturbances and drive effects (:mod:`wheelarm_sim.drives`).
 
     Returns
     -------
@@ -433,13 +459,14 @@ def closed_loop(
     if record_every is not None:
         rec = Recorder(record_every * sub)
         observers.append(rec)
+    plant = _with_effects(opts, effects, cfg.ctrl.rate_hz, n, observers)
     end = run(
         cfg,
         xa,
         duration_s,
         dt_s=dt_s,
         rate_hz=cfg.ctrl.rate_hz,
-        plant=opts,
+        plant=plant,
         sensors=chain,
         observers=observers,
         park_nonfinite=True,
