@@ -78,6 +78,7 @@ from .cli_common import (
     plan_outputs,
     print_json,
 )
+from .cli_drives import add_effects, add_plant, effects_of, plant_of
 from .cli_studies import (
     add_limits,
     add_out_json,
@@ -88,6 +89,7 @@ from .cli_studies import (
     cmd_robustness,
 )
 from .cli_tune import add_tune, cmd_tune
+from .cli_worstcase import add_worstcase, cmd_worstcase
 from .preflight import check_range
 
 if TYPE_CHECKING:
@@ -160,6 +162,8 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
         help="the plant: RK4 of the model (default), MuJoCo on a floor with contacts, or "
         "MuJoCo where the model holds (docs/MUJOCO.md)",
     )
+    add_plant(p)
+    add_effects(p)
     add_out(p, "directory for the time series npz (default ./runs)", Path("runs"))
     add_json(p)
 
@@ -251,8 +255,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         simulate_bytes(args.duration),
     )
     x0 = plant.initial_state(math.radians(args.q3_0))
+    plant_robot, effects = plant_of(args), effects_of(args)
+    if args.physics != "model" and (plant_robot is not None or effects is not None):
+        raise WheelarmError("--plant and the disturbance options: only with --physics model")
     if args.physics == "model":
-        res = simulate(cfg, x0, args.duration, dt_s=SIMULATE_DT_S, rate_hz=rate)
+        opts = plant.PlantOptions(robot=plant_robot) if plant_robot is not None else None
+        res = simulate(
+            cfg, x0, args.duration, dt_s=SIMULATE_DT_S, rate_hz=rate, plant=opts, effects=effects
+        )
     else:
         res = _simulate_mujoco(cfg, x0, args.duration, rate, ideal=args.physics == "mujoco_ideal")
     finite = bool(np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.dq)))
@@ -502,6 +512,7 @@ COMMANDS: list[Command] = [
     Command("roa", "region of attraction vs E", add_out_json, cmd_roa),
     Command("limits", "the 1801 starts under the current limits", add_limits, cmd_limits),
     Command("tune", "search the design for the best Monte Carlo outcome", add_tune, cmd_tune),
+    Command("worstcase", "the worst point of the mismatch box", add_worstcase, cmd_worstcase),
     Command("mjcf", "the robot as MuJoCo MJCF (XML)", _add_mjcf, cmd_mjcf),
 ]
 

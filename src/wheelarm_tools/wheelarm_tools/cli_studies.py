@@ -28,6 +28,7 @@ from .cli_common import (
     print_json,
     write_figure_and_text,
 )
+from .cli_drives import add_effects, effects_of
 from .preflight import check_range
 
 __all__ = [
@@ -86,6 +87,7 @@ def add_robustness(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="run i uses default_rng([seed, i])")
     p.add_argument("--no-noise", action="store_true", help="the controller sees the true state")
+    add_effects(p)
     add_workers(p)
     p.add_argument("--engine", choices=("process", "dask"), default="process")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default LocalCluster)")
@@ -101,6 +103,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     robot, ctrl = load_robot_controller(args)
     outputs = plan_outputs(args, *ROBUSTNESS_FILES) if args.out is not None else None
     kw = {"n_runs": args.n, "mismatch": args.mismatch, "seed": args.seed}
+    kw["effects"] = effects_of(args)
     spec = rb.StudySpec(robot, ctrl, **kw, sensors=None if args.no_noise else rb.DEFAULT_SENSORS)
     eng = {"engine": args.engine, "workers": args.workers, "scheduler": args.scheduler}
     res = rb.run_study(spec, **eng)

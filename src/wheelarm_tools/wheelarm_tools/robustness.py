@@ -53,6 +53,7 @@ from wheelarm_control.params import ROBOT_KEYS, ControllerParams, RobotParams
 from wheelarm_control.supervisor import make_config
 from wheelarm_sim import plant
 from wheelarm_sim.closed_loop import closed_loop
+from wheelarm_sim.drives import DriveEffects
 from wheelarm_sim.sensors import SensorParams
 from wheelarm_sim.sweep import process_pool
 
@@ -127,6 +128,8 @@ class StudySpec:
     criterion : SuccessCriterion
     mismatch_keys : tuple of str
         Parameters that are mismatched (default: all but g).
+    effects : DriveEffects or None
+        Unmatched disturbances and drive effects of the plant (:mod:`wheelarm_sim.drives`).
     """
 
     robot: RobotParams
@@ -140,6 +143,7 @@ class StudySpec:
     controller: str | None = None
     criterion: SuccessCriterion = field(default_factory=SuccessCriterion)
     mismatch_keys: tuple[str, ...] = MISMATCH_KEYS
+    effects: DriveEffects | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_runs, int) and self.n_runs >= 1):
@@ -224,6 +228,7 @@ def run_chunk(spec: StudySpec, index: Sequence[int]) -> ChunkResult:
         plant_robots=robots,
         sensors=spec.sensors,
         rngs=[d[2] for d in draws] if spec.sensors is not None else None,
+        effects=spec.effects,
     )
     crit = spec.criterion
     outcome = evaluate(res.final_x, res.clipped_ticks, res.faulted, crit, res.nonfinite, res.fell)
@@ -321,6 +326,7 @@ class StudyResult:
             "q3_0_range_deg": [math.degrees(v) for v in spec.q3_0_range_rad],
             "deadline_s": spec.duration_s,
             "sensors": None if spec.sensors is None else spec.sensors.to_mapping(),
+            **_effects_json(spec.effects),
             "criterion": {
                 "q1_tol_deg": math.degrees(spec.criterion.q1_tol_rad),
                 "q3_tol_deg": math.degrees(spec.criterion.q3_tol_rad),
@@ -339,6 +345,13 @@ class StudyResult:
             "workers": self.workers,
             "wall_s": self.wall_s,
         }
+
+
+def _effects_json(effects: DriveEffects | None) -> dict[str, Any]:
+    """The drive effects of a study for its JSON (no key when none: old files stay)."""
+    if effects is None:
+        return {}
+    return {"effects": {f: getattr(effects, f) for f in effects.__dataclass_fields__}}
 
 
 def _deg(v: float) -> float | None:
