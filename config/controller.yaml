@@ -52,5 +52,6 @@
     eso_bandwidth_rad_s: 0.0     # robust law: observer bandwidth [rad/s]; 0 = off
     eso_d_max_rad_s2: 20.0       # robust law: bound of the estimated disturbance [rad/s^2]
     reaching_i_frac: 0.0         # robust law: reaching term kept within this share of the limits; 0 = off
+    lqr_q3_integral_weight: 0.0  # LQR: weight of the integral of q3 (integral action); 0 = off
     wheel_joints: ["wheel_left", "wheel_right"]
     arm_joints: ["arm_left", "arm_right"]

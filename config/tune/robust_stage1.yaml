@@ -42,5 +42,6 @@
     eso_bandwidth_rad_s: 15.9
     eso_d_max_rad_s2: 40.0
     reaching_i_frac: 0.95
+    lqr_q3_integral_weight: 0.0
     wheel_joints: [wheel_left, wheel_right]
     arm_joints: [arm_left, arm_right]

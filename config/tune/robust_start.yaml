@@ -54,5 +54,6 @@
     eso_bandwidth_rad_s: 25.0    # robust law: observer bandwidth [rad/s]; 0 = off
     eso_d_max_rad_s2: 40.0       # robust law: bound of the estimated disturbance [rad/s^2]
     reaching_i_frac: 0.95        # robust law: reaching term kept within this share of the limits; 0 = off
+    lqr_q3_integral_weight: 0.0
     wheel_joints: ["wheel_left", "wheel_right"]
     arm_joints: ["arm_left", "arm_right"]

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .laws import Level1Law, make_law
-from .lqr import lqr_gain
+from .lqr_integral import lqr_integral_gain
 from .model import ModelConstants
 from .params import ControllerParams, RobotParams
 from .smc import SmcGains, check_proposition1
@@ -47,6 +47,9 @@ class ControllerConfig:
         What mode SMC commands (:mod:`wheelarm_control.laws`).
     i_max : ndarray (2,), A, read-only
         (arm, wheel) current limits.
+    K_z : (float, float), A/(rad s)
+        Gain of the integral of q3 in the LQR phase (:mod:`wheelarm_control.lqr_integral`);
+        (0, 0) = none.
     """
 
     robot: RobotParams
@@ -59,6 +62,7 @@ class ControllerConfig:
     law: Level1Law
     i_max: NDArray[np.float64]
     _K_rows: tuple[tuple[float, ...], tuple[float, ...]]
+    K_z: tuple[float, float] = (0.0, 0.0)
 
 
 def make_config(
@@ -90,7 +94,9 @@ def make_config(
     """
     margin = check_proposition1(robot, ctrl)
     law = ctrl.level1_law if law is None else law
-    K = lqr_gain(robot, np.diag(ctrl.q_lq), np.diag(ctrl.r_lq))
+    K, K_z = lqr_integral_gain(
+        robot, np.diag(ctrl.q_lq), np.diag(ctrl.r_lq), ctrl.lqr_q3_integral_weight
+    )
     K.setflags(write=False)
     level1 = make_law(law, robot, ctrl, det_B_min_rel)
     smc_law = level1 if law == "smc" else make_law("smc", robot, ctrl, det_B_min_rel)
@@ -107,6 +113,7 @@ def make_config(
         law=level1,
         i_max=i_max,
         _K_rows=(tuple(float(v) for v in K[0]), tuple(float(v) for v in K[1])),
+        K_z=(float(K_z[0]), float(K_z[1])),
     )
 
 

@@ -347,6 +347,13 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
         0.0,
         1.0,
     ),
+    "lqr_q3_integral_weight": ParamSpec(
+        0.0,
+        "LQR: weight of the integral of the arm angle q3 in the LQR cost: integral action "
+        "that brings the arm back in line under a constant body torque [1/(rad^2 s^2)]; 0 = off",
+        0.0,
+        1e6,
+    ),
 }
 
 #: The math keys of ``config/controller.yaml`` (the YAML form of ControllerParams).

@@ -248,6 +248,8 @@ class ControllerParams:
     """Robust law: bound of each component of the estimated disturbance [rad/s^2], > 0."""
     reaching_i_frac: float = 0.0
     """Robust law: share of the current limits the reaching term may fill [-]; 0 = off."""
+    lqr_q3_integral_weight: float = 0.0
+    """LQR: weight of the integral of q3 in the LQR cost (integral action); 0 = off."""
     gyro_accel_limit_deg_s2: float = 1e5
     """A change of dq1 between two gyro samples faster than this is a sensor fault [deg/s^2]."""
 

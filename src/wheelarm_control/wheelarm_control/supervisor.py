@@ -248,6 +248,13 @@ def step(
         else:  # LQR
             th, dth, s1, s2 = law.surface(xf)
             u1, u2 = _lqr_u(cfg, xf, state.q2_ref_rad)
+            if cfg.K_z != (0.0, 0.0):  # integral action: z = int q3 dt from the switch
+                z = state.law_z[0] if state.law_z else 0.0
+                u1 -= cfg.K_z[0] * z
+                u2 -= cfg.K_z[1] * z
+                state = SupervisorState(
+                    mode, state.q2_ref_rad, state.switch_time_s, "", (z + xf[2] / ctrl.rate_hz,)
+                )
     except (ArithmeticError, ValueError) as err:  # overflow inside the law: never a NaN out
         new = fault(state, f"{mode.name}: arithmetic error in the control law: {err}")
         return StepOutput((0.0, 0.0), False, _NAN, _NAN, _NAN, _NAN, _NAN, new)
@@ -397,6 +404,11 @@ def step_batch(
     lqr = np.flatnonzero((mode == _LQR) & (state.mode == _LQR))
     if lqr.size:
         u[lqr] = _lqr_batch(cfg, xs[lqr], q2_ref[lqr])
+        if cfg.K_z != (0.0, 0.0):  # integral action (z in law_z[:, 0]; NaN = 0)
+            law_z = np.full((x.shape[0], _LAW_Z), math.nan) if law_z is None else law_z.copy()
+            z = np.nan_to_num(law_z[lqr, 0])
+            u[lqr] -= z[:, None] * np.asarray(cfg.K_z)
+            law_z[lqr, 0] = z + xs[lqr, 2] / ctrl.rate_hz
     bad = ~np.all(np.isfinite(u), axis=-1)  # overflow in a law: FAULT, never NaN out
     if np.any(bad):
         mode[bad] = _FAULT

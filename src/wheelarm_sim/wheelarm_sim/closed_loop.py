@@ -127,6 +127,8 @@ def run(
             f"rate_hz = None: the {cfg.law.name} law's observer runs at the control rate "
             f"({cfg.ctrl.rate_hz:g} Hz); continuous control is for the stateless laws"
         )
+    if rate_hz is None and cfg.K_z != (0.0, 0.0):
+        raise ParamError("rate_hz = None: the LQR's integral runs at the control rate")
     N = x0.shape[0]
     K = plant.constants(cfg.robot, N)
     rows = [x0[:, j].copy() for j in range(6)]

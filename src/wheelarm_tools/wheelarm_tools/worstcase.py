@@ -333,12 +333,12 @@ def worst_case(
 
 def plot_worst(res: WorstResult, path: Any) -> Any:
     """Corners' successes (sorted) with the mean, and the worst point by q3(0)."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import save_png
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    fig = Figure(figsize=(10, 4))
+    a, b = fig.subplots(1, 2)
     succ = sorted(p.success for p in res.corners)
     a.bar(range(len(succ)), [100 * s for s in succ], color="tab:blue", label="corners")
     if res.searched:
@@ -364,6 +364,4 @@ def plot_worst(res: WorstResult, path: Any) -> Any:
     b.set_title(", ".join(f"{k} {v:.3f}" for k, v in res.worst.factors.items()), fontsize=8)
     b.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=100)
