@@ -227,7 +227,7 @@ class WorstResult:
             "optimiser_points": len(self.searched),
             "worst": self.worst.to_json(),
             "worst_fresh_noise": self.final.to_json(),
-            "mean_success": self.mean_success,
+            "mean_success": self.mean_success if math.isfinite(self.mean_success) else None,
             "mean_runs": self.mean_runs,
             "corner_successes": sorted(p.success for p in self.corners),
             "wall_s": self.wall_s,
