@@ -4,7 +4,12 @@ Subcommands (``wheelarm <name> --help``)::
 
     wheelarm stability [--json]
     wheelarm simulate [--q3-0 DEG] [--c C] [--rate HZ] [--duration S] [--no-switch]
-                      [--physics {model,mujoco,mujoco_ideal}] [--out DIR] [--force] [--json]
+                      [--physics {model,mujoco,mujoco_ideal}] [--plant PATH] [--out DIR]
+                      [--force] [--json]
+
+``simulate``, ``robustness`` and ``worstcase`` also take the drive effects
+(:mod:`wheelarm_tools.cli_drives`): ``--body-torque NM``, ``--current-lag-ms MS``,
+``--delay-ticks N``, ``--friction AB,AC,WB,WC``.
     wheelarm sweep [--json]
     wheelarm plot [--out DIR] [--force]
     wheelarm robustness [--n N] [--mismatch M] [--levels M1,M2] [--seed S] [--workers W]
@@ -18,6 +23,9 @@ Subcommands (``wheelarm <name> --help``)::
                   [--holdout-seed S] [--n-final N] [--mismatch M] [--no-noise]
                   [--duration S] [--param NAME=LO:HI[:log]] [--only-params] [--workers W]
                   [--engine {process,dask}] [--scheduler ADDRESS] [--force] [--json]
+    wheelarm worstcase [--mismatch M] [--params NAME,...] [--q3-0 DEG,...] [--draws R]
+                       [--iterations I] [--popsize P] [--n-final R] [--n-mean N] [--seed S]
+                       [--workers W] [--out DIR] [--force] [--json]
     wheelarm mjcf --out FILE [--drives {paper,physical}] [--rolling {contact,constraint}]
                   [--no-body-contact] [--no-front-contact] [--friction MU]
                   [--body-friction MU] [--force]
