@@ -6,10 +6,6 @@ Subcommands (``wheelarm <name> --help``)::
     wheelarm simulate [--q3-0 DEG] [--c C] [--rate HZ] [--duration S] [--no-switch]
                       [--physics {model,mujoco,mujoco_ideal}] [--plant PATH] [--out DIR]
                       [--force] [--json]
-
-``simulate``, ``robustness`` and ``worstcase`` also take the drive effects
-(:mod:`wheelarm_tools.cli_drives`): ``--body-torque NM``, ``--current-lag-ms MS``,
-``--delay-ticks N``, ``--friction AB,AC,WB,WC``.
     wheelarm sweep [--json]
     wheelarm plot [--out DIR] [--force]
     wheelarm robustness [--n N] [--mismatch M] [--levels M1,M2] [--seed S] [--workers W]
@@ -29,6 +25,10 @@ Subcommands (``wheelarm <name> --help``)::
     wheelarm mjcf --out FILE [--drives {paper,physical}] [--rolling {contact,constraint}]
                   [--no-body-contact] [--no-front-contact] [--friction MU]
                   [--body-friction MU] [--force]
+
+``simulate``, ``robustness`` and ``worstcase`` also take the drive effects
+(:mod:`wheelarm_tools.cli_drives`): ``--body-torque NM``, ``--current-lag-ms MS``,
+``--delay-ticks N``, ``--friction AB,AC,WB,WC``.
 
 Every subcommand takes ``--robot PATH`` and ``--controller PATH`` (default: the
 installed ``config/robot.yaml`` and ``config/controller.yaml``). ``--json`` prints
