@@ -54,7 +54,9 @@ I_RATED_WHEEL_A = 20.0
 MAX_SENSOR_TIMEOUT_S = 0.5
 
 #: Largest observer bandwidth times control period of the robust law (its discrete
-#: error dynamics have a double pole at 1 - w T; beyond 0.4 the noise dominates d_hat).
+#: error dynamics, z^2 - (2 - 2 a - a^2) z + (1 - 2 a) with a = w T, are stable for
+#: a < 2 sqrt(2) - 2 = 0.83; at 0.4 their poles are 0.79 and 0.25, and beyond it the
+#: noise dominates d_hat; robust_margins.py).
 ESO_WT_MAX = 0.4
 
 #: Bound of the surface weights and reaching gains (lambda1..3, k1, k2).
@@ -344,6 +346,13 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
         "stays within this fraction of the current limits [-]; 0 = off",
         0.0,
         1.0,
+    ),
+    "lqr_q3_integral_weight": ParamSpec(
+        0.0,
+        "LQR: weight of the integral of the arm angle q3 in the LQR cost: integral action "
+        "that brings the arm back in line under a constant body torque [1/(rad^2 s^2)]; 0 = off",
+        0.0,
+        1e6,
     ),
 }
 

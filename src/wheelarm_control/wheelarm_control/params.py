@@ -250,6 +250,8 @@ class ControllerParams:
     """Robust law: bound of each component of the estimated disturbance [rad/s^2], > 0."""
     reaching_i_frac: float = 0.0
     """Robust law: share of the current limits the reaching term may fill [-]; 0 = off."""
+    lqr_q3_integral_weight: float = 0.0
+    """LQR: weight of the integral of q3 in the LQR cost (integral action); 0 = off."""
     gyro_accel_limit_deg_s2: float = 1e5
     """A change of dq1 between two gyro samples faster than this is a sensor fault [deg/s^2]."""
 
@@ -296,7 +298,8 @@ class ControllerParams:
             "eso_bandwidth_rad_s",
             v["eso_bandwidth_rad_s"],
             f"must be <= {ESO_WT_MAX * f['rate_hz']:g} at rate_hz = {f['rate_hz']:g} "
-            f"(w T = {wt:g}; the observer's double pole 1 - w T needs w T <= {ESO_WT_MAX:g})",
+            f"(w T = {wt:g}; the cap {ESO_WT_MAX:g} keeps noise out of d_hat and the observer's "
+            "poles inside 0.79, far from its stability limit w T < 0.83)",
         )
         # the inverse of to_mapping: *_deg / *_deg_s keys become *_rad / *_rad_s fields
         out: dict[str, Any] = {}

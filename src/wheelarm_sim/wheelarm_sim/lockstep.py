@@ -19,7 +19,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from wheelarm_control.supervisor import ControllerConfig, Mode
+from wheelarm_control.controller_config import ControllerConfig
+from wheelarm_control.supervisor import Mode
 from wheelarm_control.tick import Samples, initial_tick_state, tick, tick_config
 
 from .sim_run import SimConfig, SimRun
