@@ -201,6 +201,41 @@ def test_demo_bag_is_one_file_that_mcap_alone_decodes(demo_run):
     assert counts["/motor_command"] >= 1000
 
 
+def test_demo_bag_draws_the_robot_truth_and_estimate_decodable_from_the_file(demo_run):
+    """robot_markers (visualization_msgs/MarkerArray) in the one .mcap file, decoded from
+    its own schema (as Foxglove's 3D panel reads it): the simulator's truth and the
+    controller's estimate, in the fixed frame, ending where the run ended."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from wheelarm_sim.robot_markers import FRAME_ID
+
+    bag = Path(demo_run["files"]["bag_file"])
+    last: dict[str, object] = {}
+    schema_names = set()
+    with bag.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for schema, _, _, msg in reader.iter_decoded_messages(topics=["/robot_markers"]):
+            schema_names.add((schema.name, schema.encoding))
+            (ns,) = {m.ns for m in msg.markers}
+            assert {m.header.frame_id for m in msg.markers} == {FRAME_ID}
+            last[ns] = msg
+    assert schema_names == {("visualization_msgs/msg/MarkerArray", "ros2msg")}
+    assert set(last) == {"true", "estimate"}
+    n = demo_run["recorded_topics"]["/robot_markers"]
+    assert n >= 2 * 25 * DURATION_S  # about 30 Hz of sim time from each
+    from wheelarm_control.params import load_robot_params
+    from wheelarm_control.share import config_file
+
+    r_m = load_robot_params(config_file("robot.yaml")).r
+    q2_end = math.radians(demo_run["final_state"]["q2_deg"])
+    for msg in last.values():
+        trail = msg.markers[-1]
+        assert trail.type == 4 and len(trail.points) >= 10  # LINE_STRIP: the wheel's path
+        # the last trail point is where the wheel ended (r q2), within the trail's step
+        assert abs(trail.points[-1].x - r_m * q2_end) <= 0.011
+
+
 def test_demo_with_the_robust_design_and_a_mismatched_simulator(tmp_path):
     """The main job with --params-file and --sim-params-file: the files it is given run."""
     import yaml

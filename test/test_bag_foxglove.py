@@ -12,11 +12,11 @@ import pytest
 
 from conftest import REPO_ROOT
 from wheelarm_bag.layout import foxglove_layout_path
-from wheelarm_bag.topics import DEFAULT_TOPICS
+from wheelarm_bag.topics import RECORDED_TOPICS
 from wheelarm_bag.typestore import make_typestore
 
 LAYOUT = REPO_ROOT / "config" / "foxglove_layout.json"
-TOPIC_TYPES = {"/" + t.name.lstrip("/"): t.msgtype for t in DEFAULT_TOPICS}
+TOPIC_TYPES = {"/" + t.name.lstrip("/"): t.msgtype for t in RECORDED_TOPICS}
 NUMERIC = {
     "bool", "byte", "char", "float32", "float64",
     "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
@@ -82,7 +82,9 @@ def test_layout_is_a_foxglove_layout_with_the_run_quantities():
         )
 
     assert sorted(leaves(data["layout"])) == sorted(ids)  # every panel placed, once
-    for cfg in data["configById"].values():
+    for panel, cfg in data["configById"].items():
+        if not panel.startswith("Plot!"):
+            continue
         assert cfg["title"] and cfg["paths"]
         for p in cfg["paths"]:
             assert p["enabled"] is True and p["timestampMethod"] == "receiveTime"
@@ -98,10 +100,26 @@ def test_layout_is_a_foxglove_layout_with_the_run_quantities():
     assert wanted <= paths, wanted - paths
     # sim/true_state is a JointState named q1, q2, q3 in that order (wheelarm_sim.node)
     for cfg in data["configById"].values():
-        for p in cfg["paths"]:
+        for p in cfg.get("paths", ()):
             if p["value"].startswith("/sim/true_state.position["):
                 k = int(p["value"][len("/sim/true_state.position[") : -1])
                 assert p["label"].startswith(f"q{k + 1}"), p
+
+
+def test_layout_opens_a_3d_panel_on_the_recorded_robot_markers_beside_the_plots():
+    from wheelarm_sim.robot_markers import FRAME_ID
+
+    data = layout()
+    panels = [k for k in data["configById"] if k.startswith("3D!")]
+    assert len(panels) == 1, panels
+    cfg = data["configById"][panels[0]]
+    assert TOPIC_TYPES["/robot_markers"] == "visualization_msgs/msg/MarkerArray"
+    shown = [t for t, c in cfg["topics"].items() if c.get("visible")]
+    assert shown == ["/robot_markers"]
+    assert cfg["followTf"] == FRAME_ID  # the markers' one frame: no TF needed
+    top = data["layout"]
+    assert top["direction"] == "row" and top["first"] == panels[0]  # beside the plots
+    assert all(k.startswith("Plot!") for k in data["configById"] if k != panels[0])
 
 
 def test_the_simulator_names_true_state_joints_q1_q2_q3():

@@ -104,8 +104,12 @@ def test_every_message_recorded_and_bag_closed_on(sig, ros, ros_env, tmp_path):
     assert (bag / "params" / "controller.yaml").read_text() == params.read_text()
     # rosbag2 v9 topic metadata: the publishers' offered QoS and the type hash
     meta = read_metadata(bag)["rosbag2_bagfile_information"]
+    published = {"/" + t.name.lstrip("/") for t in DEFAULT_TOPICS}
     for t in meta["topics_with_message_count"]:
         tm = t["topic_metadata"]
+        if tm["name"] not in published:  # recorded by default, not published here
+            assert t["message_count"] == 0 and tm["offered_qos_profiles"] == [], tm["name"]
+            continue
         (offered,) = tm["offered_qos_profiles"]  # one publisher per topic
         assert offered["reliability"] == "reliable", tm["name"]
         assert offered["durability"] == "volatile", tm["name"]
@@ -126,7 +130,8 @@ def test_every_message_recorded_and_bag_closed_on(sig, ros, ros_env, tmp_path):
     assert set(decoded.values()) == {n}
     for ch in channels:
         assert ch.metadata["topic_type_hash"] == hashes[ch.topic]
-        assert "reliability: reliable" in ch.metadata["offered_qos_profiles"]
+        if ch.topic in published:
+            assert "reliability: reliable" in ch.metadata["offered_qos_profiles"]
 
 
 @pytest.mark.parametrize("extra", [(), ("--split-period-s", "0.5")], ids=["one-file", "split"])

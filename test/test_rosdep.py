@@ -71,6 +71,14 @@ KEYS: dict[str, tuple[str, str]] = {
         "apt ros-jazzy-diagnostic-msgs",
     ),
     "std_srvs": (f"{_DIST}: repository common_interfaces 5.3.8-1", "apt ros-jazzy-std-srvs"),
+    "geometry_msgs": (
+        f"{_DIST}: repository common_interfaces 5.3.8-1",
+        "apt ros-jazzy-geometry-msgs",
+    ),
+    "visualization_msgs": (
+        f"{_DIST}: repository common_interfaces 5.3.8-1",
+        "apt ros-jazzy-visualization-msgs",
+    ),
     "rosidl_default_generators": (
         f"{_DIST}: repository rosidl_defaults 1.6.1-1",
         "apt ros-jazzy-rosidl-default-generators",

@@ -12,6 +12,9 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- robot_markers (wheelarm_sim.marker_pub) -->
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>wheelarm_msgs</exec_depend>
   <exec_depend>wheelarm_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

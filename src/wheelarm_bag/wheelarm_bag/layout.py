@@ -1,8 +1,9 @@
 """The Foxglove layout for a wheelarm run: ``config/foxglove_layout.json``.
 
-Six plots (θg; q1 and q3, estimate and simulator truth; q2; the currents u1, u2;
-s1, s2; the controller mode) from ``controller/state``, ``motor_command`` and
-``sim/true_state``, on the bag's receive time. Open the bag's one MCAP file in
+A 3D panel of ``robot_markers`` (the robot, simulator truth and controller estimate,
+in the fixed frame ``world``) beside six plots (θg; q1 and q3, estimate and simulator
+truth; q2; the currents u1, u2; s1, s2; the controller mode) from ``controller/state``,
+``motor_command`` and ``sim/true_state``, on the bag's receive time. Open the bag's one MCAP file in
 Foxglove, then import this layout (Layouts → Import from file).
 """
 

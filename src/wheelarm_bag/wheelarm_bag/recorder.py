@@ -61,7 +61,7 @@ from wheelarm_control.files import write_text_atomic
 from .errors import BagError, DiskFullError
 from .metadata import METADATA_NAME, TopicSpec
 from .tool import OneLineParser, held_stderr, ros_tool_main, stop_on_signals
-from .topics import DEFAULT_TOPICS, TopicType, message_class, parse_topic
+from .topics import RECORDED_TOPICS, TopicType, message_class, parse_topic
 from .typestore import make_typestore, msgdef_and_hash
 from .writer import DEFAULT_FLUSH_PERIOD_S, STORAGES, BagWriter
 
@@ -382,7 +382,7 @@ def _record(args: Any, args_all: list[str]) -> int:
     stop = stop_on_signals()
 
     # everything that can be checked is checked before anything is created
-    topics = [parse_topic(t) for t in args.topics] if args.topics else list(DEFAULT_TOPICS)
+    topics = [parse_topic(t) for t in args.topics] if args.topics else list(RECORDED_TOPICS)
     topic_specs(topics)
     for path in args.params_file:
         if not path.is_file():

@@ -27,6 +27,15 @@ DEFAULT_TOPICS: tuple[TopicType, ...] = (
     TopicType("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
 )
 
+#: For the eye only (no node consumes them): the robot in 3D, drawn by the simulator
+#: from its true state and by estimate_markers from the controller's estimate.
+VIEW_TOPICS: tuple[TopicType, ...] = (
+    TopicType("robot_markers", "visualization_msgs/msg/MarkerArray"),
+)
+
+#: What the recorder records by default: the stack's topics and the view topics.
+RECORDED_TOPICS: tuple[TopicType, ...] = DEFAULT_TOPICS + VIEW_TOPICS
+
 #: The sensor stream the controller consumes (what a replay feeds it).
 SENSOR_TOPICS: tuple[str, ...] = ("imu/data", "gyro/data", "joint_states")
 
@@ -41,10 +50,10 @@ def parse_topic(text: str) -> TopicType:
     """
     name, sep, msgtype = text.partition(":")
     if not sep:
-        for topic in DEFAULT_TOPICS:
+        for topic in RECORDED_TOPICS:
             if topic.name.lstrip("/") == name.lstrip("/"):
                 return topic
-        known = ", ".join(t.name for t in DEFAULT_TOPICS)
+        known = ", ".join(t.name for t in RECORDED_TOPICS)
         raise BagError(f"topic {name!r}: no default type; give 'name:pkg/msg/Type' ({known})")
     if len(msgtype.split("/")) != 3 or not name:
         raise BagError(f"topic {text!r}: expected 'name:pkg/msg/Type'")

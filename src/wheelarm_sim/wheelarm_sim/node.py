@@ -85,6 +85,7 @@ from wheelarm_control.qos import (
 from wheelarm_control.spin import run_node
 from wheelarm_msgs.msg import MotorCommand
 
+from .marker_pub import MarkerPublisher
 from .sim_params import DESCRIPTIONS, SimulatorParams
 from .sim_run import SUMMARY_COUNTERS, SimConfig, SimRun
 
@@ -193,6 +194,7 @@ class SimulatorNode(Node):
         self._gyro_pub = publisher(Imu, "gyro/data")
         self._joint_pub = publisher(JointState, "joint_states")
         self._true_pub = publisher(JointState, "sim/true_state")
+        self._markers = MarkerPublisher(self, cfg.robot, ns="true")  # robot_markers, 30 Hz
         self._effort_seen = False  # an effort command has arrived (command_interface effort)
         self._cmd_sub = self.create_subscription(
             *(
@@ -491,6 +493,7 @@ class SimulatorNode(Node):
         p[0], p[1], p[2] = x[0], x[1], x[2]
         v[0], v[1], v[2] = x[3], x[4], x[5]
         self._true_pub.publish(m)
+        self._markers.update(t_ns, x[0], x[1], x[2])
 
     def _publish_clock(self) -> None:
         set_stamp(self._clock_msg.clock, self._run.now_ns)

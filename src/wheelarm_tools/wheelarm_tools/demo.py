@@ -1,8 +1,9 @@
 """The main job end to end: ``demo [--duration-s 10] [--runs-dir runs] [--json]``.
 
-Starts the recorder, the simulator (lockstep ``/clock``, ``duration_s``) and the
-controller (``use_sim_time``) as separate processes, through their installed console
-scripts, on a fresh ``ROS_DOMAIN_ID`` with loopback discovery, and writes
+Starts the recorder, the simulator (lockstep ``/clock``, ``duration_s``), the
+controller (``use_sim_time``) and ``estimate_markers`` (the controller's estimate drawn
+on ``robot_markers`` beside the simulator's truth) as separate processes, through their
+installed console scripts, on a fresh ``ROS_DOMAIN_ID`` with loopback discovery, and writes
 ``runs/<timestamp>/`` with the bag, its parameters, the figure and the summary.
 
 Order, so that the bag holds the whole transformation: a lockstep run goes several
@@ -84,7 +85,11 @@ PROG = "demo"
 #: The demo's stop signals (installed by main; a child is never started half).
 INTERRUPTS = Interrupts()
 
-SIM_TOPICS = ("/imu/data", "/gyro/data", "/joint_states", "/sim/true_state", "/clock")
+SIM_TOPICS = (
+    "/imu/data", "/gyro/data", "/joint_states", "/sim/true_state", "/clock", "/robot_markers",
+)  # fmt: skip
+#: robot_markers' publishers: the simulator (true state) and estimate_markers (estimate).
+MARKER_PUBLISHERS = 2
 CONTROLLER_TOPICS = ("/motor_command", "/controller/state", "/diagnostics")
 PARAM_FILES = {
     "controller.yaml": "wheelarm_control",
@@ -95,9 +100,10 @@ PARAM_FILES = {
 #: Valid ROS domain ids (rcl's limit; Fast DDS maps each to its own ports).
 DOMAIN_ID_MAX = 232
 
-#: Disk per second of sim time: the bag (measured: 176 kB/s, 600 messages per sim
-#: second), rounded up; plus the figure, the logs and the summaries.
-BAG_BYTES_PER_SIM_S = 256e3
+#: Disk per second of sim time: the bag (measured: 440 kB/s, 900 messages per sim
+#: second, 260 kB/s of it robot_markers), rounded up; plus the figure, the logs and the
+#: summaries.
+BAG_BYTES_PER_SIM_S = 640e3
 RUN_FIXED_BYTES = 4e6
 
 #: Memory per second of sim time for the report, which reads the whole bag (measured
@@ -145,10 +151,10 @@ def read_status(path: Path) -> dict[str, Any]:
         return {}
 
 
-def matched(status: dict[str, Any], topics: tuple[str, ...]) -> bool:
-    """True when the recorder has at least one matched publisher on each of ``topics``."""
+def matched(status: dict[str, Any], topics: tuple[str, ...], at_least: int = 1) -> bool:
+    """True when the recorder has ``at_least`` matched publishers on each of ``topics``."""
     t = status.get("topics", {})
-    return all(t.get(name, {}).get("publishers", 0) > 0 for name in topics)
+    return all(t.get(name, {}).get("publishers", 0) >= at_least for name in topics)
 
 
 def last_line(path: Path, limit: int = 300) -> str:
@@ -439,9 +445,17 @@ def _run(
              "--params-file", str(files["controller.yaml"]),
              "-p", "use_sim_time:=true", "-p", "autostart:=false"],
         )  # fmt: skip
+        start(  # the controller's estimate drawn; its robot file is the controller's
+            "estimate_markers",
+            [str(executable("wheelarm_sim", "estimate_markers")), "--ros-args",
+             "--params-file", str(files["controller.yaml"])],
+        )  # fmt: skip
         wait_for(
-            "the recorder to match the simulator",
-            lambda: matched(read_status(status), SIM_TOPICS),
+            "the recorder to match the simulator and estimate_markers",
+            lambda: (
+                matched(read_status(status), SIM_TOPICS)
+                and matched(read_status(status), ("/robot_markers",), MARKER_PUBLISHERS)
+            ),
             timeout_s,
             procs,
             logs,
