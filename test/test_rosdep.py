@@ -39,6 +39,8 @@ DEPEND_TAGS = (
 
 _DIST = "jazzy/distribution.yaml"
 _PY = "rosdep/python.yaml"
+#: The project's own rosdep source file, for the keys rosdistro lacks.
+_OWN = "rosdep/wheelarm.yaml"
 
 #: key -> (where rosdistro defines it, what it resolves to on Ubuntu 24.04 / Jazzy).
 KEYS: dict[str, tuple[str, str]] = {
@@ -96,6 +98,8 @@ KEYS: dict[str, tuple[str, str]] = {
     "python3-rosbags-pip": (f"{_PY}:7996", "pip rosbags"),
     "mcap-ros2-support": (f"{_PY}:328", "pip mcap-ros2-support (which requires mcap)"),
     "python3-mujoco-pip": (f"{_PY}:5708", "pip mujoco"),
+    # this project's rosdep source (rosdistro has no key for foxglove-sdk)
+    "python3-foxglove-sdk-pip": (f"{_OWN}: (docs/FOXGLOVE.md)", "pip foxglove-sdk"),
 }
 
 #: Keys that are no longer used because rosdistro does not define them (the old names).
@@ -112,6 +116,7 @@ MODULE_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "mcap": "mcap-ros2-support",
     "mujoco": "python3-mujoco-pip",
+    "foxglove": "python3-foxglove-sdk-pip",
 }
 #: Imported only where a feature is asked for, with an error naming what to install.
 OPTIONAL_MODULES = {"distributed": "wheelarm robustness --engine dask (dask[distributed])"}
@@ -165,6 +170,29 @@ def test_every_dependency_key_is_defined(pkg):
 def test_every_listed_key_is_used():
     used = set().union(*(dependency_keys(p) for p in PACKAGES))
     assert set(KEYS) <= used, sorted(set(KEYS) - used)
+
+
+def test_the_own_rosdep_source_defines_its_keys_as_pip_packages_pinned_in_requirements():
+    """Every key KEYS places in rosdep/wheelarm.yaml is there, for debian and ubuntu, as a
+    pip package that requirements/requirements.txt pins; docs/FOXGLOVE.md gives the line
+    that makes rosdep read the file."""
+    import yaml
+
+    own = yaml.safe_load((REPO_ROOT / _OWN).read_text(encoding="utf-8"))
+    keys = [k for k, (where, _) in KEYS.items() if where.startswith(_OWN)]
+    assert keys and sorted(own) == sorted(keys)
+    pins = {
+        line.split("==")[0].strip()
+        for line in (REPO_ROOT / "requirements" / "requirements.txt").read_text().splitlines()
+        if "==" in line and not line.startswith("#")
+    }
+    for key in keys:
+        for distro in ("debian", "ubuntu"):
+            (package,) = own[key][distro]["pip"]["packages"]
+            assert package in pins, (key, package)
+            assert KEYS[key][1] == f"pip {package}"
+    doc = (REPO_ROOT / "docs" / "FOXGLOVE.md").read_text(encoding="utf-8")
+    assert f"yaml file://$PWD/{_OWN}" in doc
 
 
 def _imports(pkg: str) -> set[str]:

@@ -17,6 +17,11 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- live: the Foxglove WebSocket server (foxglove-sdk, pip); rosdistro has no key for it:
+       rosdep/wheelarm.yaml defines it (docs/FOXGLOVE.md) -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

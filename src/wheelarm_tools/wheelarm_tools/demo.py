@@ -33,6 +33,12 @@ T s: <reason>``; the exit code is the verdict's (:data:`~wheelarm_control.metric
 of the shipped file (:func:`merged_params`), as the nodes take a partial file on top of
 their defaults; the run's params/ holds the merged, complete file.
 
+``--live`` serves the run to Foxglove (:mod:`wheelarm_tools.live`, started first, on
+sim time): it prints the address, starts the run when a client has subscribed to a
+topic (or after ``--live-wait-s``), and after the report leaves the server and the
+controller up (parameters, ~/start, ~/stop, ~/reset) until Ctrl-C; the exit code is
+still the verdict's.
+
 The ROS domain is ``--domain-id``, else ``ROS_DOMAIN_ID`` when it is set, else one of
 its own (100 + pid % 100).
 
@@ -58,6 +64,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -352,6 +359,7 @@ def run_demo(
     timeout_s: float = 60.0,
     keep_failed: bool = False,
     files: dict[str, Path] | None = None,
+    live: LiveRun | None = None,
 ) -> dict[str, Any]:
     """Run one transformation; return the summary with the paths (see module doc).
 
@@ -359,7 +367,8 @@ def run_demo(
     path}``: ``--params-file``; ``"simulator.yaml"``: ``--sim-params-file``): a partial
     file is enough (:func:`merged_params`). Everything is checked before a process
     starts; a run that fails leaves nothing behind (``keep_failed``: its run directory
-    stays, and the error names it).
+    stays, and the error names it). ``live``: a Foxglove server runs beside the run
+    (:class:`LiveRun`); after a run that went through it is left up with the controller.
     """
     check_arguments(duration_s, domain_id, timeout_s)
     sources = {name: config_file(name, config_dir) for name in PARAM_FILES}
@@ -379,7 +388,7 @@ def run_demo(
     with outputs.writing():
         run_dir = new_run_dir(runs_dir)
         try:
-            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged)
+            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged, live)
         except BaseException as err:
             if not keep_failed:
                 shutil.rmtree(run_dir, ignore_errors=True)
@@ -395,6 +404,7 @@ def _run(
     domain_id: int,
     timeout_s: float,
     merged: dict[str, dict[str, Any]] | None = None,
+    live: LiveRun | None = None,
 ) -> dict[str, Any]:
     from lifecycle_msgs.msg import Transition
 
@@ -424,7 +434,29 @@ def _run(
                 cmd, env=env, stdout=stdout or log, stderr=log, stdin=subprocess.DEVNULL
             )
 
+    went_through = False
     try:
+        if live is not None:
+            live_status = run / "live_status.json"
+            start(
+                "live",
+                [str(executable("wheelarm_tools", "live")), "--use-sim-time",
+                 "--host", live.host, "--port", str(live.port),
+                 "--status-file", str(live_status)],
+            )  # fmt: skip
+            wait_for(
+                "the live server",
+                lambda: bool(read_status(live_status).get("address")),
+                timeout_s,
+                procs,
+                logs,
+            )
+            live.address = read_status(live_status)["address"]
+            live.say(
+                f"live: Foxglove WebSocket server on {live.address} (Foxglove: Open connection, "
+                f"Foxglove WebSocket); the run starts when a client subscribes to a topic, or "
+                f"in {live.wait_s:g} s"
+            )
         rec_cmd = [str(executable("wheelarm_bag", "recorder")), "-o", str(bag), "--use-sim-time"]
         rec_cmd += ["--status-file", str(status)]
         for path in files.values():
@@ -468,6 +500,8 @@ def _run(
             procs,
             logs,
         )
+        if live is not None:
+            _wait_for_client(run / "live_status.json", live.wait_s, procs, logs)
         t0 = time.monotonic()
         change_state(domain_id, Transition.TRANSITION_ACTIVATE)
         sim = procs["simulator"]
@@ -481,10 +515,14 @@ def _run(
         rec = procs["recorder"]
         if stop(rec, 30.0) != 0:  # SIGINT: drains, then closes the bag
             raise exited("recorder", rec, logs, "when stopped")
+        went_through = True
     finally:
         with INTERRUPTS.held():  # a second Ctrl-C does not cut the stopping short
-            for proc in procs.values():
-                stop(proc)
+            for name, proc in procs.items():
+                if live is not None and went_through and name in LIVE_KEEPS:
+                    live.kept[name] = proc  # the caller stops them (Ctrl-C)
+                else:
+                    stop(proc)
             for fh in handles:
                 fh.close()
     summary, paths = make_report(bag, run)
@@ -507,6 +545,62 @@ def _run(
         summary["simulator"] = None
     write_text_atomic(run / "run.json", json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+#: What ``--live`` leaves up after the run, until Ctrl-C: the server, and the controller
+#: (its parameters and ~/start, ~/stop, ~/reset stay reachable).
+LIVE_KEEPS = ("live", "controller")
+
+
+@dataclass
+class LiveRun:
+    """``--live``: the Foxglove server of a run (``wheelarm_tools.live``).
+
+    Attributes
+    ----------
+    host, port : listen address (127.0.0.1 unless ``--live-host``)
+    wait_s : the run starts when a client subscribes to a topic, or after this [s]
+    say : where the address line goes (stdout; stderr with ``--json``)
+    address : ``ws://...``, once serving
+    kept : the processes left up after the run (:data:`LIVE_KEEPS`)
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 8765
+    wait_s: float = 60.0
+    say: Callable[[str], None] = print
+    address: str = ""
+    kept: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def hold(self) -> None:
+        """Keep the server up until Ctrl-C (SIGINT/SIGTERM) or it ends; then stop the rest."""
+        if not self.kept:
+            return
+        self.say(
+            f"live: the run is over; {self.address} stays up with the controller's parameters "
+            "and services until Ctrl-C"
+        )
+        try:
+            while self.kept["live"].poll() is None:
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            with INTERRUPTS.held():
+                for proc in self.kept.values():
+                    stop(proc)
+
+
+def _wait_for_client(status: Path, wait_s: float, procs: dict, logs: Path) -> None:
+    """Until the live server has a client subscribed to a topic, or ``wait_s`` passed."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        if read_status(status).get("client_subscriptions", 0) > 0:
+            return
+        for name, proc in procs.items():
+            if proc.poll() is not None:
+                raise exited(name, proc, logs, "while waiting for a Foxglove client")
+        time.sleep(0.1)
 
 
 def _seconds(value: float | None) -> str:
@@ -551,6 +645,18 @@ def main(argv: list[str] | None = None) -> int:
         "--keep-failed", action="store_true", help="keep the run directory of a failed run"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="serve the run to Foxglove (ros2 run wheelarm_tools live): the address is printed, "
+        "the run starts when a client subscribes (or after --live-wait-s), and the server "
+        "and the controller stay up after it until Ctrl-C",
+    )
+    p.add_argument("--live-host", default="127.0.0.1", help="--live: address to listen on")
+    p.add_argument("--live-port", type=int, default=8765, help="--live: TCP port (0: any)")
+    p.add_argument(
+        "--live-wait-s", type=float, default=60.0, help="--live: wait this long for a client [s]"
+    )
     args = p.parse_args(argv)
     with contextlib.suppress(ValueError):  # ValueError: not the main thread (a test)
         INTERRUPTS.install()  # SIGTERM as Ctrl-C: stop the children, clean up
@@ -586,19 +692,46 @@ def _main(args: argparse.Namespace) -> int:
         )
         if path is not None
     }
-    summary = run_demo(
-        args.duration_s,
-        args.runs_dir,
-        domain,
-        args.config_dir,
-        args.timeout_s,
-        args.keep_failed,
-        files,
-    )
+    live = None
+    if args.live:
+        if not (math.isfinite(args.live_wait_s) and args.live_wait_s >= 0):
+            raise ParamError(f"--live-wait-s {args.live_wait_s:g}: must be >= 0 s")
+        live = LiveRun(
+            args.live_host,
+            args.live_port,
+            args.live_wait_s,
+            say=(lambda line: print(line, file=sys.stderr, flush=True))
+            if args.json
+            else (lambda line: print(line, flush=True)),
+        )
+    try:
+        summary = run_demo(
+            args.duration_s,
+            args.runs_dir,
+            domain,
+            args.config_dir,
+            args.timeout_s,
+            args.keep_failed,
+            files,
+            live,
+        )
+    except BaseException:
+        if live is not None:
+            for proc in live.kept.values():
+                stop(proc)
+        raise
+    code = _print_summary(summary, args.json)
+    if live is not None:
+        live.hold()
+    return code
+
+
+def _print_summary(summary: dict[str, Any], as_json: bool) -> int:
+    """Print the run (one JSON object, or the terminal lines); return the verdict's code."""
     verdict = summary["verdict"]
     code = EXIT_CODES[verdict["outcome"]]
-    if args.json:
-        print(json.dumps(summary))
+    if as_json:
+        print(json.dumps(summary), flush=True)
         return code
     f = summary["final_state"]
     print(f"run: {summary['run_dir']}")
@@ -614,7 +747,7 @@ def _main(args: argparse.Namespace) -> int:
         f"q3 {f['q3_deg']:.2f} deg; faults: {len(summary['faults'])}; "
         f"{summary['recorded_messages']} messages recorded"
     )
-    print(verdict["line"])
+    print(verdict["line"], flush=True)
     return code
 
 
