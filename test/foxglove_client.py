@@ -113,6 +113,13 @@ class FoxgloveClient:
     def topics(self) -> set[str]:
         return {ch["topic"] for ch in self.channels.values()}
 
+    def count(self, topic: str) -> int:
+        """How many messages arrived on ``topic`` (cheap: for :meth:`pump`'s conditions)."""
+        ch = self.channel(topic)
+        if ch is None:
+            return 0
+        return sum(1 for sid, _, _ in self.messages if self._subs.get(sid) == ch["id"])
+
     def decoded(self, topic: str) -> list[tuple[int, Any]]:
         """(log time, message) of every message received on ``topic``, decoded from the
         channel's advertised schema."""

@@ -157,8 +157,8 @@ def test_subscribed_topics_arrive_as_raw_cdr_decoded_from_the_schema_on_sim_time
         await client.subscribe(["/robot_markers", "/sim/true_state"])
         ok = await client.pump(
             lambda c: (
-                len(c.decoded("/robot_markers")) >= 3
-                and len(c.decoded("/sim/true_state")) >= 3
+                c.count("/robot_markers") >= 3
+                and c.count("/sim/true_state") >= 3
                 and len(c.times) >= 3
             ),
             20.0,
@@ -258,9 +258,7 @@ def test_bounds_refuse_subscriptions_over_the_limit_and_drop_large_messages(stac
     async def go():
         client = await _connected(stack["tight_url"], tuple(topics))
         await client.subscribe(topics)  # --max-subscriptions 2: the third is refused
-        ok = await client.pump(
-            lambda c: len(c.decoded("/sim/true_state")) >= 5 and c.statuses(), 15.0
-        )
+        ok = await client.pump(lambda c: c.count("/sim/true_state") >= 5 and c.statuses(), 15.0)
         await client.pump(lambda c: False, 1.0)  # markers would have come by now
         await client.close()
         assert ok
@@ -320,7 +318,7 @@ def test_services_start_and_reset_called_from_the_client(stack):
         # the controller's state appears once configured; it decodes from its schema
         assert await client.pump(lambda c: "/controller/state" in c.topics(), 15.0)
         await client.subscribe(["/controller/state"])
-        await client.pump(lambda c: len(c.decoded("/controller/state")) >= 5, 20.0)
+        await client.pump(lambda c: c.count("/controller/state") >= 5, 20.0)
         await client.call_service("/controller/reset", 2, empty)
         assert await client.pump(lambda c: c.response("/controller/reset", 2), 15.0)
         await client.close()
@@ -334,3 +332,65 @@ def test_services_start_and_reset_called_from_the_client(stack):
     assert {m.mode for m in states} & {1, 2}  # SMC or LQR: the run went
     reset = client.response("/controller/reset", 2)
     assert reset.success is True, reset.message
+
+
+def test_main_job_live_serves_the_whole_run_and_stays_up_until_ctrl_c(tmp_path):
+    """run_demo.sh --live: the address first; a client that subscribes starts the run and
+    receives robot_markers and controller/state that decode; after the verdict the
+    server stays up until Ctrl-C, and the exit code is the verdict's."""
+    import threading
+
+    from conftest import next_domain_id
+
+    cmd = [
+        str(LIB / "wheelarm_tools" / "demo"), "--duration-s", "8", "--runs-dir", str(tmp_path),
+        "--domain-id", str(next_domain_id()), "--json", "--live", "--live-port", "0",
+        "--live-wait-s", "120",
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    err_lines: list[str] = []
+    out_lines: list[str] = []
+    readers = [
+        threading.Thread(target=lambda: err_lines.extend(proc.stderr), daemon=True),
+        threading.Thread(target=lambda: out_lines.extend(proc.stdout), daemon=True),
+    ]
+    for r in readers:
+        r.start()
+
+    def wait_line(lines: list[str], text: str, timeout_s: float) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for line in list(lines):
+                if text in line:
+                    return line
+            assert proc.poll() is None, "".join(err_lines)[-3000:]
+            time.sleep(0.1)
+        raise AssertionError(f"no {text!r} within {timeout_s} s: {''.join(err_lines)[-3000:]}")
+
+    topics = ("/robot_markers", "/controller/state", "/sim/true_state", "/motor_command")
+    try:
+        line = wait_line(err_lines, "live: Foxglove WebSocket server on ws://127.0.0.1:", 120)
+        url = line.split(" on ")[1].split()[0]
+
+        async def go():
+            client = await _connected(url, topics)  # configured: its topics are up
+            await client.subscribe(list(topics))
+            await client.pump(lambda c: c.count("/controller/state") >= 500, 120.0)  # to 5 s
+            await client.close()
+            return client
+
+        client = run(go())
+        summary = json.loads(wait_line(out_lines, '"verdict"', 120))
+        wait_line(err_lines, "stays up", 60)
+        assert proc.poll() is None  # up after the run, until Ctrl-C
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 0, "".join(err_lines)[-3000:]
+    finally:
+        _stop(proc)
+    assert summary["verdict"]["outcome"] == "upright"
+    states = [m for _, m in client.decoded("/controller/state")]
+    assert {m.mode for m in states} >= {1, 2}  # the client saw SMC and the LQR
+    markers = [m for _, m in client.decoded("/robot_markers")]
+    assert {m.markers[0].ns for m in markers} == {"true", "estimate"}
+    assert summary["recorded_topics"]["/robot_markers"] > 0
+    print(f"lockstep speed with a live client: {summary['sim_s_per_wall_s']:.2f}x real time")
