@@ -106,3 +106,17 @@ def test_the_executable_refuses_a_bad_option_in_one_line():
     assert out.returncode != 0
     lines = out.stderr.strip().splitlines()
     assert lines == ["live: error: --port 70000: must be in [0, 65535]"], out.stderr
+
+
+def test_clock_stamp_is_read_from_the_cdr_as_rclpy_serializes_it():
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from wheelarm_tools.live_rules import clock_stamp_ns
+
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = 12, 345_000_000
+    assert clock_stamp_ns(serialize_message(msg)) == 12_345_000_000
+    big_endian = b"\x00\x00\x00\x00" + (12).to_bytes(4, "big") + (5).to_bytes(4, "big")
+    assert clock_stamp_ns(big_endian) == 12_000_000_005
+    assert clock_stamp_ns(b"\x00\x01") is None

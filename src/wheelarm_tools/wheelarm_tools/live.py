@@ -28,8 +28,8 @@ Built on foxglove-sdk (pip ``foxglove-sdk``; imported only here). Open Foxglove,
   ``--max-subscriptions`` topics subscribed and ``--max-channels`` advertised.
 
 Threads: the ROS side runs on this process's executor; foxglove-sdk calls the listener
-from its own threads, which only queue work for the executor (woken by a guard
-condition) or wait, with ``--call-timeout-s``, for a node's answer.
+from its own threads, which only queue work for the executor (taken every 20 ms by a
+steady timer) or wait, with ``--call-timeout-s``, for a node's answer.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ from .live_rules import (
     DOUBLE_ARRAY,
     LiveOptions,
     ParamTypeError,
+    clock_stamp_ns,
     coerce_value,
     host_warning,
     param_key,
@@ -68,9 +69,13 @@ __all__ = ["LiveServer", "build_parser", "main"]
 PROG = "live"
 #: The graph is looked at this often [s] (new topics, services, nodes).
 GRAPH_PERIOD_S = 1.0
+#: Work from foxglove-sdk's threads (subscribe, advertise) is taken this often [s].
+WORK_PERIOD_S = 0.02
 #: The server's time is sent at most this often [s of wall time].
 TIME_PERIOD_S = 0.02
 TRIGGER_RESPONSE = b"bool success\nstring message\n"
+#: In place of a ROS subscription: /clock is forwarded by the Time subscription.
+_SHARED = "shared"
 
 
 def _foxglove() -> Any:
@@ -116,12 +121,17 @@ class LiveServer:
         self._services: set[str] = set()
         self._param_clients: dict[str, Any] = {}
         self._work: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
-        self._wake = node.create_guard_condition(self._drain)
+        # (rclpy's EventsExecutor has no guard conditions: a steady timer takes the work)
+        from rclpy.clock import Clock, ClockType
+
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._work_timer = node.create_timer(WORK_PERIOD_S, self._drain, clock=self._steady)
         self.dropped_large = 0
         self.refused_subscriptions = 0
         self._last_time_wall = 0.0
         self.server: Any = None
-        self._clock = node.get_clock()
+        self._sim_ns = 0  # the latest /clock [ns] (--use-sim-time)
+        self._clock_channel: Any = None  # /clock's channel while a client subscribes to it
         self._graph_timer: Any = None
         #: where :meth:`write_status` writes (None: nowhere)
         self.status_file: Path | None = None
@@ -144,7 +154,6 @@ class LiveServer:
     def start(self) -> Any:
         """Start the WebSocket server; return it (``.port``)."""
         from foxglove.websocket import Capability
-        from rclpy.clock import Clock, ClockType
 
         o = self.options
         caps = [Capability.Parameters, Capability.Services]
@@ -162,15 +171,16 @@ class LiveServer:
             context=self._ctx,
             message_backlog_size=o.backlog,
         )
-        if o.use_sim_time:
+        if o.use_sim_time:  # one raw subscription: sim time, the Time capability, /clock
             from rosgraph_msgs.msg import Clock as ClockMsg
 
             self._clock_sub = self.node.create_subscription(
-                ClockMsg, "/clock", self._on_clock, self._qos
+                ClockMsg, "/clock", self._on_clock, self._qos, raw=True
             )
         self.sync_graph()
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._graph_timer = self.node.create_timer(GRAPH_PERIOD_S, self.sync_graph, clock=steady)
+        self._graph_timer = self.node.create_timer(
+            GRAPH_PERIOD_S, self.sync_graph, clock=self._steady
+        )
         return self.server
 
     def stop(self) -> None:
@@ -190,7 +200,6 @@ class LiveServer:
     def call_soon(self, fn: Callable[[], None]) -> None:
         """Run ``fn`` on the executor's thread (from any thread)."""
         self._work.put(fn)
-        self._wake.trigger()
 
     def _drain(self) -> None:
         while True:
@@ -253,9 +262,7 @@ class LiveServer:
         return msgdef_and_hash(self._ts, msgtype)[0]
 
     def _withdraw(self, topic: str) -> None:
-        sub = self._subs.pop(topic, None)
-        if sub is not None:
-            self.node.destroy_subscription(sub)
+        self._unsubscribe_ros(topic)
         self._sub_clients.pop(topic, None)
         self._channels.pop(topic).close()
         self._types.pop(topic, None)
@@ -305,14 +312,19 @@ class LiveServer:
             )
             return
         channel = self._channels[topic]
+        if topic == "/clock" and self.options.use_sim_time:
+            self._clock_channel = channel  # forwarded by _on_clock's own subscription
+            self._subs[topic] = _SHARED
+            self.write_status()
+            return
         limit = self.options.max_message_bytes
-        clock = self._clock
+        now = self._now_ns
 
         def forward(data: bytes) -> None:
             if len(data) > limit:
                 self.dropped_large += 1
                 return
-            channel.log(data, log_time=clock.now().nanoseconds)
+            channel.log(data, log_time=now())
 
         self._subs[topic] = self.node.create_subscription(
             message_class(self._types[topic]), topic, forward, self._qos, raw=True
@@ -325,16 +337,34 @@ class LiveServer:
         if clients is None:
             return
         clients.discard((client_id, channel_id))
-        if not clients and topic in self._subs:
-            self.node.destroy_subscription(self._subs.pop(topic))
+        if not clients:
+            self._unsubscribe_ros(topic)
         self.write_status()
 
-    def _on_clock(self, msg: Any) -> None:
-        now = time.monotonic()
-        if now - self._last_time_wall < TIME_PERIOD_S or self.server is None:
+    def _unsubscribe_ros(self, topic: str) -> None:
+        sub = self._subs.pop(topic, None)
+        if sub is _SHARED:
+            self._clock_channel = None
+        elif sub is not None:
+            self.node.destroy_subscription(sub)
+
+    def _now_ns(self) -> int:
+        """The log time of a message [ns]: sim time (--use-sim-time), else wall time."""
+        return self._sim_ns if self.options.use_sim_time else time.time_ns()
+
+    def _on_clock(self, data: bytes) -> None:
+        """/clock (raw): sim time; forwarded to subscribed clients; the server's time."""
+        stamp = clock_stamp_ns(data)
+        if stamp is None:
             return
-        self._last_time_wall = now
-        self.server.broadcast_time(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+        self._sim_ns = stamp
+        channel = self._clock_channel
+        if channel is not None:
+            channel.log(data, log_time=stamp)
+        now = time.monotonic()
+        if now - self._last_time_wall >= TIME_PERIOD_S and self.server is not None:
+            self._last_time_wall = now
+            self.server.broadcast_time(stamp)
 
     def advertise(self, client_id: int, channel_id: int, topic: str, schema_name: str) -> None:
         """A client advertised a channel: a publisher, if the rules allow it."""
@@ -390,6 +420,8 @@ class LiveServer:
             if not done.wait(self.options.call_timeout_s):
                 raise TimeoutError(f"{node_name}: parameter client not made")
             client = self._param_clients.setdefault(node_name, made[0])
+            # a new client has not discovered the node's services yet: give it a moment
+            client.wait_for_services(timeout_sec=min(2.0, self.options.call_timeout_s))
         return client
 
     def _wait(self, future: Any, what: str) -> Any:
@@ -638,7 +670,6 @@ def main(argv: list[str] | None = None) -> int:
 def _serve(args: argparse.Namespace, raw: list[str]) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
     from wheelarm_control.spin import rcl_message, spin_until_signal
@@ -652,8 +683,8 @@ def _serve(args: argparse.Namespace, raw: list[str]) -> int:
     node = None
     live = None
     try:
-        overrides = [Parameter("use_sim_time", value=True)] if options.use_sim_time else []
-        node = rclpy.create_node("wheelarm_live", parameter_overrides=overrides)
+        # (no use_sim_time: the raw /clock subscription gives sim time, without a TimeSource)
+        node = rclpy.create_node("wheelarm_live")
         warning = host_warning(options.host)
         if warning:
             node.get_logger().warn(warning)
@@ -670,6 +701,8 @@ def _serve(args: argparse.Namespace, raw: list[str]) -> int:
         if args.status_file:
             live.status_file = Path(args.status_file)
             live.write_status()
+        # (not the EventsExecutor: the parameter and service clients, called from
+        # foxglove-sdk's threads, do not complete on it)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spin_until_signal(executor)

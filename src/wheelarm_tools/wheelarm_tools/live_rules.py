@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ipaddress
 import math
+import struct
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,6 +22,7 @@ __all__ = [
     "NEVER_WRITABLE",
     "LiveOptions",
     "ParamTypeError",
+    "clock_stamp_ns",
     "coerce_value",
     "host_warning",
     "param_key",
@@ -193,3 +195,15 @@ def coerce_value(value: Any, ros_type: int) -> Any:
             raise ParamTypeError(f"{value!r}: expected an array")
         return [_one(v, ros_type) for v in value]
     return _one(value, ros_type)
+
+
+def clock_stamp_ns(cdr: bytes) -> int | None:
+    """The time [ns] of a serialized rosgraph_msgs/Clock (CDR: a 4-byte encapsulation
+    header, then int32 sec and uint32 nanosec); None if it is not one.
+
+    Read directly so that sim time needs neither deserialising nor rclpy's TimeSource.
+    """
+    if len(cdr) < 12 or cdr[0] != 0 or cdr[1] not in (0, 1):
+        return None
+    sec, nanosec = struct.unpack_from("<iI" if cdr[1] == 1 else ">iI", cdr, 4)
+    return sec * 1_000_000_000 + nanosec
