@@ -268,7 +268,11 @@ def test_bounds_refuse_subscriptions_over_the_limit_and_drop_large_messages(stac
     assert client.decoded("/robot_markers") == []  # 4 kB > --max-message-bytes 1024
     assert any("--max-subscriptions" in s["message"] for s in client.statuses())
     assert client.decoded("/imu/data") == []
+    deadline = time.monotonic() + 10.0  # the status file is rewritten once a second
     status = json.loads(stack["tight_status"].read_text())
+    while status["dropped_large"] == 0 and time.monotonic() < deadline:
+        time.sleep(0.2)
+        status = json.loads(stack["tight_status"].read_text())
     assert status["dropped_large"] > 0 and status["refused_subscriptions"] >= 1
 
 

@@ -217,6 +217,7 @@ class LiveServer:
         try:
             self._sync_topics()
             self._sync_services()
+            self.write_status()  # the counters, once a second
         except Exception as err:
             self.node.get_logger().error(f"live: graph: {err!r}", throttle_duration_sec=5.0)
 
@@ -633,6 +634,12 @@ def build_parser() -> OneLineParser:
     p.add_argument("--backlog", type=int, default=d.backlog, help="messages queued per client")
     p.add_argument("--call-timeout-s", type=float, default=d.call_timeout_s)
     p.add_argument(
+        "--executor",
+        choices=("events", "single"),
+        default=None,
+        help="rclpy executor, as the nodes' (default: $WHEELARM_EXECUTOR, else events)",
+    )
+    p.add_argument(
         "--status-file",
         default=None,
         help="JSON written once serving and at each (un)subscribe: the address and how many "
@@ -669,10 +676,14 @@ def main(argv: list[str] | None = None) -> int:
 
 def _serve(args: argparse.Namespace, raw: list[str]) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from wheelarm_control.spin import rcl_message, spin_until_signal
+    from wheelarm_control.spin import (
+        default_executor,
+        make_executor,
+        rcl_message,
+        spin_until_signal,
+    )
 
     options = options_from(args)
     _foxglove()  # before ROS starts: a missing SDK is one line
@@ -701,9 +712,7 @@ def _serve(args: argparse.Namespace, raw: list[str]) -> int:
         if args.status_file:
             live.status_file = Path(args.status_file)
             live.write_status()
-        # (not the EventsExecutor: the parameter and service clients, called from
-        # foxglove-sdk's threads, do not complete on it)
-        executor = SingleThreadedExecutor()
+        executor = make_executor(args.executor or default_executor())
         executor.add_node(node)
         spin_until_signal(executor)
         executor.shutdown(timeout_sec=1.0)
