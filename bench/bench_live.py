@@ -55,9 +55,10 @@ def cpu_s(pid: int) -> float:
 class Client(threading.Thread):
     """A Foxglove client in its own thread: subscribes to everything, counts frames."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, subscribe: bool = True) -> None:
         super().__init__(daemon=True)
         self.url = url
+        self.subscribe = subscribe
         self.ready = threading.Event()
         self.done = threading.Event()
         self.frames = 0
@@ -78,8 +79,9 @@ class Client(threading.Thread):
         client = await FoxgloveClient.connect(self.url)
         if not await client.pump(lambda c: set(TOPICS) <= c.topics(), 60.0):
             raise RuntimeError(f"not advertised: {set(TOPICS) - client.topics()}")
-        await client.subscribe(sorted(client.topics()))
-        self.channels = len(client.topics())
+        if self.subscribe:
+            await client.subscribe(sorted(client.topics()))
+            self.channels = len(client.topics())
         self.ready.set()
         while not self.done.is_set():
             try:
@@ -91,7 +93,7 @@ class Client(threading.Thread):
         await client.close()
 
 
-def trial(duration_s: float, domain_id: int, live: bool) -> dict:
+def trial(duration_s: float, domain_id: int, live: bool, subscribe: bool = True) -> dict:
     """One lockstep transformation; with ``live``, the server and a subscribed client."""
     from lifecycle_msgs.msg import Transition
 
@@ -126,7 +128,7 @@ def trial(duration_s: float, domain_id: int, live: bool) -> dict:
             deadline = time.monotonic() + 30
             while not status.exists() and time.monotonic() < deadline:
                 time.sleep(0.1)
-            client = Client(json.loads(status.read_text())["address"])
+            client = Client(json.loads(status.read_text())["address"], subscribe)
             client.start()
             client.ready.wait(90)
             if client.error is not None:
@@ -160,11 +162,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3, help="trials per variant")
     parser.add_argument("--domain-id", type=int, default=150 + os.getpid() % 50)
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    parser.add_argument(
+        "--idle-client",
+        action="store_true",
+        help="a diagnostic: the client connects but subscribes to nothing",
+    )
     args = parser.parse_args(argv)
     trials = []
     for i in range(args.repeat):
         for live in (False, True):
-            t = trial(args.duration_s, args.domain_id, live)
+            t = trial(args.duration_s, args.domain_id, live, not args.idle_client)
             trials.append(t)
             if not args.json:
                 extra = (
