@@ -398,3 +398,56 @@ def test_main_job_live_serves_the_whole_run_and_stays_up_until_ctrl_c(tmp_path):
     assert {m.markers[0].ns for m in markers} == {"true", "estimate"}
     assert summary["recorded_topics"]["/robot_markers"] > 0
     print(f"lockstep speed with a live client: {summary['sim_s_per_wall_s']:.2f}x real time")
+
+
+def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
+    """A client subscribed to every topic that never reads: its queue fills and is
+    dropped from, the lockstep run still goes to its end upright, and the server still
+    answers a new client afterwards."""
+    from rclpy.serialization import serialize_message
+    from std_srvs.srv import Trigger
+
+    from conftest import next_domain_id
+
+    env = dict(os.environ)
+    env.update(
+        ROS_DOMAIN_ID=str(next_domain_id()),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        AMENT_PREFIX_PATH=sys.prefix,
+        PYTHONUNBUFFERED="1",
+    )
+    quiet = {"env": env, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    live = [str(LIVE), "--use-sim-time", "--port", "0", "--status-file", str(tmp_path / "s"),
+            "--backlog", "16"]  # fmt: skip
+    controller = [str(LIB / "wheelarm_control" / "controller"), "--ros-args",
+                  "-p", "use_sim_time:=true", "-p", "autostart:=false"]  # fmt: skip
+    simulator = [str(LIB / "wheelarm_sim" / "simulator"), "--ros-args",
+                 "-p", "clock_mode:=lockstep", "-p", "duration_s:=8.0"]  # fmt: skip
+    procs = [subprocess.Popen(live, **quiet), subprocess.Popen(controller, **quiet)]
+    sim = subprocess.Popen(
+        simulator, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
+    procs.append(sim)
+    empty = serialize_message(Trigger.Request())
+    try:
+        url = _address(tmp_path / "s", procs)
+
+        async def go():
+            stalled = await _connected(url, ("/imu/data", "/sim/true_state", "/robot_markers"))
+            assert await stalled.pump(lambda c: "/controller/start" in c.services, 15.0)
+            await stalled.subscribe(sorted(stalled.topics()))
+            await stalled.call_service("/controller/start", 1, empty)
+            # from here on it reads nothing while the run goes
+            out, _ = await asyncio.to_thread(sim.communicate, timeout=240)
+            fresh = await FoxgloveClient.connect(url)  # the server still answers
+            await fresh.close()
+            stalled.ws.transport.abort()
+            return out, fresh
+
+        out, fresh = run(go())
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+    summary = json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
+    assert summary["upright"] is True, summary["verdict"]
+    assert fresh.server_info["name"] == "wheelarm live"
