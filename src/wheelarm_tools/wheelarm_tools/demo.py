@@ -1,9 +1,10 @@
 """The main job end to end: ``demo [--duration-s 10] [--runs-dir runs] [--physics P]
 [--video] [--json]``.
 
-Starts the recorder, the simulator (lockstep ``/clock``, ``duration_s``) and the
-controller (``use_sim_time``) as separate processes, through their installed console
-scripts, on a fresh ``ROS_DOMAIN_ID`` with loopback discovery, and writes
+Starts the recorder, the simulator (lockstep ``/clock``, ``duration_s``), the
+controller (``use_sim_time``) and ``estimate_markers`` (the controller's estimate drawn
+on ``robot_markers`` beside the simulator's truth) as separate processes, through their
+installed console scripts, on a fresh ``ROS_DOMAIN_ID`` with loopback discovery, and writes
 ``runs/<timestamp>/`` with the bag, its parameters, the figure and the summary.
 
 Order, so that the bag holds the whole transformation: a lockstep run goes several
@@ -40,6 +41,12 @@ T s: <reason>``; the exit code is the verdict's (:data:`~wheelarm_control.metric
 of the shipped file (:func:`merged_params`), as the nodes take a partial file on top of
 their defaults; the run's params/ holds the merged, complete file.
 
+``--live`` serves the run to Foxglove (:mod:`wheelarm_tools.live`, started first, on
+sim time): it prints the address, starts the run when a client has subscribed to a
+topic (or after ``--live-wait-s``), and after the report leaves the server and the
+controller up (parameters, ~/start, ~/stop, ~/reset) until Ctrl-C; the exit code is
+still the verdict's.
+
 The ROS domain is ``--domain-id``, else ``ROS_DOMAIN_ID`` when it is set, else one of
 its own (100 + pid % 100).
 
@@ -65,6 +72,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -93,7 +101,11 @@ PROG = "demo"
 #: The demo's stop signals (installed by main; a child is never started half).
 INTERRUPTS = Interrupts()
 
-SIM_TOPICS = ("/imu/data", "/gyro/data", "/joint_states", "/sim/true_state", "/clock")
+SIM_TOPICS = (
+    "/imu/data", "/gyro/data", "/joint_states", "/sim/true_state", "/clock", "/robot_markers",
+)  # fmt: skip
+#: robot_markers' publishers: the simulator (true state) and estimate_markers (estimate).
+MARKER_PUBLISHERS = 2
 CONTROLLER_TOPICS = ("/motor_command", "/controller/state", "/diagnostics")
 PARAM_FILES = {
     "controller.yaml": "wheelarm_control",
@@ -104,9 +116,10 @@ PARAM_FILES = {
 #: Valid ROS domain ids (rcl's limit; Fast DDS maps each to its own ports).
 DOMAIN_ID_MAX = 232
 
-#: Disk per second of sim time: the bag (measured: 176 kB/s, 600 messages per sim
-#: second), rounded up; plus the figure, the logs and the summaries.
-BAG_BYTES_PER_SIM_S = 256e3
+#: Disk per second of sim time: the bag (measured: 440 kB/s, 900 messages per sim
+#: second, 260 kB/s of it robot_markers), rounded up; plus the figure, the logs and the
+#: summaries.
+BAG_BYTES_PER_SIM_S = 640e3
 RUN_FIXED_BYTES = 4e6
 
 #: Memory per second of sim time for the report, which reads the whole bag (measured
@@ -154,10 +167,10 @@ def read_status(path: Path) -> dict[str, Any]:
         return {}
 
 
-def matched(status: dict[str, Any], topics: tuple[str, ...]) -> bool:
-    """True when the recorder has at least one matched publisher on each of ``topics``."""
+def matched(status: dict[str, Any], topics: tuple[str, ...], at_least: int = 1) -> bool:
+    """True when the recorder has ``at_least`` matched publishers on each of ``topics``."""
     t = status.get("topics", {})
-    return all(t.get(name, {}).get("publishers", 0) > 0 for name in topics)
+    return all(t.get(name, {}).get("publishers", 0) >= at_least for name in topics)
 
 
 def last_line(path: Path, limit: int = 300) -> str:
@@ -357,6 +370,7 @@ def run_demo(
     files: dict[str, Path] | None = None,
     physics: str | None = None,
     video: bool = False,
+    live: LiveRun | None = None,
 ) -> dict[str, Any]:
     """Run one transformation; return the summary with the paths (see module doc).
 
@@ -367,7 +381,8 @@ def run_demo(
     path}``: ``--params-file``; ``"simulator.yaml"``: ``--sim-params-file``): a partial
     file is enough (:func:`merged_params`). Everything is checked before a process
     starts; a run that fails leaves nothing behind (``keep_failed``: its run directory
-    stays, and the error names it).
+    stays, and the error names it). ``live``: a Foxglove server runs beside the run
+    (:class:`LiveRun`); after a run that went through it is left up with the controller.
     """
     check_arguments(duration_s, domain_id, timeout_s)
     sources = {name: config_file(name, config_dir) for name in PARAM_FILES}
@@ -393,7 +408,7 @@ def run_demo(
     with outputs.writing():
         run_dir = new_run_dir(runs_dir)
         try:
-            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged, video)
+            return _run(run_dir, sources, duration_s, domain_id, timeout_s, merged, video, live)
         except BaseException as err:
             if not keep_failed:
                 shutil.rmtree(run_dir, ignore_errors=True)
@@ -410,6 +425,7 @@ def _run(
     timeout_s: float,
     merged: dict[str, dict[str, Any]] | None = None,
     video: bool = False,
+    live: LiveRun | None = None,
 ) -> dict[str, Any]:
     from lifecycle_msgs.msg import Transition
 
@@ -439,7 +455,29 @@ def _run(
                 cmd, env=env, stdout=stdout or log, stderr=log, stdin=subprocess.DEVNULL
             )
 
+    went_through = False
     try:
+        if live is not None:
+            live_status = run / "live_status.json"
+            start(
+                "live",
+                [str(executable("wheelarm_tools", "live")), "--use-sim-time",
+                 "--host", live.host, "--port", str(live.port),
+                 "--status-file", str(live_status)],
+            )  # fmt: skip
+            wait_for(
+                "the live server",
+                lambda: bool(read_status(live_status).get("address")),
+                timeout_s,
+                procs,
+                logs,
+            )
+            live.address = read_status(live_status)["address"]
+            live.say(
+                f"live: Foxglove WebSocket server on {live.address} (Foxglove: Open connection, "
+                f"Foxglove WebSocket); the run starts when a client subscribes to a topic, or "
+                f"in {live.wait_s:g} s"
+            )
         rec_cmd = [str(executable("wheelarm_bag", "recorder")), "-o", str(bag), "--use-sim-time"]
         rec_cmd += ["--status-file", str(status)]
         for path in files.values():
@@ -460,9 +498,17 @@ def _run(
              "--params-file", str(files["controller.yaml"]),
              "-p", "use_sim_time:=true", "-p", "autostart:=false"],
         )  # fmt: skip
+        start(  # the controller's estimate drawn; its robot file is the controller's
+            "estimate_markers",
+            [str(executable("wheelarm_sim", "estimate_markers")), "--ros-args",
+             "--params-file", str(files["controller.yaml"])],
+        )  # fmt: skip
         wait_for(
-            "the recorder to match the simulator",
-            lambda: matched(read_status(status), SIM_TOPICS),
+            "the recorder to match the simulator and estimate_markers",
+            lambda: (
+                matched(read_status(status), SIM_TOPICS)
+                and matched(read_status(status), ("/robot_markers",), MARKER_PUBLISHERS)
+            ),
             timeout_s,
             procs,
             logs,
@@ -475,6 +521,8 @@ def _run(
             procs,
             logs,
         )
+        if live is not None:
+            _wait_for_client(run / "live_status.json", live.wait_s, procs, logs)
         t0 = time.monotonic()
         change_state(domain_id, Transition.TRANSITION_ACTIVATE)
         sim = procs["simulator"]
@@ -488,10 +536,14 @@ def _run(
         rec = procs["recorder"]
         if stop(rec, 30.0) != 0:  # SIGINT: drains, then closes the bag
             raise exited("recorder", rec, logs, "when stopped")
+        went_through = True
     finally:
         with INTERRUPTS.held():  # a second Ctrl-C does not cut the stopping short
-            for proc in procs.values():
-                stop(proc)
+            for name, proc in procs.items():
+                if live is not None and went_through and name in LIVE_KEEPS:
+                    live.kept[name] = proc  # the caller stops them (Ctrl-C)
+                else:
+                    stop(proc)
             for fh in handles:
                 fh.close()
     summary, paths = make_report(bag, run, video=video)
@@ -517,6 +569,62 @@ def _run(
         summary["simulator"] = None
     write_text_atomic(run / "run.json", json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+#: What ``--live`` leaves up after the run, until Ctrl-C: the server, and the controller
+#: (its parameters and ~/start, ~/stop, ~/reset stay reachable).
+LIVE_KEEPS = ("live", "controller")
+
+
+@dataclass
+class LiveRun:
+    """``--live``: the Foxglove server of a run (``wheelarm_tools.live``).
+
+    Attributes
+    ----------
+    host, port : listen address (127.0.0.1 unless ``--live-host``)
+    wait_s : the run starts when a client subscribes to a topic, or after this [s]
+    say : where the address line goes (stdout; stderr with ``--json``)
+    address : ``ws://...``, once serving
+    kept : the processes left up after the run (:data:`LIVE_KEEPS`)
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 8765
+    wait_s: float = 60.0
+    say: Callable[[str], None] = print
+    address: str = ""
+    kept: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def hold(self) -> None:
+        """Keep the server up until Ctrl-C (SIGINT/SIGTERM) or it ends; then stop the rest."""
+        if not self.kept:
+            return
+        self.say(
+            f"live: the run is over; {self.address} stays up with the controller's parameters "
+            "and services until Ctrl-C"
+        )
+        try:
+            while self.kept["live"].poll() is None:
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            with INTERRUPTS.held():
+                for proc in self.kept.values():
+                    stop(proc)
+
+
+def _wait_for_client(status: Path, wait_s: float, procs: dict, logs: Path) -> None:
+    """Until the live server has a client subscribed to a topic, or ``wait_s`` passed."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        if read_status(status).get("client_subscriptions", 0) > 0:
+            return
+        for name, proc in procs.items():
+            if proc.poll() is not None:
+                raise exited(name, proc, logs, "while waiting for a Foxglove client")
+        time.sleep(0.1)
 
 
 def _seconds(value: float | None) -> str:
@@ -574,6 +682,18 @@ def main(argv: list[str] | None = None) -> int:
         "--keep-failed", action="store_true", help="keep the run directory of a failed run"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="serve the run to Foxglove (ros2 run wheelarm_tools live): the address is printed, "
+        "the run starts when a client subscribes (or after --live-wait-s), and the server "
+        "and the controller stay up after it until Ctrl-C",
+    )
+    p.add_argument("--live-host", default="127.0.0.1", help="--live: address to listen on")
+    p.add_argument("--live-port", type=int, default=8765, help="--live: TCP port (0: any)")
+    p.add_argument(
+        "--live-wait-s", type=float, default=60.0, help="--live: wait this long for a client [s]"
+    )
     args = p.parse_args(argv)
     with contextlib.suppress(ValueError):  # ValueError: not the main thread (a test)
         INTERRUPTS.install()  # SIGTERM as Ctrl-C: stop the children, clean up
@@ -609,23 +729,50 @@ def _main(args: argparse.Namespace) -> int:
         )
         if path is not None
     }
-    summary = run_demo(
-        args.duration_s,
-        args.runs_dir,
-        domain,
-        args.config_dir,
-        args.timeout_s,
-        args.keep_failed,
-        files,
-        args.physics,
-        args.video or args.physics in ("mujoco", "mujoco_ideal"),
-    )
+    live = None
+    if args.live:
+        if not (math.isfinite(args.live_wait_s) and args.live_wait_s >= 0):
+            raise ParamError(f"--live-wait-s {args.live_wait_s:g}: must be >= 0 s")
+        live = LiveRun(
+            args.live_host,
+            args.live_port,
+            args.live_wait_s,
+            say=(lambda line: print(line, file=sys.stderr, flush=True))
+            if args.json
+            else (lambda line: print(line, flush=True)),
+        )
+    try:
+        summary = run_demo(
+            args.duration_s,
+            args.runs_dir,
+            domain,
+            args.config_dir,
+            args.timeout_s,
+            args.keep_failed,
+            files,
+            args.physics,
+            args.video or args.physics in ("mujoco", "mujoco_ideal"),
+            live,
+        )
+    except BaseException:
+        if live is not None:
+            for proc in live.kept.values():
+                stop(proc)
+        raise
     if "unavailable" in summary.get("video", {}):  # the machine cannot draw: say so, go on
         print(f"{PROG}: {summary['video']['unavailable']}", file=sys.stderr)
+    code = _print_summary(summary, args.json)
+    if live is not None:
+        live.hold()
+    return code
+
+
+def _print_summary(summary: dict[str, Any], as_json: bool) -> int:
+    """Print the run (one JSON object, or the terminal lines); return the verdict's code."""
     verdict = summary["verdict"]
     code = EXIT_CODES[verdict["outcome"]]
-    if args.json:
-        print(json.dumps(summary))
+    if as_json:
+        print(json.dumps(summary), flush=True)
         return code
     f = summary["final_state"]
     print(f"run: {summary['run_dir']}")
@@ -641,7 +788,7 @@ def _main(args: argparse.Namespace) -> int:
         f"q3 {f['q3_deg']:.2f} deg; faults: {len(summary['faults'])}; "
         f"{summary['recorded_messages']} messages recorded"
     )
-    print(verdict["line"])
+    print(verdict["line"], flush=True)
     return code
 
 
