@@ -22,8 +22,8 @@ from wheelarm_control import share
 from wheelarm_control.conventions import stamp_ns
 from wheelarm_control.errors import WheelarmError
 from wheelarm_control.params import load_robot_params
-from wheelarm_control.qos import STATE_QOS, drop_builtin_event_handlers, no_events_sub
-from wheelarm_control.spin import run_node
+from wheelarm_control.ros.qos import STATE_QOS, drop_builtin_event_handlers, no_events_sub
+from wheelarm_control.ros.spin import run_node
 from wheelarm_msgs.msg import ControllerState
 
 from .marker_pub import MarkerPublisher

@@ -20,7 +20,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from wheelarm_control.conventions import set_stamp
 from wheelarm_control.params import RobotParams
-from wheelarm_control.qos import SENSOR_PUB_QOS, no_events_pub
+from wheelarm_control.ros.qos import SENSOR_PUB_QOS, no_events_pub
 
 from .robot_markers import FRAME_ID, RobotDrawing, Trail
 

@@ -678,7 +678,7 @@ def _serve(args: argparse.Namespace, raw: list[str]) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from wheelarm_control.spin import (
+    from wheelarm_control.ros.spin import (
         default_executor,
         make_executor,
         rcl_message,
