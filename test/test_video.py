@@ -251,3 +251,29 @@ def test_the_main_job_without_egl_says_so_in_one_line_and_goes_on(tmp_path):
     for key in ("figure", "json", "markdown", "bag"):
         assert Path(summary["files"][key]).exists(), key
     assert summary["physics"] == "mujoco_ideal"
+
+
+def test_the_video_starts_before_an_arm_lift_so_rest_is_on_four_wheels():
+    """An arm lift before the first command (the simulator's start on four wheels): the
+    series starts before it, so "rest" is the robot on its four wheels; without one, it
+    starts PRE_ROLL_S before the first command."""
+    from types import SimpleNamespace
+
+    stamps = np.arange(0, 6_000_000_000, 10_000_000, dtype=np.int64)  # 6 s at 100 Hz
+    t = stamps * 1e-9
+    q = np.zeros((stamps.size, 6))
+    q[:, 0] = math.pi / 2
+    q[:, 2] = np.where(t < 1.0, 0.0, np.where(t < 3.0, -(t - 1.0) / 2.0 * 2.0, -2.0))
+    mode = np.where(t < 3.5, int(Mode.IDLE), int(Mode.SMC))
+    state = SimpleNamespace(stamp_ns=stamps, mode=mode)
+    with_lift = video.video_series(
+        SimpleNamespace(true=SimpleNamespace(stamp_ns=stamps, q=q), state=state)
+    )
+    assert with_lift.t[0] == pytest.approx(-3.5, abs=0.011)  # the bag's first sample
+    rest = video.key_frames(with_lift, None)[0]
+    assert rest.name == "rest" and with_lift.q[0, 2] == 0.0  # arms down at rest
+    q[:, 2] = -2.0  # no lift: the arms at q3(0) all along
+    without = video.video_series(
+        SimpleNamespace(true=SimpleNamespace(stamp_ns=stamps, q=q), state=state)
+    )
+    assert without.t[0] == pytest.approx(-video.PRE_ROLL_S, abs=0.011)

@@ -55,6 +55,8 @@ LABEL_BAND_PX = 34
 PRE_ROLL_S = 0.5
 #: Lift-off: |q1| below its resting value by this much (docs/MUJOCO.md's "q1 < 85 deg").
 LIFT_OFF_RAD = math.radians(5.0)
+#: The arms moved before the first command (an arm lift): q3 off its start by this much.
+ARM_LIFT_RAD = math.radians(1.0)
 
 
 class VideoSeries(NamedTuple):
@@ -73,7 +75,10 @@ class KeyFrame(NamedTuple):
 
 
 def video_series(run: BagRun, pre_roll_s: float = PRE_ROLL_S) -> VideoSeries:
-    """``sim/true_state`` from ``pre_roll_s`` before the first command, with the mode.
+    """``sim/true_state`` from ``pre_roll_s`` before the first command, with the mode;
+    where the arms were off their start angle before it (the simulator's arm lift from
+    four wheels, docs/MUJOCO.md), from ``pre_roll_s`` before the first such sample, so
+    that "rest" is the robot on its four wheels.
 
     Raises
     ------
@@ -89,7 +94,12 @@ def video_series(run: BagRun, pre_roll_s: float = PRE_ROLL_S) -> VideoSeries:
         raise BagError("controller/state: the controller never left IDLE")
     t0 = int(run.state.stamp_ns[live[0]])
     t = (run.true.stamp_ns - t0) * 1e-9
-    keep = t >= -pre_roll_s
+    q3_at_start = run.true.q[min(int(np.searchsorted(t, 0.0)), t.size - 1), 2]
+    lifting = np.flatnonzero((t < 0.0) & (np.abs(run.true.q[:, 2] - q3_at_start) > ARM_LIFT_RAD))
+    keep_from = -pre_roll_s
+    if lifting.size:
+        keep_from = min(keep_from, float(t[lifting[0]]) - pre_roll_s)
+    keep = t >= keep_from
     if np.count_nonzero(keep) < 2:
         raise BagError("sim/true_state: fewer than two samples after the first command")
     stamps = run.true.stamp_ns[keep]
