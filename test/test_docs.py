@@ -181,6 +181,29 @@ def test_readme_figures() -> None:
         lim["controller_robust"]["upright"],
     )
     assert int(m[3]) == lim["controller"]["starts"]
+    # the randomised study on MuJoCo, both designs, and the robust design's worst corner
+    mj_robust, mj_paper = load("mujoco/mj_robustness.json"), load("mujoco/paper/mj_robustness.json")
+    m = quoted(
+        text, rf"robust design stands up in {NUM} % of {NUM} runs and the paper's in {NUM} %"
+    )
+    check(m[1], mj_robust["success_rate"], 100)
+    assert int(m[2]) == mj_robust["runs"] == mj_paper["runs"]
+    check(m[3], mj_paper["success_rate"], 100)
+    assert (
+        quoted(text, rf"\(seed {NUM}, never")[1] == str(mj_robust["seed"]) == str(mj_paper["seed"])
+    )
+    assert (mj_robust["physics"], mj_robust["mismatch"]) == ("mujoco", 0.1)
+    worst = load("worstcase/worstcase.json")["worst_fresh_noise"]
+    check(quoted(text, rf"stands up in {NUM} % of its runs")[1], worst["success"], 100)
+    m = quoted(text, r"box \(n1 = Kt1 = 0.9, m1 = l1 = J1 = n2 = 1.1\)")
+    assert worst["factors"] == {
+        "n1": 0.9,
+        "Kt1": 0.9,
+        "m1": 1.1,
+        "l1": 1.1,
+        "J1": 1.1,
+        "n2": 1.1,
+    }, m
 
 
 # docs/CLI.md
