@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from conftest import RosWorld
 from wheelarm_control.conventions import (
     pitch_quaternion,
@@ -19,9 +21,19 @@ from wheelarm_control.conventions import (
     wheel_encoder_from_q2,
 )
 
-__all__ = ["PERIOD_NS", "ScriptedRobot", "call", "stamp_ns"]
+__all__ = [
+    "PERIOD_NS",
+    "FakeController",
+    "ScriptedRobot",
+    "call",
+    "core_pipeline",
+    "make_controller",
+    "run_loop",
+    "stamp_ns",
+]
 
 PERIOD_NS = 10_000_000
+DEG = math.pi / 180.0
 
 
 def call(ros: RosWorld, node: Any, srv_type: Any, name: str, request: Any, timeout_s=10.0) -> Any:
@@ -144,3 +156,139 @@ class ScriptedRobot:
             lambda: any(stamp_ns(c.header.stamp) == t_ns for c in self.commands[-3:]), 5.0
         ), f"no motor_command at t = {t_ns} ns in 5 s"
         return next(c for c in reversed(self.commands) if stamp_ns(c.header.stamp) == t_ns)
+
+
+def make_controller(ros, *, autostart=True, params=None, cli_args=None):
+    from rclpy.parameter import Parameter
+
+    from wheelarm_control.node import ControllerNode
+
+    overrides = [Parameter("use_sim_time", value=True), Parameter("autostart", value=autostart)]
+    overrides += [Parameter(k, value=v) for k, v in (params or {}).items()]
+    node = ControllerNode(context=ros.context, parameter_overrides=overrides, cli_args=cli_args)
+    return ros.add(node)
+
+
+class FakeController:
+    def __init__(self, ros):
+        import rclpy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Imu, JointState
+
+        from wheelarm_control.qos import COMMAND_QOS
+        from wheelarm_msgs.msg import MotorCommand
+
+        self.ros = ros
+        self.node = ros.add(rclpy.create_node("fake_controller", context=ros.context))
+        self.imu: list = []
+        self.gyro: list = []
+        self.joints: list = []
+        self.true: list = []
+        self.clock: list = []
+        self.node.create_subscription(Imu, "imu/data", self.imu.append, 100)
+        self.node.create_subscription(Imu, "gyro/data", self.gyro.append, 100)
+        self.node.create_subscription(JointState, "joint_states", self.joints.append, 100)
+        self.node.create_subscription(JointState, "sim/true_state", self.true.append, 100)
+        self.node.create_subscription(Clock, "/clock", self.clock.append, 100)
+        self.pub = self.node.create_publisher(MotorCommand, "motor_command", COMMAND_QOS)
+        self.MotorCommand = MotorCommand
+
+    def now_ns(self) -> int:
+        return stamp_ns(self.clock[-1].clock) if self.clock else -1
+
+    def send(self, t_ns, arm=0.0, wheel=0.0, mode=1):
+        m = self.MotorCommand()
+        set_stamp(m.header.stamp, t_ns)
+        m.arm_current_a, m.wheel_current_a, m.mode = arm, wheel, mode
+        self.pub.publish(m)
+
+    def release(self, sim, arm=0.0, wheel=0.0) -> int:
+        """Send SMC commands stamped with the latest /clock until the plant is released.
+
+        While held, the simulator also advances on its own each wall period, so a
+        command may miss its period; return the clock time once the plant is live.
+        """
+        while not sim.live:
+            t = self.now_ns()
+            if t >= 0:
+                self.send(t, arm, wheel, mode=1)
+            self.ros.spin_until(lambda t=t: sim.live or self.now_ns() > t, timeout_s=1.0)
+        t_sim = round(sim.t_s * 1e9)
+        self.wait_clock(t_sim)
+        return t_sim
+
+    def wait_clock(self, t_ns, timeout_s=10.0):
+        assert self.ros.spin_until(lambda: self.now_ns() >= t_ns, timeout_s), f"no /clock {t_ns}"
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def run_loop(ros, duration_s=10.0, sim_params=None, ctrl_params=None):
+    """Run controller + simulator until the simulator's duration; return (sim, ctrl, commands)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from wheelarm_control.node import ControllerNode
+    from wheelarm_control.qos import COMMAND_QOS
+    from wheelarm_msgs.msg import MotorCommand
+    from wheelarm_sim.node import SimulatorNode
+
+    ctrl = ros.add(
+        ControllerNode(
+            context=ros.context,
+            parameter_overrides=[Parameter("use_sim_time", value=True)]
+            + [Parameter(k, value=v) for k, v in (ctrl_params or {}).items()],
+        )
+    )
+    probe = ros.add(rclpy.create_node("probe", context=ros.context))
+    commands: list = []
+    probe.create_subscription(MotorCommand, "motor_command", commands.append, COMMAND_QOS)
+    sim = ros.add(
+        SimulatorNode(
+            context=ros.context,
+            parameter_overrides=[
+                Parameter("clock_mode", value="lockstep"),
+                Parameter("duration_s", value=duration_s),
+            ]
+            + [Parameter(k, value=v) for k, v in (sim_params or {}).items()],
+        )
+    )
+    ros.wait_for(lambda: sim.done, 120.0, "the lockstep run to finish")
+    # the command of the controller's last tick may still be on its way to the probe: it is
+    # stamped with the controller's clock, which /clock no longer advances once the run is done
+    last_tick_ns = ctrl.get_clock().now().nanoseconds
+    ros.wait_for(
+        lambda: bool(commands) and _stamp_ns(commands[-1]) >= last_tick_ns,
+        10.0,
+        lambda: (
+            f"the command of the last tick (t = {last_tick_ns} ns), last received "
+            f"{_stamp_ns(commands[-1]) if commands else None} ns"
+        ),
+    )
+    live = [(c.arm_current_a, c.wheel_current_a) for c in commands if c.mode in (1, 2)]
+    return sim, ctrl, np.array(live)
+
+
+def core_pipeline(n_periods: int, q3_0_deg: float = -120.0) -> np.ndarray:
+    """The node's data path rebuilt from the core alone: RK4 1 kHz, estimator, supervisor."""
+    from wheelarm_control.estimator import estimate, initial_estimator_state
+    from wheelarm_control.model import model_constants
+    from wheelarm_control.params import ControllerParams, load_robot_params
+    from wheelarm_control.share import config_file
+    from wheelarm_control.supervisor import initial_state, make_config, step
+    from wheelarm_sim.plant import rk4_steps
+
+    cfg = make_config(load_robot_params(config_file("robot.yaml")), ControllerParams.defaults())
+    k = model_constants(cfg.robot)
+    x = (math.pi / 2, 0.0, q3_0_deg * DEG, 0.0, 0.0, 0.0)
+    est, st, us = initial_estimator_state(), initial_state(), []
+    for i in range(n_periods):
+        t = i * 0.01
+        xm, est = estimate(est, x[0], x[3], x[1], x[2], t, 0.0)
+        out = step(cfg, st, xm, t)
+        st = out.state
+        us.append(out.u_a)
+        x = rk4_steps(k, x, out.u_a, 1e-3, 10)
+    return np.array(us)

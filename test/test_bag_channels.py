@@ -18,8 +18,8 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from bag_helpers import N_TOPICS, PUB_QOS, FakeClock, serialized
 from mcap.reader import make_reader
-from test_bag_writer import N_TOPICS, PUB_QOS, FakeClock, serialized
 
 from wheelarm_bag.metadata import TopicSpec, read_metadata
 from wheelarm_bag.reader import iter_raw

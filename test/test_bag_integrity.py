@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from bag_helpers import N_TOPICS, FakeClock, open_writer, serialized, tiny_tmpfs, write_bag
 from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Footer, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
-from test_bag_writer import N_TOPICS, FakeClock, open_writer, serialized, tiny_tmpfs, write_bag
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.metadata import METADATA_NAME, read_metadata
@@ -97,7 +97,7 @@ ROS_ENV_TOOLS = {
 
 
 def run_tool(tool: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    from test_bag_tools import env
+    from bag_helpers import env
 
     return subprocess.run(
         [str(ROS_ENV_TOOLS[tool]), *args], cwd=cwd, env=env(), capture_output=True, timeout=120
@@ -258,10 +258,10 @@ def test_recover_bounds_what_a_kill_lost(tmp_path, capsys):
 def test_recover_agrees_with_the_recorders_drop_count(tmp_path, monkeypatch):
     """A full disk: the writer closes the bag at its last checkpoint and counts what it
     dropped; recover reports that count, not "nothing lost"."""
-    from test_bag_writer import _fail_after
+    from bag_helpers import fail_after
 
     bag = tmp_path / "bag"
-    _fail_after(monkeypatch, 4)
+    fail_after(monkeypatch, 4)
     clock = FakeClock()
     writer, idx = open_writer(bag, clock=clock)
     with pytest.raises(BagError):

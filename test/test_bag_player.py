@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from bag_helpers import write_bag
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from test_bag_writer import write_bag
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.player import Player, play, playable_topics, select_topics

@@ -11,7 +11,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from test_bag_writer import tiny_tmpfs
+from bag_helpers import tiny_tmpfs
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.metadata import read_metadata

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -15,110 +14,22 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from test_bag_writer import write_bag
-
-from conftest import next_domain_id
+from bag_helpers import (
+    BAD_INPUTS,
+    a_dir,
+    a_file,
+    empty_dir,
+    env,
+    good_bag,
+    missing,
+    params_missing,
+    random_metadata_with_storage,
+    snapshot,
+    under_a_file,
+)
 
 LIB = Path(sys.prefix) / "lib" / "wheelarm_bag"
 
-
-def env() -> dict[str, str]:
-    out = dict(os.environ)
-    out.update(
-        ROS_DOMAIN_ID=str(next_domain_id()),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        AMENT_PREFIX_PATH=sys.prefix,
-        PYTHONUNBUFFERED="1",
-    )
-    out.pop("WHEELARM_DEBUG", None)
-    return out
-
-
-def noise(n: int, seed: int = 0) -> bytes:
-    return random.Random(seed).randbytes(n)
-
-
-# -- inputs: each builds its thing in the case directory d and returns the path to pass ----
-
-
-def missing(d: Path) -> Path:
-    return d / "nope"
-
-
-def empty_dir(d: Path) -> Path:
-    (d / "empty").mkdir()
-    return d / "empty"
-
-
-def tiny_file(d: Path) -> Path:
-    (d / "tiny").write_bytes(b"\x89M")
-    return d / "tiny"
-
-
-def random_storage(d: Path) -> Path:
-    (d / "bag").mkdir()
-    (d / "bag" / "bag_0.mcap").write_bytes(noise(4096))
-    return d / "bag"
-
-
-def good_bag(d: Path) -> Path:
-    write_bag(d / "bag", 20)
-    return d / "bag"
-
-
-def random_storage_listed(d: Path) -> Path:
-    bag = good_bag(d)
-    (bag / "bag_0.mcap").write_bytes(noise(4096))
-    return bag
-
-
-def tiny_storage_listed(d: Path) -> Path:
-    bag = good_bag(d)
-    (bag / "bag_0.mcap").write_bytes(b"\x89MC")
-    return bag
-
-
-def random_metadata(d: Path) -> Path:
-    (d / "bag").mkdir()
-    (d / "bag" / "metadata.yaml").write_bytes(noise(2048, 1))
-    return d / "bag"
-
-
-def random_metadata_with_storage(d: Path) -> Path:
-    bag = good_bag(d)
-    (bag / "metadata.yaml").write_bytes(noise(2048, 1))
-    return bag
-
-
-def text_metadata(d: Path) -> Path:
-    (d / "bag").mkdir()
-    (d / "bag" / "metadata.yaml").write_text("just some text\n")
-    return d / "bag"
-
-
-def a_file(d: Path) -> Path:
-    (d / "out").write_text("important\n")
-    return d / "out"
-
-
-def a_dir(d: Path) -> Path:
-    (d / "out").mkdir()
-    (d / "out" / "notes.txt").write_text("important\n")
-    return d / "out"
-
-
-def under_a_file(d: Path) -> Path:
-    return a_file(d) / "bag"
-
-
-def params_missing(d: Path) -> Path:
-    return d / "controller.yaml"
-
-
-BAD_INPUTS = [
-    missing, empty_dir, tiny_file, random_storage, random_storage_listed,
-    tiny_storage_listed, random_metadata, text_metadata,
-]  # fmt: skip
 
 Case = tuple[str, Callable[[Path], Path] | None, list[str]]  # tool, input builder, args
 
@@ -157,17 +68,6 @@ CASES: dict[str, Case] = {
     "recorder-out-under-a-file": ("recorder", under_a_file, ["-o", "{}"]),
     "recorder-bad-ros-args": ("recorder", missing, ["-o", "{}", "--ros-args", "-r", "__node:=1x"]),
 }  # fmt: skip
-
-
-def snapshot(root: Path) -> dict[str, tuple[int, int, int]]:
-    """Every file and directory under root: (mode, size, mtime_ns)."""
-    out = {}
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in dirnames + filenames:
-            p = Path(dirpath) / name
-            st = p.lstat()
-            out[str(p.relative_to(root))] = (st.st_mode, st.st_size, st.st_mtime_ns)
-    return out
 
 
 def run_tool(tool: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:

@@ -3,188 +3,37 @@ and recover's account of what was lost."""
 
 from __future__ import annotations
 
-import errno
 import glob
 import shutil
 import subprocess
 from collections import Counter
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 import yaml
+from bag_helpers import (
+    N_TOPICS,
+    PUB_QOS,
+    FakeClock,
+    fail_after,
+    open_writer,
+    serialized,
+    tiny_tmpfs,
+    write_bag,
+)
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
-from rosbags.interfaces import (
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
 
 from wheelarm_bag.errors import BagError, DiskFullError
-from wheelarm_bag.metadata import METADATA_NAME, TopicSpec, read_metadata
+from wheelarm_bag.metadata import METADATA_NAME, read_metadata
 from wheelarm_bag.reader import iter_raw
 from wheelarm_bag.recover import main as recover_main
 from wheelarm_bag.recover import recover
-from wheelarm_bag.storage import McapStorage
 from wheelarm_bag.tool import EXIT_DATA_LOST
 from wheelarm_bag.topics import DEFAULT_TOPICS
 from wheelarm_bag.typestore import make_typestore, msgdef_and_hash
 from wheelarm_bag.writer import PARTIAL_DIR, BagWriter
-
-N_TOPICS = len(DEFAULT_TOPICS)
-#: What a reliable publisher with default QoS offers, as rosbag2 stores it.
-PUB_QOS = Qos(
-    QosHistory.KEEP_LAST,
-    0,
-    QosReliability.RELIABLE,
-    QosDurability.VOLATILE,
-    QosTime(9223372036, 854775807),
-    QosTime(9223372036, 854775807),
-    QosLiveliness.AUTOMATIC,
-    QosTime(9223372036, 854775807),
-    False,
-)
-
-
-class FakeClock:
-    """A wall clock the test advances by hand."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
-def make_msg(ts, msgtype: str, i: int):
-    """A message of msgtype with values that depend on i (rosbags dataclass)."""
-    import numpy as np
-    from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
-    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
-
-    header = Header(stamp=Time(sec=i, nanosec=0), frame_id="base")
-    cls = ts.types[msgtype]
-    if msgtype == "wheelarm_msgs/msg/ControllerState":
-        return cls(
-            header=header,
-            mode=i % 4,
-            q_rad=np.array([0.1, 0.2, i]),
-            dq_rad_s=np.zeros(3),
-            theta_g_rad=0.5,
-            dtheta_g_rad_s=0.0,
-            s1=1.0,
-            s2=-1.0,
-            det_b=float("nan"),
-            arm_current_a=1.5,
-            wheel_current_a=-2.5,
-            saturated=True,
-            switch_time_s=float("nan"),
-            compute_time_s=1e-4,
-            fault_reason="r" * (i % 3),
-        )
-    if msgtype == "wheelarm_msgs/msg/MotorCommand":
-        return cls(header=header, arm_current_a=0.5 * i, wheel_current_a=-0.1, mode=1)
-    if msgtype == "sensor_msgs/msg/Imu":
-        from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__Quaternion as Quat
-        from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__Vector3 as Vec
-
-        return cls(
-            header=header,
-            orientation=Quat(x=0.0, y=0.1, z=0.0, w=1.0),
-            orientation_covariance=np.zeros(9),
-            angular_velocity=Vec(x=0.0, y=float(i), z=0.0),
-            angular_velocity_covariance=np.zeros(9),
-            linear_acceleration=Vec(x=0.0, y=0.0, z=9.8),
-            linear_acceleration_covariance=np.zeros(9),
-        )
-    if msgtype == "sensor_msgs/msg/JointState":
-        return cls(
-            header=header,
-            name=["wheel_left", "arm_left"],
-            position=np.array([0.1 * i, -1.0]),
-            velocity=np.zeros(2),
-            effort=np.zeros(0),
-        )
-    if msgtype == "rosgraph_msgs/msg/Clock":
-        return cls(clock=Time(sec=i, nanosec=5))
-    if msgtype == "diagnostic_msgs/msg/DiagnosticArray":
-        from rosbags.typesys.stores.ros2_jazzy import diagnostic_msgs__msg__DiagnosticStatus as St
-        from rosbags.typesys.stores.ros2_jazzy import diagnostic_msgs__msg__KeyValue as KV
-
-        return cls(
-            header=header,
-            status=[
-                St(
-                    level=b"\x00"[0],
-                    name="c",
-                    message="ok",
-                    hardware_id="",
-                    values=[KV(key="k", value="v")],
-                )
-            ],
-        )
-    raise AssertionError(msgtype)
-
-
-def open_writer(path: Path, *, storage="mcap", period_s=None, clock=None, **kwargs):
-    """An open BagWriter with every default topic added (QoS set on all); return (writer, idx)."""
-    ts = make_typestore()
-    writer = BagWriter(
-        path,
-        storage=storage,
-        split_period_s=period_s,
-        clock=clock or FakeClock(),
-        custom_data={"wheelarm.test": "yes"},
-        **kwargs,
-    )
-    writer.open()
-    idx = {}
-    for topic in DEFAULT_TOPICS:
-        msgdef, rihs01 = msgdef_and_hash(ts, topic.msgtype)
-        idx[topic] = writer.add_topic(
-            TopicSpec("/" + topic.name.lstrip("/"), topic.msgtype, msgdef, rihs01)
-        )
-        writer.set_qos(idx[topic], [PUB_QOS])
-    return writer, idx
-
-
-def serialized(n: int) -> list[list[tuple[object, bytes]]]:
-    """For each step i < n: (topic, CDR bytes) of every default topic."""
-    ts = make_typestore()
-    return [
-        [
-            (t, bytes(ts.serialize_cdr(make_msg(ts, t.msgtype, i), t.msgtype)))
-            for t in DEFAULT_TOPICS
-        ]
-        for i in range(n)
-    ]
-
-
-def write_bag(
-    path: Path, n: int, *, storage="mcap", period_s=None, close=True, snapshot=None, clock=None
-):
-    """Write n messages per default topic at 100 Hz of fake wall time; return the writer.
-
-    ``period_s``: split period (None: one file). ``snapshot``: a directory to copy the
-    bag to before closing, i.e. what a SIGKILL at that moment leaves on disk. ``clock``:
-    the FakeClock to use, for a test that goes on from where the writing stopped.
-    """
-    clock = clock or FakeClock()
-    writer, idx = open_writer(path, storage=storage, period_s=period_s, clock=clock)
-    for i, step in enumerate(serialized(n)):
-        clock.t = i * 0.01
-        for topic, data in step:
-            writer.write(idx[topic], 1_000_000_000 + i * 10_000_000, data)
-    if snapshot is not None:
-        shutil.copytree(path, snapshot)
-    if close:
-        writer.close()
-    return writer
 
 
 def numbers_by_topic(bag: Path) -> dict[str, list[int]]:
@@ -377,7 +226,7 @@ def test_killed_writer_in_a_real_process(tmp_path):
     script = f"""
 import os, signal, sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
-from test_bag_writer import FakeClock, open_writer, serialized
+from bag_helpers import FakeClock, open_writer, serialized
 clock = FakeClock()
 writer, idx = open_writer({str(bag)!r}, clock=clock)
 for i, step in enumerate(serialized(180)):
@@ -537,24 +386,9 @@ def test_recover_is_idempotent_on_a_good_bag(tmp_path, capsys):
 # -- a full disk ---------------------------------------------------------------------------
 
 
-def _fail_after(monkeypatch, n_chunks: int) -> None:
-    """Make the n-th chunk write fail half-way with ENOSPC, as a full disk does."""
-    state = {"chunks": 0}
-    original = McapStorage.close_chunk
-
-    def close_chunk(self):
-        state["chunks"] += 1
-        if state["chunks"] >= n_chunks:
-            self.bio.write(b"\x06" + b"partial chunk" * 100)  # what got out before the error
-            raise OSError(errno.ENOSPC, "No space left on device")
-        original(self)
-
-    monkeypatch.setattr(McapStorage, "close_chunk", close_chunk)
-
-
 def test_disk_full_closes_the_bag_at_its_last_checkpoint(tmp_path, monkeypatch):
     bag = tmp_path / "bag"
-    _fail_after(monkeypatch, 4)  # checkpoints at 0.5, 1.0, 1.5 s written; the 2.0 s one fails
+    fail_after(monkeypatch, 4)  # checkpoints at 0.5, 1.0, 1.5 s written; the 2.0 s one fails
     clock = FakeClock()
     writer, idx = open_writer(bag, clock=clock)
     written = 0
@@ -578,21 +412,6 @@ def test_disk_full_closes_the_bag_at_its_last_checkpoint(tmp_path, monkeypatch):
     result = recover(bag)
     assert result.data_lost and result.dropped_messages == writer.dropped
     assert result.lost_messages == writer.dropped and result.message_count == kept
-
-
-@contextmanager
-def tiny_tmpfs(path: Path, size: str = "2m"):
-    """A tmpfs of ``size`` at ``path`` (needs root and mount; the test is skipped otherwise)."""
-    path.mkdir()
-    proc = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True
-    )
-    if proc.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs: {proc.stderr.decode().strip()}")
-    try:
-        yield path
-    finally:
-        subprocess.run(["umount", "-l", str(path)], check=False)
 
 
 @pytest.fixture

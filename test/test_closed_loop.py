@@ -11,81 +11,9 @@ import math
 
 import numpy as np
 import pytest
+from ros_helpers import core_pipeline, run_loop
 
 DEG = math.pi / 180.0
-
-
-def _stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-
-def run_loop(ros, duration_s=10.0, sim_params=None, ctrl_params=None):
-    """Run controller + simulator until the simulator's duration; return (sim, ctrl, commands)."""
-    import rclpy
-    from rclpy.parameter import Parameter
-
-    from wheelarm_control.node import ControllerNode
-    from wheelarm_control.qos import COMMAND_QOS
-    from wheelarm_msgs.msg import MotorCommand
-    from wheelarm_sim.node import SimulatorNode
-
-    ctrl = ros.add(
-        ControllerNode(
-            context=ros.context,
-            parameter_overrides=[Parameter("use_sim_time", value=True)]
-            + [Parameter(k, value=v) for k, v in (ctrl_params or {}).items()],
-        )
-    )
-    probe = ros.add(rclpy.create_node("probe", context=ros.context))
-    commands: list = []
-    probe.create_subscription(MotorCommand, "motor_command", commands.append, COMMAND_QOS)
-    sim = ros.add(
-        SimulatorNode(
-            context=ros.context,
-            parameter_overrides=[
-                Parameter("clock_mode", value="lockstep"),
-                Parameter("duration_s", value=duration_s),
-            ]
-            + [Parameter(k, value=v) for k, v in (sim_params or {}).items()],
-        )
-    )
-    ros.wait_for(lambda: sim.done, 120.0, "the lockstep run to finish")
-    # the command of the controller's last tick may still be on its way to the probe: it is
-    # stamped with the controller's clock, which /clock no longer advances once the run is done
-    last_tick_ns = ctrl.get_clock().now().nanoseconds
-    ros.wait_for(
-        lambda: bool(commands) and _stamp_ns(commands[-1]) >= last_tick_ns,
-        10.0,
-        lambda: (
-            f"the command of the last tick (t = {last_tick_ns} ns), last received "
-            f"{_stamp_ns(commands[-1]) if commands else None} ns"
-        ),
-    )
-    live = [(c.arm_current_a, c.wheel_current_a) for c in commands if c.mode in (1, 2)]
-    return sim, ctrl, np.array(live)
-
-
-def core_pipeline(n_periods: int, q3_0_deg: float = -120.0) -> np.ndarray:
-    """The node's data path rebuilt from the core alone: RK4 1 kHz, estimator, supervisor."""
-    from wheelarm_control.estimator import estimate, initial_estimator_state
-    from wheelarm_control.model import model_constants
-    from wheelarm_control.params import ControllerParams, load_robot_params
-    from wheelarm_control.share import config_file
-    from wheelarm_control.supervisor import initial_state, make_config, step
-    from wheelarm_sim.plant import rk4_steps
-
-    cfg = make_config(load_robot_params(config_file("robot.yaml")), ControllerParams.defaults())
-    k = model_constants(cfg.robot)
-    x = (math.pi / 2, 0.0, q3_0_deg * DEG, 0.0, 0.0, 0.0)
-    est, st, us = initial_estimator_state(), initial_state(), []
-    for i in range(n_periods):
-        t = i * 0.01
-        xm, est = estimate(est, x[0], x[3], x[1], x[2], t, 0.0)
-        out = step(cfg, st, xm, t)
-        st = out.state
-        us.append(out.u_a)
-        x = rk4_steps(k, x, out.u_a, 1e-3, 10)
-    return np.array(us)
 
 
 def test_transformation_ends_upright_and_at_rest_by_10_s(ros):

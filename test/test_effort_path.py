@@ -256,7 +256,7 @@ def test_closed_loop_through_the_effort_path_stands_up(ros):
     """
     import rclpy
     from rclpy.parameter import Parameter
-    from test_closed_loop import core_pipeline
+    from ros_helpers import core_pipeline
 
     from wheelarm_control.qos import COMMAND_QOS, STATE_QOS
     from wheelarm_msgs.msg import ControllerState, MotorCommand

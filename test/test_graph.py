@@ -4,8 +4,7 @@ not the only commander does not drive."""
 from __future__ import annotations
 
 import pytest
-from ros_helpers import PERIOD_NS, ScriptedRobot
-from test_node_controller import make_controller
+from ros_helpers import PERIOD_NS, ScriptedRobot, make_controller
 
 from wheelarm_control.startup_watch import clock_sources, co_publishers, other_commanders
 

@@ -297,7 +297,7 @@ def test_simulator_node_on_mujoco_ideal_stands_up(ros, numpy_run):
     quotients) with the MuJoCo plant where the model holds: upright, in LQR, the wheel
     travel of the numpy model's run within 2 % (measured 213.15 vs 212.82 deg: the
     node's rates are 10 ms difference quotients, the oracle's the true ones)."""
-    from test_closed_loop import run_loop
+    from ros_helpers import run_loop
 
     sim, ctrl, _u = run_loop(ros, 10.0, sim_params={"physics": "mujoco_ideal"})
     q1, _q2, q3, _dq1, dq2, _dq3 = sim.x

@@ -12,22 +12,11 @@ import math
 
 import pytest
 import yaml
-from ros_helpers import PERIOD_NS, ScriptedRobot, call, stamp_ns
+from ros_helpers import PERIOD_NS, ScriptedRobot, call, make_controller, stamp_ns
 
 from conftest import CONFIG_DIR
 
 FAULT, IDLE, SMC, LQR = 3, 0, 1, 2
-
-
-def make_controller(ros, *, autostart=True, params=None, cli_args=None):
-    from rclpy.parameter import Parameter
-
-    from wheelarm_control.node import ControllerNode
-
-    overrides = [Parameter("use_sim_time", value=True), Parameter("autostart", value=autostart)]
-    overrides += [Parameter(k, value=v) for k, v in (params or {}).items()]
-    node = ControllerNode(context=ros.context, parameter_overrides=overrides, cli_args=cli_args)
-    return ros.add(node)
 
 
 @pytest.fixture

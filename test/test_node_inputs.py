@@ -9,8 +9,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from ros_helpers import PERIOD_NS, ScriptedRobot
-from test_node_controller import make_controller
+from ros_helpers import PERIOD_NS, ScriptedRobot, make_controller
 
 from wheelarm_control.conventions import ImuMount, pitch_quaternion, wheel_encoder_from_q2
 

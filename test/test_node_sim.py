@@ -10,61 +10,9 @@ import math
 import time
 
 import pytest
-from ros_helpers import PERIOD_NS
+from ros_helpers import PERIOD_NS, FakeController
 
-from wheelarm_control.conventions import set_stamp, stamp_ns
-
-
-class FakeController:
-    def __init__(self, ros):
-        import rclpy
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import Imu, JointState
-
-        from wheelarm_control.qos import COMMAND_QOS
-        from wheelarm_msgs.msg import MotorCommand
-
-        self.ros = ros
-        self.node = ros.add(rclpy.create_node("fake_controller", context=ros.context))
-        self.imu: list = []
-        self.gyro: list = []
-        self.joints: list = []
-        self.true: list = []
-        self.clock: list = []
-        self.node.create_subscription(Imu, "imu/data", self.imu.append, 100)
-        self.node.create_subscription(Imu, "gyro/data", self.gyro.append, 100)
-        self.node.create_subscription(JointState, "joint_states", self.joints.append, 100)
-        self.node.create_subscription(JointState, "sim/true_state", self.true.append, 100)
-        self.node.create_subscription(Clock, "/clock", self.clock.append, 100)
-        self.pub = self.node.create_publisher(MotorCommand, "motor_command", COMMAND_QOS)
-        self.MotorCommand = MotorCommand
-
-    def now_ns(self) -> int:
-        return stamp_ns(self.clock[-1].clock) if self.clock else -1
-
-    def send(self, t_ns, arm=0.0, wheel=0.0, mode=1):
-        m = self.MotorCommand()
-        set_stamp(m.header.stamp, t_ns)
-        m.arm_current_a, m.wheel_current_a, m.mode = arm, wheel, mode
-        self.pub.publish(m)
-
-    def release(self, sim, arm=0.0, wheel=0.0) -> int:
-        """Send SMC commands stamped with the latest /clock until the plant is released.
-
-        While held, the simulator also advances on its own each wall period, so a
-        command may miss its period; return the clock time once the plant is live.
-        """
-        while not sim.live:
-            t = self.now_ns()
-            if t >= 0:
-                self.send(t, arm, wheel, mode=1)
-            self.ros.spin_until(lambda t=t: sim.live or self.now_ns() > t, timeout_s=1.0)
-        t_sim = round(sim.t_s * 1e9)
-        self.wait_clock(t_sim)
-        return t_sim
-
-    def wait_clock(self, t_ns, timeout_s=10.0):
-        assert self.ros.spin_until(lambda: self.now_ns() >= t_ns, timeout_s), f"no /clock {t_ns}"
+from wheelarm_control.conventions import stamp_ns
 
 
 def make_sim(ros, **params):

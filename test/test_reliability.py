@@ -13,8 +13,7 @@ import math
 import time
 
 import pytest
-from ros_helpers import PERIOD_NS, ScriptedRobot
-from test_node_controller import make_controller
+from ros_helpers import PERIOD_NS, ScriptedRobot, make_controller
 
 FAULT, IDLE, SMC, LQR = 3, 0, 1, 2
 

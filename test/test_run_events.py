@@ -150,7 +150,7 @@ def test_the_simulator_summary_says_upright_with_the_one_band():
 
 def test_the_simulator_node_summary_names_a_controller_fault(ros, capfd):
     from rclpy.parameter import Parameter
-    from test_node_sim import FakeController
+    from ros_helpers import FakeController
 
     from wheelarm_sim.node import SimulatorNode
 

@@ -24,7 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from test_bag_tools import BAD_INPUTS, a_file, env, good_bag, snapshot
+from bag_helpers import BAD_INPUTS, a_file, env, good_bag, snapshot
 
 from conftest import REPO_ROOT
 
