@@ -5,12 +5,15 @@ the environment a tool's child process gets."""
 
 from __future__ import annotations
 
+import atexit
 import errno
+import functools
 import os
 import random
 import shutil
 import subprocess
 import sys
+import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -150,14 +153,16 @@ def open_writer(path: Path, *, storage="mcap", period_s=None, clock=None, **kwar
 
 def serialized(n: int) -> list[list[tuple[object, bytes]]]:
     """For each step i < n: (topic, CDR bytes) of every default topic."""
+    return [list(_serialized_step(i)) for i in range(n)]
+
+
+@functools.cache
+def _serialized_step(i: int) -> tuple[tuple[object, bytes], ...]:
+    # the same bytes for the same i: made once per session (bytes are immutable)
     ts = make_typestore()
-    return [
-        [
-            (t, bytes(ts.serialize_cdr(make_msg(ts, t.msgtype, i), t.msgtype)))
-            for t in DEFAULT_TOPICS
-        ]
-        for i in range(n)
-    ]
+    return tuple(
+        (t, bytes(ts.serialize_cdr(make_msg(ts, t.msgtype, i), t.msgtype))) for t in DEFAULT_TOPICS
+    )
 
 
 def write_bag(
@@ -252,8 +257,19 @@ def random_storage(d: Path) -> Path:
 
 
 def good_bag(d: Path) -> Path:
-    write_bag(d / "bag", 20)
+    """A closed bag of 20 messages per default topic at d/bag (written once per session,
+    then copied: its metadata.yaml alone takes a second to write)."""
+    global _GOOD_BAG
+    if _GOOD_BAG is None:
+        template = Path(tempfile.mkdtemp(prefix="wheelarm_good_bag_"))
+        atexit.register(shutil.rmtree, template, True)
+        write_bag(template / "bag", 20)
+        _GOOD_BAG = template / "bag"
+    shutil.copytree(_GOOD_BAG, d / "bag")
     return d / "bag"
+
+
+_GOOD_BAG: Path | None = None
 
 
 def random_storage_listed(d: Path) -> Path:

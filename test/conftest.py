@@ -163,6 +163,18 @@ def cfg_baseline(robot: Any, ctrl: Any) -> Any:
     return make_config(robot, ctrl, law="baseline")
 
 
+def random_states(n: int, seed: int = 1) -> Any:
+    """n states (q1, q2, q3, dq1, dq2, dq3) spread over the working range, reproducibly."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1.0, 1.0, (n, 6))
+    x[:, 0] *= 1.4
+    x[:, 2] *= 3.0
+    x[:, 3:] *= 3.0
+    return x
+
+
 # ------------------------------------------------------------ ROS
 
 

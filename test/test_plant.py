@@ -1,4 +1,4 @@
-"""The plant integrator, the batched supervisor, the closed loop and the Section V sweep."""
+"""The plant integrator, the closed loop and the Section V sweep."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from conftest import random_states
 from wheelarm_control import model, model_lean, supervisor
 from wheelarm_control.errors import ParamError, ShapeError
 from wheelarm_control.params import ControllerParams, RobotParams
@@ -25,15 +26,6 @@ HALF_DEG = math.radians(0.5)
 @pytest.fixture(scope="module")
 def cfg_smc(robot: RobotParams, ctrl: ControllerParams) -> supervisor.ControllerConfig:
     return supervisor.make_config(robot, ctrl.replace(switch_enabled=False))
-
-
-def random_states(n: int, seed: int = 1) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    x = rng.uniform(-1.0, 1.0, (n, 6))
-    x[:, 0] *= 1.4
-    x[:, 2] *= 3.0
-    x[:, 3:] *= 3.0
-    return x
 
 
 # ------------------------------------------------------------------ dynamics kernel
@@ -156,32 +148,6 @@ def test_rk4_fourth_order_against_solve_ivp(robot: RobotParams) -> None:
     assert errs[1] < 1e-7
     assert 12.0 < errs[0] / errs[1] < 20.0  # 2^4 = 16
     assert np.max(np.abs(plant.integrate(robot, x0, u, 0.4) - ref)) < 1e-9
-
-
-# ------------------------------------------------------------------ batched supervisor
-
-
-def test_batch_step_matches_supervisor_step(cfg: supervisor.ControllerConfig) -> None:
-    rng = np.random.default_rng(5)
-    x = random_states(60, seed=6)
-    x[:10] *= 0.02  # near upright: these switch
-    x[10, 0] = 1.9  # beyond q1_limit
-    x[11, 3] = np.nan
-    modes = rng.choice([Mode.SMC, Mode.LQR, Mode.FAULT, Mode.IDLE], size=60, p=[0.6, 0.2, 0.1, 0.1])
-    modes[:12] = Mode.SMC
-    q2_ref = np.where(modes == Mode.LQR, rng.uniform(-1, 1, 60), np.nan)
-    state = supervisor.BatchState(modes.astype(np.int8), q2_ref, np.full(60, np.nan))
-    out = supervisor.step_batch(cfg, state, x, 1.25)
-    for i in range(60):
-        si = supervisor.SupervisorState(Mode(int(modes[i])), q2_ref[i])
-        ref = supervisor.step(cfg, si, tuple(x[i]), 1.25)
-        assert out.state.mode[i] == ref.state.mode, i
-        np.testing.assert_allclose(out.u[i], ref.u_a, rtol=1e-12, atol=1e-12)
-        assert out.saturated[i] == ref.saturated
-        np.testing.assert_equal(out.state.q2_ref_rad[i], ref.state.q2_ref_rad)
-        np.testing.assert_equal(out.state.switch_time_s[i], ref.state.switch_time_s)
-    assert np.count_nonzero(out.state.mode[:10] == Mode.LQR) == 10
-    assert out.state.mode[10] == Mode.FAULT and out.state.mode[11] == Mode.FAULT
 
 
 # ------------------------------------------------------------------ closed loop

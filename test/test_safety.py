@@ -16,10 +16,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import CONFIG_DIR
 from wheelarm_control import supervisor
 from wheelarm_control.conventions import JointMap
 from wheelarm_control.errors import ParamError
-from wheelarm_control.params import ControllerParams
+from wheelarm_control.params import ControllerParams, load_controller_params
 from wheelarm_control.supervisor import Mode, make_config
 from wheelarm_control.tick import (
     Samples,
@@ -260,11 +261,20 @@ def configs(robot):
         make_config(robot, ctrl),
         make_config(robot, ctrl, law="baseline"),
         make_config(robot, ctrl.replace(switch_enabled=False, c=0.0)),
+        # the robust law as shipped: its observer state is carried tick to tick, and its
+        # dq2 comes from the gyro (config/controller_robust.yaml)
+        make_config(robot, load_controller_params(CONFIG_DIR / "controller_robust.yaml")),
     ]
 
 
-@settings(max_examples=300, deadline=None)
-@given(streams=sample_streams(), which=st.integers(0, 2))
+def test_the_property_covers_every_law(configs):
+    from wheelarm_control.laws import LAWS
+
+    assert {c.law.name for c in configs} == set(LAWS)
+
+
+@settings(max_examples=400, deadline=None)
+@given(streams=sample_streams(), which=st.integers(0, 3))
 def test_every_command_is_finite_bounded_and_zero_outside_smc_lqr(configs, streams, which):
     cfg = configs[which]
     tc = tick_config(cfg)

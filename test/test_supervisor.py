@@ -6,7 +6,8 @@ import re
 import numpy as np
 import pytest
 
-from wheelarm_control import smc
+from conftest import random_states
+from wheelarm_control import smc, supervisor
 from wheelarm_control.errors import ParamError, ShapeError
 from wheelarm_control.supervisor import (
     Mode,
@@ -150,3 +151,29 @@ def test_make_config_checks_proposition1_and_gain(robot, ctrl, cfg):
 def test_step_shape_error(cfg):
     with pytest.raises(ShapeError, match="x: expected 6 values, got 5"):
         step(cfg, initial_state(), (0.0,) * 5, 0.0)
+
+
+# ------------------------------------------------------------------ scalar and batched
+
+
+def test_batch_step_matches_supervisor_step(cfg) -> None:
+    rng = np.random.default_rng(5)
+    x = random_states(60, seed=6)
+    x[:10] *= 0.02  # near upright: these switch
+    x[10, 0] = 1.9  # beyond q1_limit
+    x[11, 3] = np.nan
+    modes = rng.choice([Mode.SMC, Mode.LQR, Mode.FAULT, Mode.IDLE], size=60, p=[0.6, 0.2, 0.1, 0.1])
+    modes[:12] = Mode.SMC
+    q2_ref = np.where(modes == Mode.LQR, rng.uniform(-1, 1, 60), np.nan)
+    state = supervisor.BatchState(modes.astype(np.int8), q2_ref, np.full(60, np.nan))
+    out = supervisor.step_batch(cfg, state, x, 1.25)
+    for i in range(60):
+        si = supervisor.SupervisorState(Mode(int(modes[i])), q2_ref[i])
+        ref = supervisor.step(cfg, si, tuple(x[i]), 1.25)
+        assert out.state.mode[i] == ref.state.mode, i
+        np.testing.assert_allclose(out.u[i], ref.u_a, rtol=1e-12, atol=1e-12)
+        assert out.saturated[i] == ref.saturated
+        np.testing.assert_equal(out.state.q2_ref_rad[i], ref.state.q2_ref_rad)
+        np.testing.assert_equal(out.state.switch_time_s[i], ref.state.switch_time_s)
+    assert np.count_nonzero(out.state.mode[:10] == Mode.LQR) == 10
+    assert out.state.mode[10] == Mode.FAULT and out.state.mode[11] == Mode.FAULT

@@ -11,6 +11,7 @@ the writes; where mounting is not allowed, in-process tests inject the same OSEr
 from __future__ import annotations
 
 import errno
+import importlib
 import json
 import os
 import random
@@ -21,12 +22,13 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from bag_helpers import BAD_INPUTS, a_file, env, good_bag, snapshot
 
-from conftest import REPO_ROOT
+from conftest import REPO_ROOT, next_domain_id
 
 TOOLS = {
     "wheelarm": Path(sys.prefix) / "lib" / "wheelarm_tools" / "wheelarm",
@@ -287,9 +289,57 @@ CASES: dict[str, Case] = {
 def run_tool(
     tool: str, args: list[str], cwd: Path, timeout: float = 120
 ) -> subprocess.CompletedProcess:
+    """The tool's executable as a user runs it (a fresh interpreter: the exit path)."""
     return subprocess.run(
         [str(TOOLS[tool]), *args], cwd=cwd, env=env(), capture_output=True, timeout=timeout
     )
+
+
+#: Each tool's main(argv): the executable calls sys.exit(main()) and nothing else.
+MAINS = {
+    "wheelarm": "wheelarm_tools.cli",
+    "report": "wheelarm_tools.report_cli",
+    "demo": "wheelarm_tools.demo",
+    "rerun": "wheelarm_bag.rerun",
+}
+
+
+@dataclass
+class Ran:
+    """What a main(argv) run in this process did, shaped like a CompletedProcess."""
+
+    returncode: int
+    stdout: bytes
+    stderr: bytes
+
+
+@pytest.fixture
+def in_process(monkeypatch, capfd) -> Callable[[str, list[str], Path], Ran]:
+    """in_process(tool, args, cwd): the tool's main(args) in this process, in cwd, with the
+    environment its executable gets (a domain of its own, no WHEELARM_DEBUG); what reached
+    file descriptors 1 and 2 (C code's writes too) and the exit code it returned. A main
+    that raises SystemExit fails the test: main returns the code, its executable exits."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    monkeypatch.delenv("WHEELARM_DEBUG", raising=False)
+
+    def run(tool: str, args: list[str], cwd: Path) -> Ran:
+        main = importlib.import_module(MAINS[tool]).main
+        monkeypatch.chdir(cwd)
+        monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
+        capfd.readouterr()
+        try:
+            code = main(list(args))
+        except SystemExit as exc:
+            pytest.fail(f"{tool}: main({args}) raised SystemExit({exc.code!r})")
+        out, err = capfd.readouterr()
+        assert isinstance(code, int), code
+        return Ran(code, out.encode(), err.encode())
+
+    try:
+        yield run
+    finally:
+        for s, handler in saved.items():  # demo's main installs its stop handlers
+            signal.signal(s, handler)
 
 
 def case_args(case: str, path: object) -> list[str]:
@@ -302,24 +352,7 @@ def case_args(case: str, path: object) -> list[str]:
     return args
 
 
-@pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    """Every case run once, four processes at a time: case -> (process, before, after)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    def one(case: str):
-        tool, build, _, _ = CASES[case]
-        d = tmp_path_factory.mktemp(case)
-        path = build(d)
-        before = snapshot(d)
-        proc = run_tool(tool, case_args(case, path), d)
-        return proc, before, snapshot(d)
-
-    with ThreadPoolExecutor(4) as pool:
-        return dict(zip(CASES, pool.map(one, CASES), strict=True))
-
-
-def assert_one_line_error(proc: subprocess.CompletedProcess, tool: str) -> str:
+def assert_one_line_error(proc: Ran | subprocess.CompletedProcess, tool: str) -> str:
     """Non-zero exit, one stderr line ``<tool>[ <command>]: error: ...``, no traceback."""
     err = proc.stderr.decode(errors="replace")
     assert proc.returncode != 0, (proc.returncode, err)
@@ -331,16 +364,46 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, tool: str) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize("case", list(CASES))
-def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, results):
+def check_case(case: str, proc: Ran | subprocess.CompletedProcess, before, after) -> None:
     tool, _, args, why = CASES[case]
-    proc, before, after = results[case]
     line = assert_one_line_error(proc, tool)
     if tool == "wheelarm" and proc.returncode == 1:
         assert line.startswith(f"wheelarm {args[0]}: error: "), line  # the command is named
     assert why in line, line
     assert proc.stdout == b"", proc.stdout
     assert after == before, line  # nothing made, removed or changed
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, in_process, tmp_path):
+    tool, build, _, _ = CASES[case]
+    path = build(tmp_path)
+    before = snapshot(tmp_path)
+    proc = in_process(tool, case_args(case, path), tmp_path)
+    check_case(case, proc, before, snapshot(tmp_path))
+
+
+#: One case per executable through its real exit path (a fresh interpreter, sys.exit):
+#: a usage error (argparse) for one, a refused input (the tool's own check) for the others.
+EXIT_PATH = [
+    "wheelarm-robot-syntax-error",
+    "report-no-bag",
+    "rerun-set-misspelt-key",
+    "demo-config-syntax-error",
+]
+
+
+@pytest.mark.parametrize("case", EXIT_PATH)
+def test_the_executable_exits_with_the_code_and_the_line_of_its_main(case, in_process, tmp_path):
+    tool, build, _, _ = CASES[case]
+    (tmp_path / "exe").mkdir()
+    (tmp_path / "main").mkdir()
+    path = build(tmp_path / "exe")
+    before = snapshot(tmp_path / "exe")
+    proc = run_tool(tool, case_args(case, path), tmp_path / "exe")
+    check_case(case, proc, before, snapshot(tmp_path / "exe"))
+    ran = in_process(tool, case_args(case, build(tmp_path / "main")), tmp_path / "main")
+    assert (proc.returncode, proc.stderr) == (ran.returncode, ran.stderr)
 
 
 # -- read-only and full file systems ------------------------------------------------------
@@ -416,29 +479,31 @@ READ_ONLY: dict[str, tuple[str, Callable[[Path, Path], list[str]]]] = {
 
 
 @pytest.mark.parametrize("case", list(READ_ONLY))
-def test_a_read_only_output_is_one_line_and_nothing_is_made(case, read_only_dir, tmp_path):
+def test_a_read_only_output_is_one_line_and_nothing_is_made(
+    case, read_only_dir, tmp_path, in_process
+):
     tool, argv = READ_ONLY[case]
     bag = read_only_dir / "bag"  # report refuses the output before it reads the bag
     before = snapshot(tmp_path)
-    proc = run_tool(tool, argv(read_only_dir, bag), tmp_path)
+    proc = in_process(tool, argv(read_only_dir, bag), tmp_path)
     line = assert_one_line_error(proc, tool)
     assert "read-only file system" in line or "permission denied" in line, line
     assert snapshot(tmp_path) == before
 
 
-def test_plot_on_a_disk_that_fills_half_way_leaves_nothing(small_disk, tmp_path):
+def test_plot_on_a_disk_that_fills_half_way_leaves_nothing(small_disk, tmp_path, in_process):
     disk = small_disk(200)  # fig4 (84 kB) fits, fig5 (156 kB) does not
     before = listing(tmp_path)
-    proc = run_tool("wheelarm", ["plot", "--out", f"{disk}/figs"], tmp_path)
+    proc = in_process("wheelarm", ["plot", "--out", f"{disk}/figs"], tmp_path)
     line = assert_one_line_error(proc, "wheelarm")
     assert line == f"wheelarm plot: error: {disk}/figs: No space left on device", line
     assert listing(tmp_path) == before  # fig4 was written, then removed; figs/ too
 
 
-def test_report_on_a_full_disk_leaves_nothing(small_disk, recorded_bag, tmp_path):
+def test_report_on_a_full_disk_leaves_nothing(small_disk, recorded_bag, tmp_path, in_process):
     disk = small_disk(100)  # the figure is 160 kB
     before = listing(tmp_path)
-    proc = run_tool("report", [str(recorded_bag), "-o", f"{disk}/a/b"], tmp_path)
+    proc = in_process("report", [str(recorded_bag), "-o", f"{disk}/a/b"], tmp_path)
     line = assert_one_line_error(proc, "report")
     assert line == f"report: error: {disk}/a/b: No space left on device", line
     assert listing(tmp_path) == before  # a/ and a/b/ were made, then removed
@@ -494,24 +559,24 @@ def test_report_failing_half_way_keeps_an_existing_dir_as_it_was(
 # -- what works: an existing directory, --force, and the main job's run directory --------
 
 
-def test_an_existing_out_dir_is_fine_and_force_replaces_only_the_outputs(tmp_path):
+def test_an_existing_out_dir_is_fine_and_force_replaces_only_the_outputs(tmp_path, in_process):
     out_with()(tmp_path)
     args = ["simulate", "--duration", "0.1", "--out", "out"]
     # 0.1 s: the run is written, and its exit code says it did not end upright
-    assert run_tool("wheelarm", args, tmp_path).returncode == NOT_UPRIGHT
+    assert in_process("wheelarm", args, tmp_path).returncode == NOT_UPRIGHT
     npz = tmp_path / "out" / SIMULATE_NPZ
     first = npz.stat().st_mtime_ns
-    proc = run_tool("wheelarm", args, tmp_path)
+    proc = in_process("wheelarm", args, tmp_path)
     assert_one_line_error(proc, "wheelarm")
     assert npz.stat().st_mtime_ns == first
-    assert run_tool("wheelarm", [*args, "--force"], tmp_path).returncode == NOT_UPRIGHT
+    assert in_process("wheelarm", [*args, "--force"], tmp_path).returncode == NOT_UPRIGHT
     assert npz.stat().st_mtime_ns != first
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["notes.txt", SIMULATE_NPZ]
 
 
-def test_report_force_replaces_an_old_report(tmp_path, recorded_bag):
+def test_report_force_replaces_an_old_report(tmp_path, recorded_bag, in_process):
     out_with("summary.json")(tmp_path)
-    proc = run_tool("report", [str(recorded_bag), "-o", "out", "--force"], tmp_path)
+    proc = in_process("report", [str(recorded_bag), "-o", "out", "--force"], tmp_path)
     assert proc.returncode == 0, proc.stderr.decode()
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
         "notes.txt", "summary.json", "summary.md", "transformation.png",
@@ -519,15 +584,17 @@ def test_report_force_replaces_an_old_report(tmp_path, recorded_bag):
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["samples"] > 100
 
 
-def test_report_start_end_window_the_figure_and_the_summary_covers_the_run(tmp_path, recorded_bag):
-    proc = run_tool(
+def test_report_start_end_window_the_figure_and_the_summary_covers_the_run(
+    tmp_path, recorded_bag, in_process
+):
+    proc = in_process(
         "report", [str(recorded_bag), "-o", "w", "--start", "0.5", "--end", "1.5"], tmp_path
     )
     assert proc.returncode == 0, proc.stderr.decode()
     whole = json.loads((tmp_path / "w" / "summary.json").read_text())
     assert whole["figure_window_s"] == [0.5, 1.5]
     assert whole["duration_s"] > 1.9  # the summary: the whole 2 s run, not the window
-    assert run_tool("report", [str(recorded_bag), "-o", "d"], tmp_path).returncode == 0
+    assert in_process("report", [str(recorded_bag), "-o", "d"], tmp_path).returncode == 0
     default = json.loads((tmp_path / "d" / "summary.json").read_text())
     assert default["figure_window_s"][0] == 0.0
     assert {k: v for k, v in default.items() if k not in ("bag", "figure_window_s")} == {
@@ -543,15 +610,15 @@ def test_report_start_end_window_the_figure_and_the_summary_covers_the_run(tmp_p
         (["--start", "1.0", "--end", "1.005"], "fewer than two control periods"),
     ],
 )
-def test_report_a_window_outside_the_run_is_one_line(tmp_path, recorded_bag, args, why):
-    proc = run_tool("report", [str(recorded_bag), "-o", "out", *args], tmp_path)
+def test_report_a_window_outside_the_run_is_one_line(tmp_path, recorded_bag, args, why, in_process):
+    proc = in_process("report", [str(recorded_bag), "-o", "out", *args], tmp_path)
     line = assert_one_line_error(proc, "report")
     assert why in line, line
     assert not (tmp_path / "out").exists()
 
 
-def test_rerun_prints_a_few_lines_and_json_only_when_asked(tmp_path, recorded_bag):
-    proc = run_tool("rerun", [str(recorded_bag), "--set", "lambda1=3", "--closed-loop"], tmp_path)
+def test_rerun_prints_a_few_lines_and_json_only_when_asked(tmp_path, recorded_bag, in_process):
+    proc = in_process("rerun", [str(recorded_bag), "--set", "lambda1=3", "--closed-loop"], tmp_path)
     assert proc.returncode == 0, proc.stderr.decode()
     lines = proc.stdout.decode().splitlines()
     assert 4 <= len(lines) <= 7, lines
@@ -559,13 +626,13 @@ def test_rerun_prints_a_few_lines_and_json_only_when_asked(tmp_path, recorded_ba
     assert lines[1].startswith("switch to LQR: recorded ")
     assert lines[2].startswith("what-if lambda1=3 (open loop, along the recorded trajectory)")
     assert lines[-1] == "(--json prints every number)"
-    proc = run_tool("rerun", [str(recorded_bag), "--json"], tmp_path)
+    proc = in_process("rerun", [str(recorded_bag), "--json"], tmp_path)
     assert proc.returncode == 0 and proc.stdout.count(b"\n") == 1, proc.stdout
     assert json.loads(proc.stdout)["deterministic"] is True
 
 
-def test_rerun_set_reads_1e4_as_the_number_yaml_1_2_makes_it(tmp_path, recorded_bag):
-    proc = run_tool("rerun", [str(recorded_bag), "--set", "c=1e4", "--json"], tmp_path)
+def test_rerun_set_reads_1e4_as_the_number_yaml_1_2_makes_it(tmp_path, recorded_bag, in_process):
+    proc = in_process("rerun", [str(recorded_bag), "--set", "c=1e4", "--json"], tmp_path)
     assert proc.returncode == 0, proc.stderr.decode()
     assert json.loads(proc.stdout)["what_if"]["changes"] == {"c": 10000.0}
 

@@ -69,7 +69,7 @@ from .recover_report import (
     summary_lines,
 )
 from .storage import RosbagWriter
-from .tool import EXIT_DATA_LOST, OneLineParser, run
+from .tool import EXIT_DATA_LOST, OneLineParser, parse_args, run
 from .writer import PARTIAL_DIR, RESERVE_NAME
 
 PROG = "recover"
@@ -482,7 +482,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("bag", type=Path)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    args = p.parse_args(argv)
+    args = parse_args(p, argv)
+    if isinstance(args, int):  # a usage error or --help
+        return args
     return run(PROG, lambda: _main(args))
 
 

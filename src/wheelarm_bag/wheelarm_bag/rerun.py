@@ -53,7 +53,7 @@ from wheelarm_control.tick import Samples, initial_tick_state, tick, tick_config
 
 from .errors import BagError
 from .series import BagRun, SensorSeries, StateSeries, load_run, run_robot
-from .tool import OneLineParser, run
+from .tool import OneLineParser, parse_args, run
 
 PROG = "rerun"
 
@@ -349,7 +349,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--json", action="store_true", help="print one JSON object (default: a short summary)"
     )
-    args = p.parse_args(argv)
+    args = parse_args(p, argv)
+    if isinstance(args, int):  # a usage error or --help
+        return args
     return run(PROG, lambda: _main(args))
 
 

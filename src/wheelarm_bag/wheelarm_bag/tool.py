@@ -36,6 +36,18 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
 
 
+def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace | int:
+    """``parser.parse_args(argv)``, or the exit code of a usage error or of ``--help``.
+
+    argparse ends the process (SystemExit) there; a tool's ``main(argv)`` returns the code
+    instead and only its executable exits, so a test can call main in its own process.
+    """
+    try:
+        return parser.parse_args(argv)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+
+
 @contextmanager
 def held_stderr() -> Iterator[None]:
     """Hold back what C code (rcl's logging) writes to stderr during the block.
@@ -136,7 +148,9 @@ def ros_tool_main(
             own_args = rclpy.utilities.remove_ros_args(args_all)[1:]
     except Exception as err:  # rclpy's RCLInvalidROSArgsError
         return fail(prog, f"--ros-args: {err}", EXIT_USAGE)
-    args = build_parser().parse_args(own_args)
+    args = parse_args(build_parser(), own_args)
+    if isinstance(args, int):
+        return args
     return run(prog, lambda: body(args, args_all))
 
 

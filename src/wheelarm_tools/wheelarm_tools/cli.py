@@ -61,7 +61,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from wheelarm_bag.tool import OneLineParser, run, stop_signals_raise
+from wheelarm_bag.tool import OneLineParser, parse_args, run, stop_signals_raise
 from wheelarm_control.errors import WheelarmError
 from wheelarm_control.files import write_atomic, write_text_atomic
 from wheelarm_control.metrics import EXIT_CODES_HELP
@@ -539,11 +539,9 @@ def main(argv: list[str] | None = None) -> int:
     (``wheelarm_bag.tool.run``; ``WHEELARM_DEBUG=1`` shows the traceback of an
     internal error).
     """
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code) if isinstance(exc.code, int) else 2
+    args = parse_args(build_parser(), argv)
+    if isinstance(args, int):  # a usage error or --help
+        return args
     with stop_signals_raise():  # a stopped study ends its workers (with blocks close)
         return run(f"wheelarm {args.command}", lambda: args.handler(args))
 

@@ -65,7 +65,7 @@ import yaml
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.layout import foxglove_layout_path
-from wheelarm_bag.tool import Interrupts, OneLineParser, run
+from wheelarm_bag.tool import Interrupts, OneLineParser, parse_args, run
 from wheelarm_control import share
 from wheelarm_control.errors import ParamError, WheelarmError
 from wheelarm_control.files import write_text_atomic
@@ -537,7 +537,9 @@ def main(argv: list[str] | None = None) -> int:
         "--keep-failed", action="store_true", help="keep the run directory of a failed run"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    args = p.parse_args(argv)
+    args = parse_args(p, argv)
+    if isinstance(args, int):  # a usage error or --help
+        return args
     with contextlib.suppress(ValueError):  # ValueError: not the main thread (a test)
         INTERRUPTS.install()  # SIGTERM as Ctrl-C: stop the children, clean up
     return run(PROG, lambda: _main(args))

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.series import load_run, run_robot
-from wheelarm_bag.tool import OneLineParser, run
+from wheelarm_bag.tool import OneLineParser, parse_args, run
 
 from .preflight import Problems, check_range, plan_outputs
 from .report import REPORT_FILES, report_series, summarize, window, write_report
@@ -98,7 +98,9 @@ def main(argv: list[str] | None = None) -> int:
         "covers the whole run",
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    args = p.parse_args(argv)
+    args = parse_args(p, argv)
+    if isinstance(args, int):  # a usage error or --help
+        return args
     return run(PROG, lambda: _main(args))
 
 
