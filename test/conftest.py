@@ -123,6 +123,27 @@ class RosWorld:
             self.executor.spin_once(timeout_sec=min(0.01, left))
 
 
+# ------------------------------------------------------------ the slow tests
+
+#: Slow tests of modules that carry no marks of their own (test_figures.py holds the README's
+#: figures and is edited by hand only): each study there runs the whole command.
+SLOW_ELSEWHERE = {
+    "test_figures.py": {
+        "test_simulate_from_minus_120",
+        "test_section5_sweep",
+        "test_comparison_with_the_baseline",
+        "test_monte_carlo_at_ten_percent_mismatch",
+        "test_blas_kernels_agree_within_the_tolerance",
+    },
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.originalname in SLOW_ELSEWHERE.get(item.path.name, ()):
+            item.add_marker(pytest.mark.slow)
+
+
 # ------------------------------------------------------------ reference parameters
 
 

@@ -96,6 +96,7 @@ def _run_player(ros, ros_env, bag, *args):
     return proc.returncode, proc.stderr.read().decode(), got
 
 
+@pytest.mark.slow  # player processes
 @pytest.mark.parametrize(
     ("args", "clock"),
     [((), "none"), (("--include-clock",), "recorded"), (("--clock",), "player")],

@@ -129,6 +129,7 @@ def test_every_message_recorded_and_bag_closed_on(sig, ros, ros_env, tmp_path):
         assert "reliability: reliable" in ch.metadata["offered_qos_profiles"]
 
 
+@pytest.mark.slow  # a recorder process killed
 @pytest.mark.parametrize("extra", [(), ("--split-period-s", "0.5")], ids=["one-file", "split"])
 def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path, extra):
     bag = tmp_path / "bag"
@@ -168,6 +169,7 @@ def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path, extra):
     assert n - kept <= recent, (n, kept, recent)
 
 
+@pytest.mark.slow  # a recorder process
 def test_disk_full_stops_the_recorder_with_one_line_and_a_readable_bag(ros, ros_env, tmp_path):
     with tiny_tmpfs(tmp_path / "tiny") as tiny:
         (tiny / "filler").write_bytes(b"\0" * (1024 * 1024))  # about 1 MiB left

@@ -103,6 +103,7 @@ def results(tmp_path_factory):
         return dict(zip(CASES, pool.map(one, CASES), strict=True))
 
 
+@pytest.mark.slow  # a ROS tool process per case
 @pytest.mark.parametrize("case", list(CASES))
 def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, results):
     tool = CASES[case][0]

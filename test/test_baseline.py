@@ -97,6 +97,7 @@ def test_faults_are_states(cfg_baseline):
         step(cfg_baseline, SupervisorState(Mode.SMC), (0, 0, 0), 0.0)
 
 
+@pytest.mark.slow  # two long simulations
 def test_baseline_gets_up_and_travels_farther_than_smc(cfg):
     x0 = plant.initial_state(np.radians([-120.0]))
     res = {k: closed_loop(cfg, x0, 20.0, controller=k) for k in ("smc", "baseline")}

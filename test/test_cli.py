@@ -53,13 +53,20 @@ def test_simulate_no_switch_has_no_switch_time(capsys, tmp_path: Path) -> None:
     assert j["switch_time_s"] is None and j["verdict"]["outcome"] == "not upright"
 
 
-def test_sweep_json(capsys) -> None:
+def test_sweep_json(capsys, monkeypatch) -> None:
+    # every 10th degree: the command and its JSON, not the 1801 counts, which
+    # test_figures.py::test_section5_sweep holds to the README through the same command
+    from wheelarm_sim import sweep
+
+    grid = sweep.sweep_q3_grid
+    monkeypatch.setattr(sweep, "sweep_q3_grid", lambda: grid(step_deg=10.0))
     j = run_json(capsys, ["sweep", "--json"])
     assert set(j) == {"runs", "start_in_e", "entered_e", "left_e_after_entry", "wall_s"}
-    assert j["runs"] == 1801 and j["left_e_after_entry"] == 0
+    assert j["runs"] == 19 and j["entered_e"] == 19 and j["left_e_after_entry"] == 0
     assert capsys.readouterr().err == ""  # no progress bar off a terminal
 
 
+@pytest.mark.slow  # five 10 s simulations
 def test_plot_writes_pngs(capsys, tmp_path: Path) -> None:
     assert main(["plot", "--out", str(tmp_path)]) == 0
     names = sorted(p.name for p in tmp_path.iterdir())
@@ -94,13 +101,13 @@ def _report_series(t, q, dq, mode):
 
 
 def test_report_default_window_is_the_transformation_not_the_whole_run(cfg):
-    """A 60 s run of the nominal transformation: the window ends a little after it settles."""
+    """A 20 s run of the nominal transformation: the window ends a little after it settles."""
     from wheelarm_control import metrics
     from wheelarm_sim.closed_loop import simulate
     from wheelarm_sim.plant import initial_state
     from wheelarm_tools.report import default_window
 
-    res = simulate(cfg, initial_state(math.radians(-120.0)), 60.0, record_every=10)
+    res = simulate(cfg, initial_state(math.radians(-120.0)), 20.0, record_every=10)
     series = _report_series(res.t, res.q, res.dq, res.mode)
     m = metrics.transformation_metrics(res.t, res.q, res.dq, res.u, res.mode, r_m=0.2)
     settle = m.settle_time_s

@@ -27,6 +27,7 @@ def test_transformation_ends_upright_and_at_rest_by_10_s(ros):
     assert len(u) >= 999
 
 
+@pytest.mark.slow  # a closed-loop run over DDS and its core twin
 def test_commands_agree_with_the_core(ros):
     """Node commands against the core's own simulation of the same run, same 100 Hz sampling.
 

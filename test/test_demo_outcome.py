@@ -129,6 +129,7 @@ def test_the_main_job_runs_on_ros_domain_id(tmp_path, monkeypatch):
 # ---------------------------------------------------------------- end to end
 
 
+@pytest.mark.slow  # a whole main-job run
 def test_the_paper_design_on_the_mismatched_plant_says_fault_and_fell_exits_non_zero(tmp_path):
     """The arm swings past its encoder's plausible range (a FAULT at 0.80 s), then the body
     falls back to the floor; before, the demo exited 0 and said "faults: 1"."""

@@ -247,6 +247,7 @@ def test_controller_sends_zero_efforts_on_fault_deactivate_and_shutdown(ros):
 # ------------------------------------------------------------------ the closed loop
 
 
+@pytest.mark.slow  # a whole closed-loop run over DDS
 def test_closed_loop_through_the_effort_path_stands_up(ros):
     """Controller and simulator both on ``command_interface: effort``, lockstep.
 
@@ -383,6 +384,7 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0) -> int | N
     return proc.returncode
 
 
+@pytest.mark.slow  # real processes
 def test_watchdog_zeros_after_the_controller_process_is_killed(ros, ros_env, tmp_path):
     """Processes as on a robot: the simulator (real time, effort input) in place of the
     hardware, the controller on efforts, the watchdog beside them. SIGKILL the controller

@@ -374,7 +374,13 @@ def check_case(case: str, proc: Ran | subprocess.CompletedProcess, before, after
     assert after == before, line  # nothing made, removed or changed
 
 
-@pytest.mark.parametrize("case", list(CASES))
+#: Cases that start the main job's processes (the simulator then refuses its parameters).
+SLOW_CASES = {"demo-simulator-refuses-its-parameters"}
+
+
+@pytest.mark.parametrize(
+    "case", [pytest.param(c, marks=[pytest.mark.slow] if c in SLOW_CASES else []) for c in CASES]
+)
 def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, in_process, tmp_path):
     tool, build, _, _ = CASES[case]
     path = build(tmp_path)
@@ -491,6 +497,7 @@ def test_a_read_only_output_is_one_line_and_nothing_is_made(
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow  # five 10 s simulations before the writes
 def test_plot_on_a_disk_that_fills_half_way_leaves_nothing(small_disk, tmp_path, in_process):
     disk = small_disk(200)  # fig4 (84 kB) fits, fig5 (156 kB) does not
     before = listing(tmp_path)
@@ -500,6 +507,7 @@ def test_plot_on_a_disk_that_fills_half_way_leaves_nothing(small_disk, tmp_path,
     assert listing(tmp_path) == before  # fig4 was written, then removed; figs/ too
 
 
+@pytest.mark.slow  # recorded_bag: a real main-job run
 def test_report_on_a_full_disk_leaves_nothing(small_disk, recorded_bag, tmp_path, in_process):
     disk = small_disk(100)  # the figure is 160 kB
     before = listing(tmp_path)
@@ -531,6 +539,14 @@ def test_plot_failing_half_way_removes_what_it_made_in_process(tmp_path, capsys,
     from wheelarm_tools import cli, plots
 
     monkeypatch.setattr(plots, "write_atomic", enospc_on_call(2))
+    # the runs drawn are 0.5 s long, not 10 s: what is tested is the writing (the whole
+    # command is test_cli.py's and, on a real full disk, the test above)
+    from wheelarm_sim import closed_loop
+
+    simulate = closed_loop.simulate
+    monkeypatch.setattr(
+        closed_loop, "simulate", lambda cfg, x0, t, **kw: simulate(cfg, x0, 0.5, **kw)
+    )
     (tmp_path / "keep.txt").write_text("mine\n")
     before = listing(tmp_path)
     assert cli.main(["plot", "--out", str(tmp_path / "new" / "figs")]) == 1
@@ -540,6 +556,7 @@ def test_plot_failing_half_way_removes_what_it_made_in_process(tmp_path, capsys,
     assert listing(tmp_path) == before
 
 
+@pytest.mark.slow  # recorded_bag
 def test_report_failing_half_way_keeps_an_existing_dir_as_it_was(
     tmp_path, capsys, monkeypatch, recorded_bag
 ):
@@ -574,6 +591,7 @@ def test_an_existing_out_dir_is_fine_and_force_replaces_only_the_outputs(tmp_pat
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["notes.txt", SIMULATE_NPZ]
 
 
+@pytest.mark.slow  # recorded_bag
 def test_report_force_replaces_an_old_report(tmp_path, recorded_bag, in_process):
     out_with("summary.json")(tmp_path)
     proc = in_process("report", [str(recorded_bag), "-o", "out", "--force"], tmp_path)
@@ -584,6 +602,7 @@ def test_report_force_replaces_an_old_report(tmp_path, recorded_bag, in_process)
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["samples"] > 100
 
 
+@pytest.mark.slow  # recorded_bag
 def test_report_start_end_window_the_figure_and_the_summary_covers_the_run(
     tmp_path, recorded_bag, in_process
 ):
@@ -602,6 +621,7 @@ def test_report_start_end_window_the_figure_and_the_summary_covers_the_run(
     }
 
 
+@pytest.mark.slow  # recorded_bag
 @pytest.mark.parametrize(
     "args, why",
     [
@@ -617,6 +637,7 @@ def test_report_a_window_outside_the_run_is_one_line(tmp_path, recorded_bag, arg
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # recorded_bag
 def test_rerun_prints_a_few_lines_and_json_only_when_asked(tmp_path, recorded_bag, in_process):
     proc = in_process("rerun", [str(recorded_bag), "--set", "lambda1=3", "--closed-loop"], tmp_path)
     assert proc.returncode == 0, proc.stderr.decode()
@@ -631,12 +652,14 @@ def test_rerun_prints_a_few_lines_and_json_only_when_asked(tmp_path, recorded_ba
     assert json.loads(proc.stdout)["deterministic"] is True
 
 
+@pytest.mark.slow  # recorded_bag
 def test_rerun_set_reads_1e4_as_the_number_yaml_1_2_makes_it(tmp_path, recorded_bag, in_process):
     proc = in_process("rerun", [str(recorded_bag), "--set", "c=1e4", "--json"], tmp_path)
     assert proc.returncode == 0, proc.stderr.decode()
     assert json.loads(proc.stdout)["what_if"]["changes"] == {"c": 10000.0}
 
 
+@pytest.mark.slow  # recorded_bag
 def test_the_run_directory_holds_what_the_readme_says(recorded_bag):
     run = recorded_bag.parent
     assert sorted(p.name for p in run.iterdir()) == [
@@ -648,6 +671,7 @@ def test_the_run_directory_holds_what_the_readme_says(recorded_bag):
     ]  # fmt: skip
 
 
+@pytest.mark.slow  # the main job's processes
 def test_demo_interrupted_stops_its_processes_and_leaves_nothing(tmp_path):
     runs = tmp_path / "runs"
     proc = subprocess.Popen(
@@ -733,6 +757,7 @@ def test_a_stop_signal_while_the_demo_starts_a_child_still_stops_that_child(
                 proc.wait()
 
 
+@pytest.mark.slow  # the main job's processes
 def test_demo_keep_failed_keeps_the_run_directory_and_names_it(tmp_path):
     config_dir(simulator=config_with("simulator.yaml", "physics_rate_hz", "-5.0"))(tmp_path)
     args = ["--config-dir", "cfg", "--runs-dir", "runs", "--keep-failed", "--timeout-s", "30"]

@@ -375,6 +375,7 @@ WORSE = [
 ]  # fmt: skip
 
 
+@pytest.mark.slow  # a tuning run with 8 s deadlines
 def test_a_worse_tuned_design_is_said_in_one_line_and_not_written(tmp_path, capsys):
     out = tmp_path / "out"
     code = cli.main([*WORSE, "--out", str(out)])
