@@ -32,20 +32,45 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 DOMAINS_VARIABLE = "WHEELARM_TEST_DOMAINS"
 
 
-def domain_range(spec: str | None, pid: int) -> tuple[range, int]:
-    """The ids to cycle through and where to start, from the variable's value (or None)."""
+def domain_range(
+    spec: str | None, pid: int, worker: tuple[int, int] | None = None
+) -> tuple[range, int]:
+    """The ids to cycle through and where to start, from the variable's value (or None).
+
+    ``worker`` = (index, count) of a pytest-xdist worker: the ids are cut into ``count``
+    disjoint slices and this worker cycles through slice ``index`` only, so two workers
+    never share a domain (each takes its ids in turn, at its own pace).
+    """
     if not spec:
-        return range(1, 201), (10 + (pid % 20) * 10) % 200
-    try:
-        first, last = (int(part) for part in spec.split("-"))
-    except ValueError:
-        raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: expected FIRST-LAST") from None
-    if not 0 <= first <= last <= 232:
-        raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: need 0 <= FIRST <= LAST <= 232")
-    return range(first, last + 1), 0
+        ids, start = range(1, 201), (10 + (pid % 20) * 10) % 200
+    else:
+        try:
+            first, last = (int(part) for part in spec.split("-"))
+        except ValueError:
+            raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: expected FIRST-LAST") from None
+        if not 0 <= first <= last <= 232:
+            raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: need 0 <= FIRST <= LAST <= 232")
+        ids, start = range(first, last + 1), 0
+    if worker is None:
+        return ids, start
+    index, count = worker
+    size = len(ids) // count
+    if size < 1:
+        raise pytest.UsageError(f"{DOMAINS_VARIABLE}: {len(ids)} ids for {count} workers")
+    return ids[index * size : (index + 1) * size], 0
 
 
-_DOMAINS, _DOMAIN_OFFSET = domain_range(os.environ.get(DOMAINS_VARIABLE), os.getpid())
+def xdist_worker(env: dict[str, str] | os._Environ[str]) -> tuple[int, int] | None:
+    """(index, count) of this pytest-xdist worker ("gw3" of 4: (3, 4)), or None."""
+    name, count = env.get("PYTEST_XDIST_WORKER"), env.get("PYTEST_XDIST_WORKER_COUNT")
+    if not (name and count):
+        return None
+    return int(name.removeprefix("gw")), int(count)
+
+
+_DOMAINS, _DOMAIN_OFFSET = domain_range(
+    os.environ.get(DOMAINS_VARIABLE), os.getpid(), xdist_worker(os.environ)
+)
 _domain_counter = iter(range(_DOMAIN_OFFSET, _DOMAIN_OFFSET + 1_000_000))
 
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from conftest import SLOW_ELSEWHERE
+import pytest
+
+from conftest import SLOW_ELSEWHERE, domain_range, xdist_worker
 
 TEST_DIR = Path(__file__).resolve().parent
 
@@ -40,3 +42,17 @@ def test_the_slow_tests_named_in_conftest_exist():
         tree = ast.parse((TEST_DIR / name).read_text())
         defined = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
         assert tests <= defined, (name, sorted(tests - defined))
+
+
+def test_xdist_workers_get_disjoint_domain_ids():
+    assert xdist_worker({}) is None
+    assert xdist_worker({"PYTEST_XDIST_WORKER": "gw1", "PYTEST_XDIST_WORKER_COUNT": "2"}) == (1, 2)
+    alone, _ = domain_range(None, 1234)
+    assert alone == range(1, 201)
+    slices = [set(domain_range(None, 1234, (i, 3))[0]) for i in range(3)]
+    assert [len(s) for s in slices] == [66, 66, 66]
+    assert len(set().union(*slices)) == 198 and set().union(*slices) <= set(alone)  # disjoint
+    two = [domain_range("150-179", 1, (i, 2)) for i in range(2)]
+    assert two == [(range(150, 165), 0), (range(165, 180), 0)]
+    with pytest.raises(pytest.UsageError, match="2 ids for 3 workers"):
+        domain_range("5-6", 1, (0, 3))
