@@ -73,6 +73,7 @@ def write_late_publishers(bag: Path, n: int, *, storage: str = "mcap") -> BagWri
     return writer
 
 
+@pytest.mark.slow  # long split bags written and recovered
 def test_recover_lists_each_topic_as_the_files_holding_its_messages(tmp_path):
     """The failing state built directly: a SIGKILL after the late publishers' first
     checkpoints; recover must leave every message it counts readable."""

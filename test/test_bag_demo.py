@@ -25,6 +25,8 @@ from wheelarm_bag.topics import SENSOR_TOPICS
 
 DURATION_S = 10.0
 
+pytestmark = pytest.mark.slow  # one shared demo run: controller, simulator, recorder
+
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):

@@ -66,6 +66,7 @@ def span(chunk) -> str:
     return f"{a:.2f}-{b:.2f} s"
 
 
+@pytest.mark.slow  # a long bag written and every CRC read back
 def test_the_writer_writes_every_mcap_crc(tmp_path):
     """rosbags writes CRC 0 (unchecked) everywhere; each is now the spec's CRC-32, and the
     mcap package's own validating reader accepts the file."""
@@ -310,6 +311,7 @@ def _fill(fs: Path) -> None:
                 assert err.errno == errno.ENOSPC
 
 
+@pytest.mark.slow  # bags that fill a disk
 @pytest.mark.parametrize("steps", [100, 900])
 def test_recover_on_a_full_disk_leaves_no_partial_dir(tmp_path, steps):
     """A killed recorder's bag on a full disk: recover uses the recorder's disk reserve

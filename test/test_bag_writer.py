@@ -218,6 +218,7 @@ def test_killed_one_file_bag_keeps_every_checkpoint(tmp_path, storage):
     assert not (killed / PARTIAL_DIR).exists()
 
 
+@pytest.mark.slow  # a writer process killed
 def test_killed_writer_in_a_real_process(tmp_path):
     """A writer process SIGKILLed for real: recover salvages every checkpoint."""
     import sys

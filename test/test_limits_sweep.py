@@ -75,6 +75,7 @@ def test_failure_ranges_are_the_runs_of_failed_starts():
     assert ls._ranges(np.zeros(3, dtype=bool)) == []
 
 
+@pytest.mark.slow  # two 1801-start sweeps
 def test_cli_writes_both_designs_and_refuses_to_overwrite(tmp_path, capsys):
     robust = CONFIG_DIR / "controller_robust.yaml"
     argv = [

@@ -291,6 +291,7 @@ def _topics_outside(node: Any, namespaces: tuple[str, ...]) -> set[str]:
     return {n for n in names if not n.startswith(tuple(f"{ns}/" for ns in namespaces))}
 
 
+@pytest.mark.slow  # two robots' processes over DDS
 def test_two_robots_under_r1_and_r2_on_one_domain(ros, procs, tmp_path):
     """Realtime (the default): every robot topic under its namespace, /clock remapped too."""
     from diagnostic_msgs.msg import DiagnosticArray
