@@ -32,20 +32,45 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 DOMAINS_VARIABLE = "WHEELARM_TEST_DOMAINS"
 
 
-def domain_range(spec: str | None, pid: int) -> tuple[range, int]:
-    """The ids to cycle through and where to start, from the variable's value (or None)."""
+def domain_range(
+    spec: str | None, pid: int, worker: tuple[int, int] | None = None
+) -> tuple[range, int]:
+    """The ids to cycle through and where to start, from the variable's value (or None).
+
+    ``worker`` = (index, count) of a pytest-xdist worker: the ids are cut into ``count``
+    disjoint slices and this worker cycles through slice ``index`` only, so two workers
+    never share a domain (each takes its ids in turn, at its own pace).
+    """
     if not spec:
-        return range(1, 201), (10 + (pid % 20) * 10) % 200
-    try:
-        first, last = (int(part) for part in spec.split("-"))
-    except ValueError:
-        raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: expected FIRST-LAST") from None
-    if not 0 <= first <= last <= 232:
-        raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: need 0 <= FIRST <= LAST <= 232")
-    return range(first, last + 1), 0
+        ids, start = range(1, 201), (10 + (pid % 20) * 10) % 200
+    else:
+        try:
+            first, last = (int(part) for part in spec.split("-"))
+        except ValueError:
+            raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: expected FIRST-LAST") from None
+        if not 0 <= first <= last <= 232:
+            raise pytest.UsageError(f"{DOMAINS_VARIABLE}={spec!r}: need 0 <= FIRST <= LAST <= 232")
+        ids, start = range(first, last + 1), 0
+    if worker is None:
+        return ids, start
+    index, count = worker
+    size = len(ids) // count
+    if size < 1:
+        raise pytest.UsageError(f"{DOMAINS_VARIABLE}: {len(ids)} ids for {count} workers")
+    return ids[index * size : (index + 1) * size], 0
 
 
-_DOMAINS, _DOMAIN_OFFSET = domain_range(os.environ.get(DOMAINS_VARIABLE), os.getpid())
+def xdist_worker(env: dict[str, str] | os._Environ[str]) -> tuple[int, int] | None:
+    """(index, count) of this pytest-xdist worker ("gw3" of 4: (3, 4)), or None."""
+    name, count = env.get("PYTEST_XDIST_WORKER"), env.get("PYTEST_XDIST_WORKER_COUNT")
+    if not (name and count):
+        return None
+    return int(name.removeprefix("gw")), int(count)
+
+
+_DOMAINS, _DOMAIN_OFFSET = domain_range(
+    os.environ.get(DOMAINS_VARIABLE), os.getpid(), xdist_worker(os.environ)
+)
 _domain_counter = iter(range(_DOMAIN_OFFSET, _DOMAIN_OFFSET + 1_000_000))
 
 
@@ -123,6 +148,27 @@ class RosWorld:
             self.executor.spin_once(timeout_sec=min(0.01, left))
 
 
+# ------------------------------------------------------------ the slow tests
+
+#: Slow tests of modules that carry no marks of their own (test_figures.py holds the README's
+#: figures and is edited by hand only): each study there runs the whole command.
+SLOW_ELSEWHERE = {
+    "test_figures.py": {
+        "test_simulate_from_minus_120",
+        "test_section5_sweep",
+        "test_comparison_with_the_baseline",
+        "test_monte_carlo_at_ten_percent_mismatch",
+        "test_blas_kernels_agree_within_the_tolerance",
+    },
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.originalname in SLOW_ELSEWHERE.get(item.path.name, ()):
+            item.add_marker(pytest.mark.slow)
+
+
 # ------------------------------------------------------------ reference parameters
 
 
@@ -161,6 +207,18 @@ def cfg_baseline(robot: Any, ctrl: Any) -> Any:
     from wheelarm_control.controller_config import make_config
 
     return make_config(robot, ctrl, law="baseline")
+
+
+def random_states(n: int, seed: int = 1) -> Any:
+    """n states (q1, q2, q3, dq1, dq2, dq3) spread over the working range, reproducibly."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1.0, 1.0, (n, 6))
+    x[:, 0] *= 1.4
+    x[:, 2] *= 3.0
+    x[:, 3:] *= 3.0
+    return x
 
 
 # ------------------------------------------------------------ ROS

@@ -18,8 +18,8 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from bag_helpers import N_TOPICS, PUB_QOS, FakeClock, serialized
 from mcap.reader import make_reader
-from test_bag_writer import N_TOPICS, PUB_QOS, FakeClock, serialized
 
 from wheelarm_bag.metadata import TopicSpec, read_metadata
 from wheelarm_bag.reader import iter_raw
@@ -73,6 +73,7 @@ def write_late_publishers(bag: Path, n: int, *, storage: str = "mcap") -> BagWri
     return writer
 
 
+@pytest.mark.slow  # long split bags written and recovered
 def test_recover_lists_each_topic_as_the_files_holding_its_messages(tmp_path):
     """The failing state built directly: a SIGKILL after the late publishers' first
     checkpoints; recover must leave every message it counts readable."""

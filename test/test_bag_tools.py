@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -15,110 +14,22 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from test_bag_writer import write_bag
-
-from conftest import next_domain_id
+from bag_helpers import (
+    BAD_INPUTS,
+    a_dir,
+    a_file,
+    empty_dir,
+    env,
+    good_bag,
+    missing,
+    params_missing,
+    random_metadata_with_storage,
+    snapshot,
+    under_a_file,
+)
 
 LIB = Path(sys.prefix) / "lib" / "wheelarm_bag"
 
-
-def env() -> dict[str, str]:
-    out = dict(os.environ)
-    out.update(
-        ROS_DOMAIN_ID=str(next_domain_id()),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        AMENT_PREFIX_PATH=sys.prefix,
-        PYTHONUNBUFFERED="1",
-    )
-    out.pop("WHEELARM_DEBUG", None)
-    return out
-
-
-def noise(n: int, seed: int = 0) -> bytes:
-    return random.Random(seed).randbytes(n)
-
-
-# -- inputs: each builds its thing in the case directory d and returns the path to pass ----
-
-
-def missing(d: Path) -> Path:
-    return d / "nope"
-
-
-def empty_dir(d: Path) -> Path:
-    (d / "empty").mkdir()
-    return d / "empty"
-
-
-def tiny_file(d: Path) -> Path:
-    (d / "tiny").write_bytes(b"\x89M")
-    return d / "tiny"
-
-
-def random_storage(d: Path) -> Path:
-    (d / "bag").mkdir()
-    (d / "bag" / "bag_0.mcap").write_bytes(noise(4096))
-    return d / "bag"
-
-
-def good_bag(d: Path) -> Path:
-    write_bag(d / "bag", 20)
-    return d / "bag"
-
-
-def random_storage_listed(d: Path) -> Path:
-    bag = good_bag(d)
-    (bag / "bag_0.mcap").write_bytes(noise(4096))
-    return bag
-
-
-def tiny_storage_listed(d: Path) -> Path:
-    bag = good_bag(d)
-    (bag / "bag_0.mcap").write_bytes(b"\x89MC")
-    return bag
-
-
-def random_metadata(d: Path) -> Path:
-    (d / "bag").mkdir()
-    (d / "bag" / "metadata.yaml").write_bytes(noise(2048, 1))
-    return d / "bag"
-
-
-def random_metadata_with_storage(d: Path) -> Path:
-    bag = good_bag(d)
-    (bag / "metadata.yaml").write_bytes(noise(2048, 1))
-    return bag
-
-
-def text_metadata(d: Path) -> Path:
-    (d / "bag").mkdir()
-    (d / "bag" / "metadata.yaml").write_text("just some text\n")
-    return d / "bag"
-
-
-def a_file(d: Path) -> Path:
-    (d / "out").write_text("important\n")
-    return d / "out"
-
-
-def a_dir(d: Path) -> Path:
-    (d / "out").mkdir()
-    (d / "out" / "notes.txt").write_text("important\n")
-    return d / "out"
-
-
-def under_a_file(d: Path) -> Path:
-    return a_file(d) / "bag"
-
-
-def params_missing(d: Path) -> Path:
-    return d / "controller.yaml"
-
-
-BAD_INPUTS = [
-    missing, empty_dir, tiny_file, random_storage, random_storage_listed,
-    tiny_storage_listed, random_metadata, text_metadata,
-]  # fmt: skip
 
 Case = tuple[str, Callable[[Path], Path] | None, list[str]]  # tool, input builder, args
 
@@ -159,17 +70,6 @@ CASES: dict[str, Case] = {
 }  # fmt: skip
 
 
-def snapshot(root: Path) -> dict[str, tuple[int, int, int]]:
-    """Every file and directory under root: (mode, size, mtime_ns)."""
-    out = {}
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in dirnames + filenames:
-            p = Path(dirpath) / name
-            st = p.lstat()
-            out[str(p.relative_to(root))] = (st.st_mode, st.st_size, st.st_mtime_ns)
-    return out
-
-
 def run_tool(tool: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(
         [str(LIB / tool), *args], cwd=cwd, env=env(), capture_output=True, timeout=60
@@ -186,30 +86,61 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, tool: str) -> str:
     return lines[0]
 
 
+#: recover needs no ROS: its cases run in process through main(argv), but for this one,
+#: its executable's exit path.
+RECOVER_EXIT_PATH = "recover-no-argument"
+IN_PROCESS = [
+    c for c, (tool, _, _) in CASES.items() if tool == "recover" and c != RECOVER_EXIT_PATH
+]
+PROCESSES = [c for c in CASES if c not in IN_PROCESS]
+
+
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    """Every case run once, four processes at a time: case -> (process, before, after)."""
+    """Every process case run once, four at a time: case -> (process, before, after)."""
     from concurrent.futures import ThreadPoolExecutor
+
+    # the directories are made here, in the main thread: tmp_path_factory is not thread-safe
+    dirs = {case: tmp_path_factory.mktemp(case) for case in PROCESSES}
 
     def one(case: str):
         tool, build, args = CASES[case]
-        d = tmp_path_factory.mktemp(case)
+        d = dirs[case]
         path = build(d) if build is not None else None
         before = snapshot(d)
         proc = run_tool(tool, [a.format(path) for a in args], d)
         return proc, before, snapshot(d)
 
     with ThreadPoolExecutor(4) as pool:
-        return dict(zip(CASES, pool.map(one, CASES), strict=True))
+        return dict(zip(PROCESSES, pool.map(one, PROCESSES), strict=True))
 
 
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.slow  # a ROS tool process per case
+@pytest.mark.parametrize("case", PROCESSES)
 def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, results):
     tool = CASES[case][0]
     proc, before, after = results[case]
     line = assert_one_line_error(proc, tool)
     assert proc.stdout == b"", proc.stdout
     assert after == before, line  # nothing made, removed or changed
+
+
+@pytest.mark.parametrize("case", IN_PROCESS)
+def test_bad_input_to_recover_in_process_is_one_line_nonzero(case, tmp_path, monkeypatch, capfd):
+    from wheelarm_bag.recover import main
+
+    _, build, args = CASES[case]
+    path = build(tmp_path) if build is not None else None
+    before = snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("WHEELARM_DEBUG", raising=False)
+    capfd.readouterr()
+    code = main([a.format(path) for a in args])  # returns: never a SystemExit
+    out, err = capfd.readouterr()
+    proc = subprocess.CompletedProcess(args, code, out.encode(), err.encode())
+    line = assert_one_line_error(proc, "recover")
+    assert out == "", out
+    assert snapshot(tmp_path) == before, line
 
 
 @pytest.fixture

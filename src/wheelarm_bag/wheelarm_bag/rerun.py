@@ -56,7 +56,7 @@ from wheelarm_control.tick import Samples, TickConfig, initial_tick_state, tick,
 
 from .errors import BagError
 from .series import BagRun, SensorStream, StateSeries, load_run, run_params, run_robot
-from .tool import OneLineParser, run
+from .tool import OneLineParser, parse_args, run
 
 PROG = "rerun"
 
@@ -337,7 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--json", action="store_true", help="print one JSON object (default: a short summary)"
     )
-    args = p.parse_args(argv)
+    args = parse_args(p, argv)
+    if isinstance(args, int):  # a usage error or --help
+        return args
     return run(PROG, lambda: _main(args))
 
 
