@@ -60,7 +60,7 @@ def test_run_demo_takes_a_three_key_params_file(tmp_path, monkeypatch):
     """Before: '28 missing keys'. Now the run gets the shipped file with the three on top."""
     got = {}
 
-    def fake_run(run, sources, duration_s, domain_id, timeout_s, merged=None):
+    def fake_run(run, sources, duration_s, domain_id, timeout_s, merged=None, *_rest):
         got.update(merged or {})
         return {"run_dir": str(run)}
 

@@ -409,7 +409,7 @@ def test_nodes_stand_the_robot_up_from_four_wheels(ros):
     arm lift, then the SMC lifts the body off the floor, the LQR holds it upright.
     Measured (in-process twin, run_lockstep): body off the floor 0.04 s after the first
     command, never back; switch 4.26 s; upright from 10.9 s; drift 0.6 mm."""
-    from test_closed_loop import run_loop
+    from ros_helpers import run_loop
 
     sim, ctrl, _u = run_loop(
         ros, 15.0, sim_params={"physics": "mujoco"}, ctrl_params=_robust_params()

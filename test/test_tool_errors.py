@@ -667,7 +667,7 @@ def test_the_run_directory_holds_what_the_readme_says(recorded_bag):
         "summary.json", "summary.md", "transformation.png",
     ]  # fmt: skip
     assert sorted(p.name for p in (run / "logs").iterdir()) == [
-        "controller.log", "recorder.log", "simulator.log",
+        "controller.log", "estimate_markers.log", "recorder.log", "simulator.log",
     ]  # fmt: skip
 
 
