@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The test command: sets up (venv, wheels, colcon build) if needed, lints, runs pytest.
-# Extra arguments go to pytest (e.g. scripts/test.sh -k bag).
+# Extra arguments go to pytest (e.g. scripts/test.sh -k bag). The tests run on two
+# pytest-xdist workers, a test module each at a time (WHEELARM_TEST_WORKERS=0: in one
+# process; conftest gives each worker its own ROS domain ids).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/scripts/setup.sh"
@@ -9,4 +11,9 @@ export AMENT_PREFIX_PATH="$venv" ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 cd "$root"
 "$venv/bin/ruff" check .
 "$venv/bin/ruff" format --check .
-"$venv/bin/python" -m pytest "$@"
+workers=${WHEELARM_TEST_WORKERS:-2}
+xdist=()
+if [ "$workers" != 0 ]; then
+    xdist=(-n "$workers" --dist loadfile)
+fi
+"$venv/bin/python" -m pytest "${xdist[@]}" "$@"
