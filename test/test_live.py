@@ -24,20 +24,12 @@ import pytest
 import websockets
 from foxglove_client import SUBPROTOCOL, FoxgloveClient
 
+from wheelarm_tools.demo import stop
+
 LIB = Path(sys.prefix) / "lib"
 LIVE = LIB / "wheelarm_tools" / "live"
 #: Sim time [ns] stays far below wall time since 1970 (1.8e18 ns): a sim-time stamp.
 SIM_TIME_MAX_NS = 10**13
-
-
-def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def _address(status: Path, procs: list[subprocess.Popen], timeout_s: float = 30.0) -> str:
@@ -100,7 +92,7 @@ def stack(tmp_path_factory):
         }
     finally:
         for p in reversed(procs):
-            _stop(p)
+            stop(p)
 
 
 def run(coro):
@@ -390,7 +382,7 @@ def test_main_job_live_serves_the_whole_run_and_stays_up_until_ctrl_c(tmp_path):
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=60) == 0, "".join(err_lines)[-3000:]
     finally:
-        _stop(proc)
+        stop(proc)
     assert summary["verdict"]["outcome"] == "upright"
     states = [m for _, m in client.decoded("/controller/state")]
     assert {m.mode for m in states} >= {1, 2}  # the client saw SMC and the LQR
@@ -447,7 +439,7 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
         out, fresh = run(go())
     finally:
         for p in reversed(procs):
-            _stop(p)
+            stop(p)
     summary = json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
     assert summary["upright"] is True, summary["verdict"]
     assert fresh.server_info["name"] == "wheelarm live"
