@@ -10,9 +10,13 @@ import signal
 import subprocess
 import sys
 import time
+from multiprocessing import popen_forkserver
 from pathlib import Path
 
 import pytest
+
+from wheelarm_bag.tool import Stopped, stop_signals_raise
+from wheelarm_sim.sweep import process_pool
 
 WHEELARM = Path(sys.prefix) / "lib" / "wheelarm_tools" / "wheelarm"
 
@@ -90,3 +94,28 @@ def test_a_stopped_study_ends_its_workers(tmp_path, engine, stop):
     assert text.count("\n") == 1 and text.startswith("wheelarm robustness: error: "), text
     left = wait_for(lambda: not group_members(proc.pid), 10)
     assert left, f"left running: {group_members(proc.pid)}"
+
+
+def test_a_stop_while_a_worker_starts_still_ends_that_worker(monkeypatch):
+    """The race CI once hit: SIGTERM lands inside Process.start(), after the forkserver
+    forked the worker and before the pool had its pid. The pool must still know the
+    worker (so terminate() ends it) instead of leaving it to outlive the parent."""
+    launched = []
+    launch = popen_forkserver.Popen._launch
+
+    def launch_then_signal(popen, process_obj) -> None:
+        launch(popen, process_obj)  # the worker is forked and has its pid
+        launched.append(process_obj)
+        os.kill(os.getpid(), signal.SIGTERM)  # its handler runs before start() returns
+
+    monkeypatch.setattr(popen_forkserver.Popen, "_launch", launch_then_signal)
+    pool = process_pool(1)
+    with pytest.raises(Stopped), stop_signals_raise():
+        pool.submit(time.sleep, 0)
+    try:
+        assert len(launched) == 1
+        worker = launched[0]
+        assert worker.pid in pool._processes, "the pool lost the worker it was starting"
+    finally:
+        pool.terminate()
+    assert not worker.is_alive()

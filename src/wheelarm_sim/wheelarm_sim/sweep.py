@@ -183,6 +183,9 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
 class StoppablePool(ProcessPoolExecutor):
     """A ProcessPoolExecutor that, left by an exception (a stop signal: KeyboardInterrupt),
     terminates its workers at once instead of waiting for the tasks they are running.
@@ -191,6 +194,17 @@ class StoppablePool(ProcessPoolExecutor):
     went on for seconds, and a SIGTERM that killed the parent left the workers (and the
     forkserver and resource tracker they keep alive) running.
     """
+
+    def _adjust_process_count(self) -> None:
+        # A stop signal raised inside Process.start() (after the forkserver has forked the
+        # worker, before the pool has its pid) leaves a worker that terminate() cannot
+        # see; it then outlives the parent and prints a traceback when the parent's
+        # semaphores are gone. SIGINT and SIGTERM wait until the pool knows the worker.
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            super()._adjust_process_count()  # type: ignore[misc]
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> bool:
         if exc_type is None:
