@@ -85,7 +85,15 @@ def test_standard_streams_close_the_loop(ros_env, case):
     sim_args, ctrl_args = CASES[case]
     summary = run_pair(ros_env, sim_args, ctrl_args)
     assert summary["upright"] is True, summary
-    assert "FAULT" not in summary["controller_log"], summary["controller_log"][-1500:]
+    # the standard streams were decoded without a refusal; a "clock stopped" FAULT is the
+    # controller seeing the lockstep /clock end with the simulator (issue 20) before the
+    # test's SIGINT reaches it, which on a loaded machine can take over a second
+    faults = [
+        line
+        for line in summary["controller_log"].splitlines()
+        if "FAULT" in line and "FAULT: clock stopped" not in line
+    ]
+    assert faults == [], summary["controller_log"][-1500:]
 
 
 def test_a_turned_imu_not_declared_does_not_stand_up(ros_env):
