@@ -371,7 +371,10 @@ def load_robot_params(path: str | Path) -> RobotParams:
     """Load robot parameters from a YAML file (e.g. ``config/robot.yaml``) with the 17 keys
     at the top level; ParamError if it cannot be read or parsed, or a value breaks a rule.
     """
-    return RobotParams.from_mapping(_read_yaml(path))
+    data = _read_yaml(path)
+    if not isinstance(data, Mapping):  # a garbage file: name it, not only the section
+        raise ParamError(f"{path}: expected a mapping of robot parameters")
+    return RobotParams.from_mapping(data)
 
 
 def load_controller_params(path: str | Path) -> ControllerParams:
