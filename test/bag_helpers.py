@@ -131,7 +131,7 @@ def make_msg(ts, msgtype: str, i: int):
 
 def open_writer(path: Path, *, storage="mcap", period_s=None, clock=None, **kwargs):
     """An open BagWriter with every default topic added (QoS set on all); return (writer, idx)."""
-    ts = make_typestore()
+    ts = helper_typestore()
     writer = BagWriter(
         path,
         storage=storage,
@@ -157,9 +157,16 @@ def serialized(n: int) -> list[list[tuple[object, bytes]]]:
 
 
 @functools.cache
+def helper_typestore():
+    """One typestore for the helpers: rosbags compiles a serializer per store and type
+    (about 10 ms each), so a fresh store per message made bag writing 40x slower."""
+    return make_typestore()
+
+
+@functools.cache
 def _serialized_step(i: int) -> tuple[tuple[object, bytes], ...]:
     # the same bytes for the same i: made once per session (bytes are immutable)
-    ts = make_typestore()
+    ts = helper_typestore()
     return tuple(
         (t, bytes(ts.serialize_cdr(make_msg(ts, t.msgtype, i), t.msgtype))) for t in DEFAULT_TOPICS
     )

@@ -169,7 +169,7 @@ def test_load_errors(tmp_path):
     assert "\n" not in str(info.value)  # one line in a log
     garbage = tmp_path / "garbage.yaml"
     garbage.write_text("just some words\n", encoding="utf-8")
-    with pytest.raises(ParamError, match="garbage.yaml: expected a mapping of robot parameters"):
+    with pytest.raises(ParamError, match=r"garbage\.yaml: expected a mapping of robot parameters"):
         load_robot_params(garbage)
     flat = tmp_path / "flat.yaml"
     flat.write_text(yaml.safe_dump(controller_mapping()), encoding="utf-8")
