@@ -376,7 +376,18 @@ WORSE = [
 
 
 @pytest.mark.slow  # a tuning run with 8 s deadlines
-def test_a_worse_tuned_design_is_said_in_one_line_and_not_written(tmp_path, capsys):
+def test_a_worse_tuned_design_is_said_in_one_line_and_not_written(tmp_path, capsys, monkeypatch):
+    from wheelarm_tools import tune
+
+    searched = []  # the first search's result, which the --keep-worse run below reuses
+    run_tune = tune.run_tune
+
+    def search_once(*args, **kwargs):
+        if not searched:
+            searched.append(run_tune(*args, **kwargs))
+        return searched[0]
+
+    monkeypatch.setattr(tune, "run_tune", search_once)
     out = tmp_path / "out"
     code = cli.main([*WORSE, "--out", str(out)])
     cap = capsys.readouterr()
@@ -394,6 +405,8 @@ def test_a_worse_tuned_design_is_said_in_one_line_and_not_written(tmp_path, caps
     assert "Worse than the start" in (out / "tune.md").read_text()
     assert "start: " in cap.out and "tuned: " in cap.out  # the figures are still printed
 
+    # the same search with --keep-worse (its result reused: the search is deterministic,
+    # test_tiny_tuning_run_is_reproducible...; what differs is the writing and the exit)
     code = cli.main([*WORSE, "--out", str(out), "--force", "--keep-worse", "--json"])
     cap = capsys.readouterr()
     assert code == 0, cap.err
