@@ -252,3 +252,25 @@ def test_sweep_no_run_leaves_e_after_entering(robot, ctrl) -> None:
     assert np.all(res.start_in_e[(q3 > -100.0) & (q3 < -76.8)])
     assert not np.any(res.start_in_e[q3 > -76.6])
     assert np.all(np.abs(res.final_x[:, [0, 2]]) < HALF_DEG)
+
+
+@pytest.mark.parametrize("per_run_plant", [False, True])
+def test_one_run_steps_like_a_row_of_a_batch(robot, per_run_plant):
+    """rk4_batch_step's one-run path (numpy scalars) is the batch's formula: a run that
+    falls into the floor and lies on it, stepped alone and as row 0 of a batch of two."""
+    robots = [robot, robot.scaled({"m1": 1.1})]
+    k2 = plant.plant_constants(robots) if per_run_plant else plant.plant_constants(robot)
+    k1 = type(k2)(*(v[:1] for v in k2)) if per_run_plant else k2
+    batch = [np.array([v, -v]) for v in (1.5, 0.1, -2.0, 0.9, 0.5, -0.2)]
+    forces = tuple(np.array([v, v]) for v in (0.5, 1.0, 0.2))
+    alone = [r[:1].copy() for r in batch]
+    for _ in range(3000):
+        batch = plant.rk4_batch_step(k2, batch, forces, 1e-3)
+        alone = plant.rk4_batch_step(k1, alone, tuple(f[:1] for f in forces), 1e-3)
+        assert all(isinstance(r, np.ndarray) and r.shape == (1,) for r in alone)
+    assert float(alone[0][0]) == pytest.approx(math.pi / 2)  # on the floor
+    # the same ufunc loops give the same bits here; another CPU's SIMD loops for a
+    # two-element array may round the last bit otherwise, so: within 1e-12
+    np.testing.assert_allclose(
+        [float(r[0]) for r in alone], [float(r[0]) for r in batch], rtol=1e-12, atol=1e-12
+    )

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -342,7 +343,22 @@ def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float
     list of 6 ndarray (N,)
         The rows after the step (new arrays; x is not modified).
     """
+    if x[0].shape == (1,):
+        # One run (a simulate, a plot): the same formulas on numpy scalars run the same
+        # ufunc loops, so the same bits, without most of the cost of 1-element arrays
+        # (about 3x faster a step).
+        k1 = _first_row(k)
+        one = floor_rows(k1, _rk4(accel_rows, k1, [r[0] for r in x], _first_row(f), dt_s))
+        return [np.reshape(v, (1,)) for v in one]
     return floor_rows(k, _rk4(accel_rows, k, x, f, dt_s))
+
+
+def _first_row(values: Any) -> Any:
+    """A tuple (or ModelConstants) of floats or (1,) arrays, with each array's one value."""
+    if not any(isinstance(v, np.ndarray) for v in values):
+        return values
+    items = [v[0] if isinstance(v, np.ndarray) else v for v in values]
+    return type(values)(*items) if hasattr(values, "_fields") else tuple(items)
 
 
 def _rk4_feedback(acc: Callable[[Array], Array], x: Array, h: float) -> Array:
