@@ -3,19 +3,23 @@
 The mode machine (:mod:`wheelarm_control.supervisor`) owns the modes, the faults, the
 switch and the clipping; a law only says, for a state, the currents, the sliding
 variables and whether it can command there. This module is the registry: it imports
-the laws, and no law imports it. Three laws are built in:
+the laws, and no law imports it. Four laws are built in:
 
 * ``"smc"``: the paper's sliding-mode law (11) on the surfaces (7)
   (:class:`wheelarm_control.paper_smc.PaperSmc`);
 * ``"robust"``: (11) with an extended state observer of the sliding dynamics and
   saturation-aware reaching (:class:`wheelarm_control.robust.RobustSmc`, beyond the
   paper; ``docs/ROBUST_DESIGN.md``);
+* ``"super_twisting"``: the super-twisting algorithm on the surfaces (7), with
+  anti-windup (:class:`wheelarm_control.super_twisting.SuperTwistingSmc`, beyond the
+  paper; ``docs/results/SUPER_TWISTING.md``);
 * ``"baseline"``: the velocity-blind two-level law of the comparison of Fig. 7
   (:class:`wheelarm_control.baseline.VelocityBlind`).
 
-A law with ``stateful = True`` (the robust one) also has ``step_z(x, z)`` and
-``step_batch_z(x, z)``, which take and return its state z (an observer); the mode
-machine carries z (``()`` / NaN rows = fresh, at activation) and calls those instead.
+A law with ``stateful = True`` (the robust and the super-twisting one) also has
+``step_z(x, z)`` and ``step_batch_z(x, z)``, which take and return its state z (an
+observer, an integral); the mode machine carries z (``()`` / NaN rows = fresh, at
+activation) and calls those instead.
 
 Each comes in a scalar form (the 100 Hz tick: floats, no numpy) and a batched form
 (simulation: ``x (N, 6)``); tests check them against each other.
@@ -35,6 +39,7 @@ from .paper_smc import PaperSmc
 from .params import ControllerParams, RobotParams
 from .robust import RobustSmc
 from .smc import SmcLean
+from .super_twisting import SuperTwistingSmc
 
 __all__ = ["LAWS", "LawStep", "Level1Law", "make_law"]
 
@@ -87,6 +92,7 @@ LAWS: dict[str, Callable[[RobotParams, ControllerParams, float], Level1Law]] = {
     "smc": PaperSmc,
     "baseline": VelocityBlind,
     "robust": RobustSmc,
+    "super_twisting": SuperTwistingSmc,
 }
 
 

@@ -322,8 +322,9 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
         "smc",
         "level-1 law before the LQR switch: smc = the paper's law (11); robust = (11) "
         "with an extended state observer of the sliding dynamics and "
-        "saturation-aware reaching",
-        choices=("smc", "robust"),
+        "saturation-aware reaching; super_twisting = the super-twisting algorithm on the "
+        "surfaces (7) with anti-windup",
+        choices=("smc", "robust", "super_twisting"),
     ),
     "eso_bandwidth_rad_s": ParamSpec(
         0.0,
@@ -342,8 +343,8 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
     ),
     "reaching_i_frac": ParamSpec(
         0.0,
-        "robust law: the reaching term K phi(s) is scaled down so that the command "
-        "stays within this fraction of the current limits [-]; 0 = off",
+        "robust and super-twisting laws: the reaching term is scaled down so that the "
+        "command stays within this fraction of the current limits [-]; 0 = off",
         0.0,
         1.0,
     ),
@@ -353,6 +354,29 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
         "that brings the arm back in line under a constant body torque [1/(rad^2 s^2)]; 0 = off",
         0.0,
         1e6,
+    ),
+    "sta_k1": ParamSpec(
+        [3.8, 3.5],
+        "super-twisting law: gain k1 of k1 |s_i|^(1/2) sgn(s_i) for s1, s2 "
+        "[(rad/s^3)^(1/2), 2 values]",
+        0.0,
+        GAIN_MAX,
+        lo_open=True,
+    ),
+    "sta_k2": ParamSpec(
+        [7.2, 6.1],
+        "super-twisting law: gain k2 of the integral v_i' = -k2 sgn(s_i) for s1, s2 "
+        "[rad/s^3, 2 values]",
+        0.0,
+        GAIN_MAX,
+        lo_open=True,
+    ),
+    "sta_v_max_rad_s2": ParamSpec(
+        40.0,
+        "super-twisting law: bound of each component of its integral v [rad/s^2]",
+        0.0,
+        GAIN_MAX,
+        lo_open=True,
     ),
 }
 

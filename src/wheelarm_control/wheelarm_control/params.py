@@ -243,7 +243,8 @@ class ControllerParams:
     q1_filter_tau_s: float = 0.0
     """Complementary filter of the IMU q1 with the gyro [s], >= 0; 0 = the IMU's q1."""
     level1_law: str = "smc"
-    """The level-1 law: "smc" (the paper's (11)) or "robust" (docs/ROBUST_DESIGN.md)."""
+    """The level-1 law: "smc" (the paper's (11)), "robust" (docs/ROBUST_DESIGN.md) or
+    "super_twisting" (docs/results/SUPER_TWISTING.md)."""
     eso_bandwidth_rad_s: float = 0.0
     """Robust law: bandwidth of the extended state observer [rad/s], >= 0; 0 = off."""
     eso_d_max_rad_s2: float = 20.0
@@ -252,6 +253,12 @@ class ControllerParams:
     """Robust law: share of the current limits the reaching term may fill [-]; 0 = off."""
     lqr_q3_integral_weight: float = 0.0
     """LQR: weight of the integral of q3 in the LQR cost (integral action); 0 = off."""
+    sta_k1: tuple[float, float] = (3.8, 3.5)
+    """Super-twisting law: gains of |s_i|^(1/2) sgn(s_i) per channel [(rad/s^3)^(1/2)], > 0."""
+    sta_k2: tuple[float, float] = (7.2, 6.1)
+    """Super-twisting law: gains of the integral of sgn(s_i) per channel [rad/s^3], > 0."""
+    sta_v_max_rad_s2: float = 40.0
+    """Super-twisting law: bound of each component of its integral v [rad/s^2], > 0."""
     gyro_accel_limit_deg_s2: float = 1e5
     """A change of dq1 between two gyro samples faster than this is a sensor fault [deg/s^2]."""
 
@@ -343,7 +350,7 @@ class ControllerParams:
         return ControllerParams.from_mapping(values)
 
 
-_NON_SCALAR = frozenset({"p_diag", "q_lq", "r_lq", "switch_enabled"})
+_NON_SCALAR = frozenset({"p_diag", "q_lq", "r_lq", "sta_k1", "sta_k2", "switch_enabled"})
 #: Degree keys whose field keeps the key's name and unit.
 _SAME_UNIT_FIELDS = frozenset(
     {"gyro_rate_limit_deg_s", "arm_angle_limit_deg", "joint_rate_limit_deg_s"}

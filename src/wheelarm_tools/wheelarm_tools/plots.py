@@ -284,7 +284,12 @@ def plot_region_e(
 
 
 #: The level-1 laws by the name a study figure gives them.
-_LAW_NAMES = {"smc": "paper's SMC", "robust": "robust SMC", "baseline": "baseline"}
+_LAW_NAMES = {
+    "smc": "paper's SMC",
+    "robust": "robust SMC",
+    "super_twisting": "super-twisting SMC",
+    "baseline": "baseline",
+}
 
 
 def plot_robustness(
