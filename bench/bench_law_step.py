@@ -38,6 +38,7 @@ def main() -> None:
             "config/controller.yaml",
             "config/controller_robust.yaml",
             "config/controller_robust_i.yaml",
+            "config/controller_sta.yaml",
         ],
     )
     a = ap.parse_args()

@@ -36,13 +36,35 @@ from .params import ControllerParams, RobotParams
 from .robust import ESO_STATE_SIZE, reaching_scale, reaching_scale_batch
 from .smc import SmcLean, _terms, sliding_lean
 
-__all__ = ["STA_STATE_SIZE", "SuperTwistingSmc"]
+__all__ = ["STA_STATE_SIZE", "SuperTwistingSmc", "levant_k1_min", "levant_rule"]
 
 Array = NDArray[np.float64]
 
 #: Floats of the scalar state z: v1, v2 [rad/s^2]. The batched state has the mode
 #: machine's width (:data:`wheelarm_control.robust.ESO_STATE_SIZE`); columns 2, 3 are unused.
 STA_STATE_SIZE = 2
+
+
+def levant_rule(L: float) -> tuple[float, float]:
+    """Levant's (2003) practical choice k1 = 1.5 sqrt(L), k2 = 1.1 L for a rate bound L.
+
+    L : float, rad/s^3 -- the bound of |d'| (the Lipschitz constant of the perturbation).
+    """
+    return 1.5 * math.sqrt(L), 1.1 * L
+
+
+def levant_k1_min(k2: float, L: float, mu: float = 1.0) -> float:
+    """The k1 above which Levant's (1998) sufficient condition holds, inf if none does.
+
+    The condition for s' = -k1 |s|^(1/2) sgn s + v + d, v' = -k2 sgn s, |d'| <= L is
+    k2 > L and k1^2 >= 4 L (k2 + L) / (k2 - L). A plant drive scaled by mu (the
+    eigenvalue of B' B^-1 of docs/ROBUST_DESIGN.md) scales both gains: the condition
+    is then on mu k1, mu k2, and the returned k1 is divided by mu.
+    """
+    k2e = mu * k2
+    if not k2e > L:
+        return math.inf
+    return math.sqrt(4.0 * L * (k2e + L) / (k2e - L)) / mu
 
 
 def _sgn(v: float) -> float:
