@@ -348,7 +348,7 @@ def design_lines(rt: Runtime) -> list[tuple[bool, str]]:
             else f"Assumption 1 holds: {margins}",
         ),
         (True, f"Theorem 1: gamma = {rt.gamma:.6g}; K_lq = {rt.cfg.K_lq.round(4).tolist()}"),
-    ] + (robust_lines(rt) if rt.cfg.law.name == "robust" else [])
+    ] + (robust_lines(rt) if rt.cfg.law.name == "robust" else sta_lines(rt))
 
 
 def robust_lines(rt: Runtime) -> list[tuple[bool, str]]:
@@ -356,6 +356,15 @@ def robust_lines(rt: Runtime) -> list[tuple[bool, str]]:
     from .robust_margins import margin_lines, robust_margins
 
     return margin_lines(robust_margins(rt.cfg.robot, rt.cfg.ctrl))
+
+
+def sta_lines(rt: Runtime) -> list[tuple[bool, str]]:
+    """The super-twisting law's gain conditions (none for the other laws)."""
+    if rt.cfg.law.name != "super_twisting":
+        return []
+    from .super_twisting import sta_margin_lines
+
+    return sta_margin_lines(rt.cfg.ctrl)
 
 
 # ------------------------------------------------------------------ start-up checks

@@ -36,13 +36,26 @@ from .params import ControllerParams, RobotParams
 from .robust import ESO_STATE_SIZE, reaching_scale, reaching_scale_batch
 from .smc import SmcLean, _terms, sliding_lean
 
-__all__ = ["STA_STATE_SIZE", "SuperTwistingSmc", "levant_k1_min", "levant_rule"]
+__all__ = [
+    "STA_L_ASSUMED",
+    "STA_STATE_SIZE",
+    "SuperTwistingSmc",
+    "levant_k1_min",
+    "levant_rule",
+    "sta_margin_lines",
+]
 
 Array = NDArray[np.float64]
 
 #: Floats of the scalar state z: v1, v2 [rad/s^2]. The batched state has the mode
 #: machine's width (:data:`wheelarm_control.robust.ESO_STATE_SIZE`); columns 2, 3 are unused.
 STA_STATE_SIZE = 2
+
+
+#: The rate bound L of the lumped error assumed for the gains, channels s1, s2 [rad/s^3]:
+#: 95 % of the SMC ticks of 40 runs at +-10 % (seed 11) with the robust design
+#: (docs/ROBUST_DESIGN.md, A1). An a-posteriori figure of another closed loop, not a bound.
+STA_L_ASSUMED = (6.5, 5.5)
 
 
 def levant_rule(L: float) -> tuple[float, float]:
@@ -65,6 +78,28 @@ def levant_k1_min(k2: float, L: float, mu: float = 1.0) -> float:
     if not k2e > L:
         return math.inf
     return math.sqrt(4.0 * L * (k2e + L) / (k2e - L)) / mu
+
+
+def sta_margin_lines(
+    ctrl: ControllerParams, L: tuple[float, float] = STA_L_ASSUMED
+) -> list[tuple[bool, str]]:
+    """The gain conditions of the super-twisting law for the node's configure log.
+
+    Per channel: k2 > L (necessary; False = a warning) and Levant's (1998) sufficient
+    k1 (informative: the practical gains are below it, docs/results/SUPER_TWISTING.md).
+    """
+    out = []
+    for i in range(2):
+        k1, k2, li = ctrl.sta_k1[i], ctrl.sta_k2[i], L[i]
+        k1_min = levant_k1_min(k2, li)
+        out.append(
+            (
+                k2 > li,
+                f"super-twisting s{i + 1}: k2 = {k2:g} {'>' if k2 > li else '<='} L = {li:g} "
+                f"rad/s^3 (assumed); k1 = {k1:g}, Levant's sufficient k1 >= {k1_min:.4g}",
+            )
+        )
+    return out
 
 
 def _sgn(v: float) -> float:
