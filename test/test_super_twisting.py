@@ -277,3 +277,27 @@ def test_nominal_run_reaches_the_surface_and_ends_upright(robot):
     q_end, dq_end = sim.q[-1], sim.dq[-1]
     assert abs(math.degrees(q_end[0])) < 1.0 and abs(math.degrees(q_end[2])) < 1.0
     assert abs(math.degrees(dq_end[1])) < 5.0
+
+
+def test_alternatives_row_is_the_measured_files():
+    """The super-twisting row of docs/results/ALTERNATIVES.md says what its JSON files hold."""
+    import json
+
+    res = CONFIG_DIR.parent / "docs" / "results"
+    row = next(
+        line
+        for line in (res / "ALTERNATIVES.md").read_text().splitlines()
+        if line.startswith("| super-twisting")
+    )
+    alt = res / "alternatives"
+    mean = json.loads((alt / "sta_seed31.json").read_text())
+    assert mean["runs"] == 1000 and mean["seed"] == 31 and mean["controller"] == "super_twisting"
+    lo, hi = mean["ci95_wilson"]
+    assert f"{100 * mean['success_rate']:.1f} % ({100 * lo:.1f}–{100 * hi:.1f})" in row
+    worst = json.loads((alt / "worstcase_sta.json").read_text())
+    assert worst["seed"] == 5 and worst["worst"]["success"] == 0.0 and "**0 %**" in row
+    assert f"{sum(v == 0.0 for v in worst['corner_successes'])} of 64 corners fail" in row
+    torque = json.loads((alt / "torque_sta.json").read_text())
+    assert f"({torque['successes']}/200; {torque['outcomes']['not_upright']} not upright" in row
+    lim = json.loads((alt / "limits_sta.json").read_text())["designs"]["controller_sta"]
+    assert f"| {lim['upright']} ({100 * lim['upright_share']:.1f} %" in row
