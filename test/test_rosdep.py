@@ -98,6 +98,7 @@ KEYS: dict[str, tuple[str, str]] = {
     "python3-rosbags-pip": (f"{_PY}:7996", "pip rosbags"),
     "mcap-ros2-support": (f"{_PY}:328", "pip mcap-ros2-support (which requires mcap)"),
     "python3-mujoco-pip": (f"{_PY}:5708", "pip mujoco"),
+    "casadi-pip": (f"{_PY}:149", "pip casadi"),
     "python3-pil": (f"{_PY}:6405", "apt python3-pil"),
     "ffmpeg": ("rosdep/base.yaml:1152", "apt ffmpeg (the run's MP4; without it a GIF)"),
     # this project's rosdep source (rosdistro has no key for foxglove-sdk)
@@ -118,6 +119,7 @@ MODULE_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "mcap": "mcap-ros2-support",
     "mujoco": "python3-mujoco-pip",
+    "casadi": "casadi-pip",
     "PIL": "python3-pil",
     "foxglove": "python3-foxglove-sdk-pip",
 }

@@ -21,6 +21,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- the MuJoCo plant (wheelarm_sim.mujoco_plant, physics: mujoco); imported only there -->
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <!-- trajectory optimisation under the current limits (wheelarm_sim.trajopt); imported only there -->
+  <exec_depend>casadi-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
