@@ -100,9 +100,9 @@ class TrajoptSpec:
     q3_0_rad: float
     i_max_arm_a: float = 4.0
     i_max_wheel_a: float = 12.0
-    horizon_s: float = 6.0
+    horizon_s: float = 5.0
     rate_hz: float = 100.0
-    max_iter: int = 1500
+    max_iter: int = 500
 
     def __post_init__(self) -> None:
         for name in ("i_max_arm_a", "i_max_wheel_a", "horizon_s", "rate_hz"):
@@ -227,6 +227,7 @@ def accel_casadi(k: ModelConstants, x: Sequence, u: Sequence) -> tuple:
     :func:`wheelarm_control.model_lean.accel_rows` itself on casadi symbols (it uses only
     arithmetic, sin and cos).
     """
+    _ca()  # numpy's sin and cos on casadi symbols
     p13, p2, p3 = generalised_forces(k, u[0], u[1])
     return accel_rows(k, x[0], x[2], x[3], x[5], p13, p2, p3)
 
@@ -484,10 +485,11 @@ def _refine(spec: TrajoptSpec, free, floor, contact_ticks: int, u: Array, i_max:
 
 
 def default_contact_ticks(spec: TrajoptSpec) -> tuple[int, ...]:
-    """Phase lengths tried by :func:`find_way_up`: lift at once, or after 0.5 s, 1 s."""
+    """Phase lengths tried by :func:`find_way_up`, in this order: on the floor for 0.5 s
+    (time to bring the arm round first), none, 1 s."""
     n = spec.ticks()
     r = spec.rate_hz
-    return tuple(c for c in (0, round(0.5 * r), round(1.0 * r)) if c < n // 2)
+    return tuple(c for c in (round(0.5 * r), 0, round(1.0 * r)) if c < n // 2)
 
 
 def find_way_up(

@@ -22,6 +22,9 @@ Subcommands (``wheelarm <name> --help``)::
     wheelarm worstcase [--mismatch M] [--params NAME,...] [--q3-0 DEG,...] [--draws R]
                        [--iterations I] [--popsize P] [--n-final R] [--n-mean N] [--seed S]
                        [--workers W] [--out DIR] [--force] [--json]
+    wheelarm trajopt [--plant PATH] [--factors NAME=F,...] [--q3-deg DEG,...] [--horizon S]
+                     [--i-max-arm A] [--i-max-wheel A] [--contact-s S,...] [--out DIR]
+                     [--force] [--json]
     wheelarm mjcf --out FILE [--drives {paper,physical}] [--rolling {contact,constraint}]
                   [--no-body-contact] [--no-front-contact] [--friction MU]
                   [--body-friction MU] [--force]
@@ -96,6 +99,7 @@ from .cli_studies import (
     cmd_roa,
     cmd_robustness,
 )
+from .cli_trajopt import add_trajopt, cmd_trajopt
 from .cli_tune import add_tune, cmd_tune
 from .cli_worstcase import add_worstcase, cmd_worstcase
 from .preflight import check_range
@@ -521,6 +525,7 @@ COMMANDS: list[Command] = [
     Command("limits", "the 1801 starts under the current limits", add_limits, cmd_limits),
     Command("tune", "search the design for the best Monte Carlo outcome", add_tune, cmd_tune),
     Command("worstcase", "the worst point of the mismatch box", add_worstcase, cmd_worstcase),
+    Command("trajopt", "optimal control: a way up within the limits?", add_trajopt, cmd_trajopt),
     Command("mjcf", "the robot as MuJoCo MJCF (XML)", _add_mjcf, cmd_mjcf),
 ]
 
