@@ -87,6 +87,16 @@ def test_a_found_way_up_keeps_the_limits_and_its_replay_ends_upright(found, robo
     assert np.min(np.abs(q1)) < FLOOR_Q1_RAD - 0.5  # it did leave the floor
 
 
+def test_the_lqr_holds_a_found_way_up_within_the_limits(found, robot, ctrl):
+    """The upright is unstable; the paper's LQR holds the end of the way up (to 8 s) with
+    currents far inside the limits."""
+    from wheelarm_control.lqr import lqr_gain
+
+    k_lq = lqr_gain(robot, np.diag(ctrl.q_lq), np.diag(ctrl.r_lq))
+    _, score, p1, p2, clipped = tj.hold(found.spec, found.x_replay[-1], k_lq, 5.0)
+    assert score < 1.0 and not clipped and p1 < 1.0 and p2 < 1.0
+
+
 def test_an_arm_drive_too_weak_to_lift_is_not_found(robot):
     """At 0.5 A the arm cannot even hold itself up (about 4.5 N m against about 17 N m of
     its own weight): no way up; the static check says so too."""

@@ -62,6 +62,7 @@ __all__ = [
     "accel_casadi",
     "find_way_up",
     "floor_step_casadi",
+    "hold",
     "replay",
     "solve",
     "static_lift_off",
@@ -180,7 +181,7 @@ class TrajoptResult:
         xr = self.x_replay[-1]
         lift = np.flatnonzero(np.abs(self.x_replay[:, 0]) < FLOOR_Q1_RAD - 1e-6)
         return {
-            "q3_0_deg": math.degrees(self.spec.q3_0_rad),
+            "q3_0_deg": round(math.degrees(self.spec.q3_0_rad), 9),
             "i_max_arm_a": self.spec.i_max_arm_a,
             "i_max_wheel_a": self.spec.i_max_wheel_a,
             "horizon_s": self.spec.horizon_s,
@@ -323,6 +324,48 @@ def replay(spec: TrajoptSpec, u: Array) -> tuple[Array, float, bool]:
     return xa, float(SuccessCriterion().score(xa[-1])), fell
 
 
+def hold(
+    spec: TrajoptSpec, x_end: Array, k_lq: Array, hold_s: float
+) -> tuple[Array, float, float, float, bool]:
+    """After the horizon: the LQR u = -K (x - x_r) on the plant's true state, clipped to the
+    limits, for hold_s [s] at the controller's rate (the upright is unstable: an open-loop
+    replay cannot stay there, a controller can).
+
+    Parameters
+    ----------
+    x_end : ndarray (6,)
+        The replay's state at the horizon.
+    k_lq : ndarray (2, 6)
+        :func:`wheelarm_control.lqr.lqr_gain` of the controller's model.
+
+    Returns
+    -------
+    x : ndarray (6,)
+        The state at the horizon + hold_s.
+    score : float
+        Its :meth:`SuccessCriterion.score`.
+    peak_u1, peak_u2 : float
+        The largest commanded currents [A], before clipping.
+    clipped : bool
+        A command beyond a limit (the study's over-current).
+    """
+    k = model_constants(spec.robot)
+    n_sub = spec.substeps()
+    x = tuple(float(v) for v in x_end)
+    x_r = np.array([0.0, x[1], 0.0, 0.0, 0.0, 0.0])
+    i_max = np.array([spec.i_max_arm_a, spec.i_max_wheel_a])
+    peak = np.zeros(2)
+    clipped = False
+    for _ in range(plant.n_steps_of("hold_s", hold_s, 1.0 / spec.rate_hz)):
+        u = -k_lq @ (np.array(x) - x_r)
+        peak = np.maximum(peak, np.abs(u))
+        clipped |= bool(np.any(np.abs(u) > i_max))
+        u = np.clip(u, -i_max, i_max)
+        x = rk4_steps(k, x, (float(u[0]), float(u[1])), PLANT_DT_S, n_sub)
+    xa = np.array(x)
+    return xa, float(SuccessCriterion().score(xa)), float(peak[0]), float(peak[1]), clipped
+
+
 # ------------------------------------------------------------------ the NLP
 
 
@@ -416,6 +459,10 @@ def solve(
         converged = False
         getv = opti.debug.value
     stats = opti.stats()
+    if stats.get("return_status") == "NonIpopt_Exception_Thrown":
+        # casadi turns Ctrl-C / SIGTERM (the tools raise KeyboardInterrupt) into this
+        # status: pass the stop on instead of trying the next guess
+        raise KeyboardInterrupt
     xs = np.asarray(getv(xv), dtype=np.float64).T.reshape(n + 1, 6)
     w = np.asarray(getv(wv), dtype=np.float64).T.reshape(n, 2)
     u = np.clip(w, -1.0, 1.0) * i_max  # the solver's bounds hold to its tolerance: clip

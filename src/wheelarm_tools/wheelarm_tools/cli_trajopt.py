@@ -72,6 +72,8 @@ def add_trajopt(p: argparse.ArgumentParser) -> None:
                    help="upright and at rest at this time [s] (default 5)")  # fmt: skip
     p.add_argument("--contact-s", type=comma_separated_numbers, default=None, metavar="S,...",
                    help="times on the floor before lift-off to try (default 0.5,0,1)")  # fmt: skip
+    p.add_argument("--hold", type=float, default=10.0, metavar="S",
+                   help="then the controller's LQR holds it this long [s] (10; 0: no)")  # fmt: skip
     p.add_argument("--max-iter", type=int, default=500, help="IPOPT iterations per solve (500)")
     add_out(p, "write trajopt.json and trajopt.png here")
     add_json(p)
@@ -94,6 +96,7 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     check_range("--i-max-wheel", i_wheel, 0.0, 1e3, lo_open=True, unit="A")
     check_range("--horizon", args.horizon, 0.0, 60.0, lo_open=True, unit="s")
     check_range("--max-iter", args.max_iter, 1, 100_000)
+    check_range("--hold", args.hold, 0.0, 600.0, unit="s")
     for q in args.q3_deg:
         check_range("--q3-deg", q, -180.0, 180.0, unit="deg")
     specs = [
@@ -107,10 +110,28 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
             check_range("--contact-s", c, 0.0, 0.9 * args.horizon, unit="s")
         contact = [round(c * specs[0].rate_hz) for c in args.contact_s]
     outputs = plan_outputs(args, *TRAJOPT_FILES) if args.out is not None else None
-    results = []
+    import numpy as np
+
+    from wheelarm_control.lqr import lqr_gain
+
+    k_lq = lqr_gain(load_robot_controller(args)[0], np.diag(ctrl.q_lq), np.diag(ctrl.r_lq))
+    results, rows = [], []
     for spec in specs:
         log(f"trajopt: q3(0) = {math.degrees(spec.q3_0_rad):g} deg ...")
-        results.append(tj.find_way_up(spec, contact))
+        r = tj.find_way_up(spec, contact)
+        row = r.summary()
+        if args.hold > 0.0:
+            _, score, p1, p2, clipped = tj.hold(spec, r.x_replay[-1], k_lq, args.hold)
+            row["hold"] = {
+                "until_s": args.horizon + args.hold,
+                "score": score,
+                "peak_u1_a": p1,
+                "peak_u2_a": p2,
+                "clipped": clipped,
+                "upright": bool(r.found and score < 1.0 and not clipped),
+            }
+        results.append(r)
+        rows.append(row)
     summary: dict[str, Any] = {
         "plant_factors": factors,
         "plant": str(args.plant) if args.plant is not None else "robot",
@@ -119,8 +140,10 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
         "horizon_s": args.horizon,
         "rate_hz": specs[0].rate_hz,
         "found": sum(r.found for r in results),
+        "found_and_held": sum(bool(row.get("hold", {}).get("upright")) for row in rows),
+        "hold_s": args.hold,
         "starts": len(results),
-        "results": [r.summary() for r in results],
+        "results": rows,
         "lift_off_from_rest": _lift_off_summary(tj.static_lift_off(robot, i_arm, i_wheel)),
         "meaning": "found = IPOPT converged and the currents, replayed open loop through "
         "the plant, end upright and at rest (1 deg, 1 deg/s) within the limits; not found "
@@ -135,15 +158,22 @@ def cmd_trajopt(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
         return 0
-    for r in results:
-        s = r.summary()
+    for r, s in zip(results, rows, strict=True):
         head = f"q3(0) = {s['q3_0_deg']:g} deg: "
         if r.found:
+            held = s.get("hold")
+            tail = (
+                ""
+                if held is None
+                else f"; the LQR then holds it to {held['until_s']:g} s: "
+                + ("upright" if held["upright"] else "NOT upright")
+                + f" (peaks {held['peak_u1_a']:.2g} A / {held['peak_u2_a']:.2g} A)"
+            )
             print(
                 head + f"found: up at {s['horizon_s']:g} s, lift-off at {s['lift_off_s']:g} s "
                 f"(on the floor {r.contact_ticks / r.spec.rate_hz:g} s first), peaks "
                 f"{s['peak_u1_a']:.2f} A / {s['peak_u2_a']:.2f} A; replay error "
-                f"{s['replay_score']:.2g} of the tolerance"
+                f"{s['replay_score']:.2g} of the tolerance" + tail
             )
         else:
             print(head + f"not found ({len(r.attempts)} solves; best: {r.status}, replay "
