@@ -63,7 +63,7 @@ def add_trajopt(p: argparse.ArgumentParser) -> None:
     p.add_argument("--factors", default="", metavar="NAME=F,...",
                    help="scale the plant, e.g. n1=0.9,Kt1=0.9,m1=1.1 (a corner)")  # fmt: skip
     p.add_argument("--q3-deg", type=comma_separated_numbers, default=[-120.0],
-                   metavar="DEG,...", help="starts q3(0) (default -120)")  # fmt: skip
+                   metavar="DEG,...", help="starts q3(0), e.g. --q3-deg=-130,-120")  # fmt: skip
     p.add_argument("--i-max-arm", type=float, default=None, metavar="A",
                    help="arm current limit (default: the controller file's)")  # fmt: skip
     p.add_argument("--i-max-wheel", type=float, default=None, metavar="A",
