@@ -104,6 +104,8 @@ def test_an_arm_drive_too_weak_to_lift_is_not_found(robot):
                           max_iter=40)  # fmt: skip
     res = tj.find_way_up(spec, contact_ticks=[0])
     assert not res.found
+    # and a proof of the narrower claim: from rest on the floor, in no arm pose
+    assert tj.static_lift_off(robot, 0.5, 12.0)["liftable_q3_deg"] is None
     assert res.summary()["found"] is False and len(res.summary()["attempts"]) == 1
 
 
