@@ -2,9 +2,10 @@
 
 The NLP's dynamics are the plant's (the casadi evaluation of the plant's kernel equals
 the model's forward dynamics, its floor step equals the plant's); a way up it finds
-stays within the limits and, replayed open loop through the project's plant, ends
-upright and at rest; a plant whose arm drive cannot lift the body is reported as not
-found; the tool's user errors are one line and exit 1.
+stays within the limits, keeps the front wheels above the floor and, replayed open loop
+through the project's plant, ends upright and at rest, where the LQR then holds it; a
+plant whose arm drive cannot lift the body is reported as not found; the tool's user
+errors are one line and exit 1.
 """
 
 import math
@@ -74,6 +75,7 @@ def test_a_found_way_up_keeps_the_limits_and_its_replay_ends_upright(found, robo
     k = model.model_constants(robot)
     rows = [np.array([v]) for v in plant.initial_state(spec.q3_0_rad)]
     q1 = [rows[0][0]]
+    arm = [math.cos(rows[0][0] + rows[2][0])]
     for u1, u2 in found.u:
         f = plant.PlantOptions(i_max_arm_a=4.0, i_max_wheel_a=12.0).forces(
             k, np.array([[u1, u2]]), 0.0
@@ -81,10 +83,13 @@ def test_a_found_way_up_keeps_the_limits_and_its_replay_ends_upright(found, robo
         for _ in range(10):
             rows = plant.rk4_batch_step(k, rows, f, 1e-3)
             q1.append(rows[0][0])
+            arm.append(math.cos(rows[0][0] + rows[2][0]))
     final = np.array([r[0] for r in rows])
     assert SuccessCriterion().score(final) < 1.0  # upright and at rest, 1 deg, 1 deg/s
     assert fell_index(np.array(q1)) is None
     assert np.min(np.abs(q1)) < FLOOR_Q1_RAD - 0.5  # it did leave the floor
+    assert min(arm) > -1e-6  # the front wheels never below the floor (cos(q1 + q3) >= 0)
+    assert found.arm_clearance_m == pytest.approx(robot.L * min(arm), abs=1e-9)
 
 
 def test_the_lqr_holds_a_found_way_up_within_the_limits(found, robot, ctrl):

@@ -19,7 +19,9 @@ formula, :func:`_floor_impulse`), and the step must indeed end in the floor
 (q1 >= pi/2, dq1 >= 0 before the projection), so the plant would have done the same.
 The arm can move while the body lies (the reaction pushes the body into the floor).
 After that the body is free: |q1| < pi/2 after every 1 ms step, so the plant's floor
-never acts. A trajectory of the NLP is thus a trajectory of the plant, up to the solver's
+never acts. The front wheels, which the plant lets pass the floor, are kept above it
+(cos(q1 + q3) >= 0 after every step; ``TrajoptSpec.arm_floor``): a way up that swings
+the arm through the floor is no way up. A trajectory of the NLP is thus a trajectory of the plant, up to the solver's
 tolerance; :func:`replay` checks it by running the currents open loop through
 :func:`wheelarm_sim.plant.rk4_steps` (the simulator node's path).
 
@@ -27,7 +29,8 @@ tolerance; :func:`replay` checks it by running the currents open loop through
 |u2| <= i_max_wheel on every interval; the cost is the mean of (u1/i_max_arm)^2 +
 (u2/i_max_wheel)^2. A way up is **found** when IPOPT converges and the replay ends
 within the study's success tolerance (:class:`wheelarm_control.outcome.SuccessCriterion`:
-1 deg, 1 deg/s), never back on the floor after lift-off, never above a limit.
+1 deg, 1 deg/s), never back on the floor after lift-off, the front wheels never below
+it, never above a limit.
 
 **What "not found" means.** IPOPT is a local solver: a failure from every initial guess
 and phase length tried is evidence, not a proof, that no way up exists.
@@ -95,6 +98,10 @@ class TrajoptSpec:
         Rate of the piecewise-constant currents [Hz] (the controller's).
     max_iter : int
         IPOPT's iteration limit per solve.
+    arm_floor : bool
+        The front wheels may not pass below the floor: cos(q1 + q3) >= 0 after every
+        1 ms step (the plant does not model that contact, :mod:`wheelarm_control.floor`;
+        without this the optimiser swings the arm through the floor). Default True.
     """
 
     robot: RobotParams
@@ -104,6 +111,7 @@ class TrajoptSpec:
     horizon_s: float = 5.0
     rate_hz: float = 100.0
     max_iter: int = 500
+    arm_floor: bool = True
 
     def __post_init__(self) -> None:
         for name in ("i_max_arm_a", "i_max_wheel_a", "horizon_s", "rate_hz"):
@@ -155,6 +163,8 @@ class TrajoptResult:
         Final replay error relative to the success tolerance (< 1: upright at rest).
     fell : bool
         In the replay the body came back to the floor after lift-off.
+    arm_clearance_m : float
+        The replay's least L cos(q1 + q3) [m] (:func:`replay`).
     iterations : int
         IPOPT iterations.
     attempts : list of dict
@@ -173,6 +183,7 @@ class TrajoptResult:
     x_replay: Array
     score: float
     fell: bool
+    arm_clearance_m: float
     iterations: int
     attempts: list[dict] = field(default_factory=list)
 
@@ -202,6 +213,7 @@ class TrajoptResult:
             },
             "replay_score": self.score,
             "replay_fell": self.fell,
+            "replay_arm_clearance_m": self.arm_clearance_m,
             "iterations": self.iterations,
             "attempts": self.attempts,
         }
@@ -272,24 +284,29 @@ def floor_step_casadi(k: ModelConstants, x: Sequence, u: Sequence, h: float) -> 
 
 def _interval_functions(k: ModelConstants, n_sub: int, h: float):
     """casadi Functions of one control interval: free (x, u) -> (x+, q1 after each step)
-    and on the floor (x, u) -> (x+, q1 and dq1 before each projection)."""
+    and on the floor (x, u) -> (x+, q1 and dq1 before each projection); both also give
+    cos(q1 + q3) after each step (>= 0: the front wheels not below the floor)."""
     ca = _ca()
     xs = ca.SX.sym("x", 6)
     us = ca.SX.sym("u", 2)
     y = tuple(xs[i] for i in range(6))
-    q1s = []
+    q1s, arm = [], []
     for _ in range(n_sub):
         y = _rk4_casadi(k, y, (us[0], us[1]), h)
         q1s.append(y[0])
-    free = ca.Function("free", [xs, us], [ca.vertcat(*y), ca.vertcat(*q1s)])
+        arm.append(ca.cos(y[0] + y[2]))
+    free = ca.Function("free", [xs, us], [ca.vertcat(*y), ca.vertcat(*q1s), ca.vertcat(*arm)])
     y = tuple(xs[i] for i in range(6))
-    pre_q1, pre_dq1 = [], []
+    pre_q1, pre_dq1, arm = [], [], []
     for _ in range(n_sub):
         y, a, b = floor_step_casadi(k, y, (us[0], us[1]), h)
         pre_q1.append(a)
         pre_dq1.append(b)
+        arm.append(ca.cos(y[0] + y[2]))
     floor = ca.Function(
-        "floor", [xs, us], [ca.vertcat(*y), ca.vertcat(*pre_q1), ca.vertcat(*pre_dq1)]
+        "floor",
+        [xs, us],
+        [ca.vertcat(*y), ca.vertcat(*pre_q1), ca.vertcat(*pre_dq1), ca.vertcat(*arm)],
     )
     return free, floor
 
@@ -308,20 +325,26 @@ def replay(spec: TrajoptSpec, u: Array) -> tuple[Array, float, bool]:
         :meth:`SuccessCriterion.score` of the final state (< 1: upright and at rest).
     fell : bool
         The body came back to the floor after lift-off (checked at every 1 ms step).
+    arm_clearance_m : float
+        The least height of the front axle above its height on the floor, L cos(q1 + q3)
+        [m], over every 1 ms step (< 0: the arm passed through the floor, which the plant
+        does not stop).
     """
     k = model_constants(spec.robot)
     n_sub = spec.substeps()
     x = tuple(float(v) for v in initial_state(spec.q3_0_rad))
     out = [x]
     q1_ms = [x[0]]
+    arm = math.cos(x[0] + x[2])
     for uk in np.asarray(u, dtype=np.float64):
         for _ in range(n_sub):
             x = rk4_steps(k, x, (float(uk[0]), float(uk[1])), PLANT_DT_S, 1)
             q1_ms.append(x[0])
+            arm = min(arm, math.cos(x[0] + x[2]))
         out.append(x)
     xa = np.array(out)
     fell = fell_index(np.array(q1_ms)) is not None
-    return xa, float(SuccessCriterion().score(xa[-1])), fell
+    return xa, float(SuccessCriterion().score(xa[-1])), fell, spec.robot.L * arm
 
 
 def hold(
@@ -424,11 +447,15 @@ def solve(
     opti.subject_to(xv[:, 0] == x0)
     nf = n - contact_ticks
     if contact_ticks:
-        xn, pq1, pdq1 = floor.map(contact_ticks)(xv[:, :contact_ticks], uv[:, :contact_ticks])
+        xn, pq1, pdq1, arm = floor.map(contact_ticks)(xv[:, :contact_ticks], uv[:, :contact_ticks])
+        if spec.arm_floor:
+            opti.subject_to(ca.vec(arm) >= 0.0)
         opti.subject_to(xv[:, 1 : contact_ticks + 1] == xn)
         opti.subject_to(ca.vec(pq1) >= FLOOR_Q1_RAD + FLOOR_MARGIN_RAD * PLANT_DT_S)
         opti.subject_to(ca.vec(pdq1) >= 0.0)
-    xn, q1s = free.map(nf)(xv[:, contact_ticks:n], uv[:, contact_ticks:])
+    xn, q1s, arm = free.map(nf)(xv[:, contact_ticks:n], uv[:, contact_ticks:])
+    if spec.arm_floor:
+        opti.subject_to(ca.vec(arm) >= 0.0)
     opti.subject_to(xv[:, contact_ticks + 1 :] == xn)
     opti.subject_to(opti.bounded(-FLOOR_Q1_RAD + FLOOR_MARGIN_RAD, ca.vec(q1s),
                                  FLOOR_Q1_RAD - FLOOR_MARGIN_RAD))  # fmt: skip
@@ -468,8 +495,9 @@ def solve(
     u = np.clip(w, -1.0, 1.0) * i_max  # the solver's bounds hold to its tolerance: clip
     if converged:
         u = _refine(spec, free, floor, contact_ticks, u, i_max)
-    x_rep, score, fell = replay(spec, u)
-    found = bool(converged and score < 1.0 and not fell)
+    x_rep, score, fell, arm_m = replay(spec, u)
+    arm_ok = arm_m >= -1e-6 or not spec.arm_floor
+    found = bool(converged and score < 1.0 and not fell and arm_ok)
     t = np.arange(n + 1) / spec.rate_hz
     return TrajoptResult(
         spec=spec,
@@ -484,6 +512,7 @@ def solve(
         x_replay=x_rep,
         score=score,
         fell=fell,
+        arm_clearance_m=arm_m,
         iterations=int(stats.get("iter_count", 0)),
     )
 
@@ -515,7 +544,7 @@ def _refine(spec: TrajoptSpec, free, floor, contact_ticks: int, u: Array, i_max:
     best = u
     best_err = np.inf
     for _ in range(steps):
-        x_rep, _, _ = replay(spec, u)
+        x_rep = replay(spec, u)[0]
         r = x_rep[-1, rows]
         err = float(np.max(np.abs(r)))
         if err < best_err:
