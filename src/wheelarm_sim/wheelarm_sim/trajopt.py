@@ -21,9 +21,10 @@ The arm can move while the body lies (the reaction pushes the body into the floo
 After that the body is free: |q1| < pi/2 after every 1 ms step, so the plant's floor
 never acts. The front wheels, which the plant lets pass the floor, are kept above it
 (cos(q1 + q3) >= 0 after every step; ``TrajoptSpec.arm_floor``): a way up that swings
-the arm through the floor is no way up. A trajectory of the NLP is thus a trajectory of the plant, up to the solver's
-tolerance; :func:`replay` checks it by running the currents open loop through
-:func:`wheelarm_sim.plant.rk4_steps` (the simulator node's path).
+the arm through the floor is no way up. A trajectory of the NLP is thus a trajectory of
+the plant, up to the solver's tolerance; :func:`replay` checks it by running the
+currents open loop through :func:`wheelarm_sim.plant.rk4_steps` (the simulator node's
+path).
 
 **The goal**: q1 = q3 = 0 and dq = 0 at the horizon (q2 free), with |u1| <= i_max_arm,
 |u2| <= i_max_wheel on every interval; the cost is the mean of (u1/i_max_arm)^2 +
