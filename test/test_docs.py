@@ -195,6 +195,10 @@ def test_readme_figures() -> None:
     assert (mj_robust["physics"], mj_robust["mismatch"]) == ("mujoco", 0.1)
     worst = load("worstcase/worstcase.json")["worst_fresh_noise"]
     check(quoted(text, rf"stands up in {NUM} % of its runs")[1], worst["success"], 100)
+    # the alternative beside which the robust design ships (docs/results/ALTERNATIVES.md)
+    sta = load("alternatives/sta_seed31.json")
+    check(quoted(text, rf"a super-twisting SMC gets {NUM} %")[1], sta["success_rate"], 100)
+    assert (sta["runs"], sta["mismatch"]) == (1000, 0.1)
     m = quoted(text, r"box \(n1 = Kt1 = 0.9, m1 = l1 = J1 = n2 = 1.1\)")
     assert worst["factors"] == {
         "n1": 0.9,
