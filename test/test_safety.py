@@ -264,6 +264,8 @@ def configs(robot):
         # the robust law as shipped: its observer state is carried tick to tick, and its
         # dq2 comes from the gyro (config/controller_robust.yaml)
         make_config(robot, load_controller_params(CONFIG_DIR / "controller_robust.yaml")),
+        # the super-twisting law as tuned: its integral v is carried tick to tick
+        make_config(robot, load_controller_params(CONFIG_DIR / "controller_sta.yaml")),
     ]
 
 

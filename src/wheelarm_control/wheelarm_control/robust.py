@@ -38,7 +38,13 @@ from .params import ControllerParams, RobotParams
 from .robust_margins import check_robust_design, robust_margins
 from .smc import SmcLean, _terms, sliding_lean
 
-__all__ = ["ESO_STATE_SIZE", "RobustSmc", "reaching_scale", "reaching_scale_batch"]
+__all__ = [
+    "ESO_STATE_SIZE",
+    "RobustSmc",
+    "StatefulReachingSmc",
+    "reaching_scale",
+    "reaching_scale_batch",
+]
 
 Array = NDArray[np.float64]
 
@@ -83,7 +89,38 @@ def reaching_scale_batch(e: Array, r: Array, c: Array) -> tuple[Array, NDArray[n
     return np.where(whole, 1.0, np.where(ok, hi, 1.0)), ok
 
 
-class RobustSmc(PaperSmc):
+class StatefulReachingSmc(PaperSmc):
+    """What the stateful laws on (11) share: a state z carried by the mode machine (at
+    most :data:`ESO_STATE_SIZE` values, NaN rows = fresh), the control period T and the
+    saturation-aware share of the reaching term (``reaching_i_frac`` of each current
+    limit: c, and the limits i). Subclasses give ``step_z(x, z)`` and ``step_batch_z(x, z)``,
+    which :meth:`step` and :meth:`step_batch` call with a fresh state."""
+
+    stateful = True
+
+    def __init__(self, robot: RobotParams, ctrl: ControllerParams, det_B_min_rel: float) -> None:
+        super().__init__(robot, ctrl, det_B_min_rel)
+        self.T = 1.0 / ctrl.rate_hz
+        self.sat_aware = ctrl.reaching_i_frac > 0.0
+        self.c1 = ctrl.reaching_i_frac * ctrl.i_max_arm_a
+        self.c2 = ctrl.reaching_i_frac * ctrl.i_max_wheel_a
+        self.i1 = ctrl.i_max_arm_a
+        self.i2 = ctrl.i_max_wheel_a
+        self._c = np.array([self.c1, self.c2])
+        self._i = np.array([self.i1, self.i2])
+
+    def step(self, x: tuple[float, ...]) -> SmcLean:
+        """The command with a fresh state (as at mode entry)."""
+        return self.step_z(x, ())[0]
+
+    def step_batch(self, x: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
+        """As :meth:`PaperSmc.step_batch` with fresh states."""
+        z = np.full((x.shape[0], ESO_STATE_SIZE), math.nan)
+        u, th, valid, _ = self.step_batch_z(x, z)
+        return u, th, valid
+
+
+class RobustSmc(StatefulReachingSmc):
     """The paper's law (11) with an ESO of the sliding dynamics and saturation-aware reaching.
 
     Parameters
@@ -99,32 +136,18 @@ class RobustSmc(PaperSmc):
     """
 
     name = "robust"
-    stateful = True
 
     def __init__(self, robot: RobotParams, ctrl: ControllerParams, det_B_min_rel: float) -> None:
         super().__init__(robot, ctrl, det_B_min_rel)
         # refuse an observer that is certainly unstable (the other margins are logged)
         check_robust_design(robust_margins(robot, ctrl))
-        T = 1.0 / ctrl.rate_hz
         w = ctrl.eso_bandwidth_rad_s
-        self.T = T
         self.eso_on = w > 0.0
-        self.l_s = 2.0 * w * T  # gains 2 w, w^2: a double pole at w (continuous limit)
-        self.l_d = w * w * T
+        self.l_s = 2.0 * w * self.T  # gains 2 w, w^2: a double pole at w (continuous limit)
+        self.l_d = w * w * self.T
         self.d_max = ctrl.eso_d_max_rad_s2
-        self.sat_aware = ctrl.reaching_i_frac > 0.0
-        self.c1 = ctrl.reaching_i_frac * ctrl.i_max_arm_a
-        self.c2 = ctrl.reaching_i_frac * ctrl.i_max_wheel_a
-        self.i1 = ctrl.i_max_arm_a
-        self.i2 = ctrl.i_max_wheel_a
-        self._c = np.array([self.c1, self.c2])
-        self._i = np.array([self.i1, self.i2])
 
     # ---------------------------------------------------------------- scalar (the tick)
-
-    def step(self, x: tuple[float, ...]) -> SmcLean:
-        """The command with a fresh observer (d_hat = 0), as at mode entry."""
-        return self.step_z(x, ())[0]
 
     def step_z(self, x: tuple[float, ...], z: tuple[float, ...]) -> tuple[SmcLean, tuple]:
         """The command for one state and the observer state for the next tick.
@@ -193,12 +216,6 @@ class RobustSmc(PaperSmc):
         return SmcLean(u1, u2, s1, s2, th, dth, det, ""), (sh1, sh2, d1, d2)
 
     # ---------------------------------------------------------------- batched (simulation)
-
-    def step_batch(self, x: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
-        """As :meth:`PaperSmc.step_batch` with fresh observers."""
-        z = np.full((x.shape[0], ESO_STATE_SIZE), math.nan)
-        u, th, valid, _ = self.step_batch_z(x, z)
-        return u, th, valid
 
     def step_batch_z(self, x: Array, z: Array) -> tuple[Array, Array, NDArray[np.bool_], Array]:
         """:meth:`step_z` for N states: u (N, 2), theta_g (N,), valid (N,), next z (N, 4).

@@ -31,9 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .model import whole_body
-from .paper_smc import PaperSmc
 from .params import ControllerParams, RobotParams
-from .robust import ESO_STATE_SIZE, reaching_scale, reaching_scale_batch
+from .robust import StatefulReachingSmc, reaching_scale, reaching_scale_batch
 from .smc import SmcLean, _terms, sliding_lean
 
 __all__ = [
@@ -106,7 +105,7 @@ def _sgn(v: float) -> float:
     return float((v > 0.0) - (v < 0.0))
 
 
-class SuperTwistingSmc(PaperSmc):
+class SuperTwistingSmc(StatefulReachingSmc):
     """The super-twisting law on the paper's surfaces (7), with anti-windup of its integral.
 
     Parameters
@@ -122,29 +121,16 @@ class SuperTwistingSmc(PaperSmc):
     """
 
     name = "super_twisting"
-    stateful = True
 
     def __init__(self, robot: RobotParams, ctrl: ControllerParams, det_B_min_rel: float) -> None:
         super().__init__(robot, ctrl, det_B_min_rel)
-        self.T = 1.0 / ctrl.rate_hz
         self.a1, self.a2 = ctrl.sta_k1
         self.b1, self.b2 = ctrl.sta_k2
         self.v_max = ctrl.sta_v_max_rad_s2
-        self.sat_aware = ctrl.reaching_i_frac > 0.0
-        self.c1 = ctrl.reaching_i_frac * ctrl.i_max_arm_a
-        self.c2 = ctrl.reaching_i_frac * ctrl.i_max_wheel_a
-        self.i1 = ctrl.i_max_arm_a
-        self.i2 = ctrl.i_max_wheel_a
         self._a = np.array([self.a1, self.a2])
         self._b = np.array([self.b1, self.b2])
-        self._c = np.array([self.c1, self.c2])
-        self._i = np.array([self.i1, self.i2])
 
     # ---------------------------------------------------------------- scalar (the tick)
-
-    def step(self, x: tuple[float, ...]) -> SmcLean:
-        """The command with a fresh integral (v = 0), as at mode entry."""
-        return self.step_z(x, ())[0]
 
     def step_z(self, x: tuple[float, ...], z: tuple[float, ...]) -> tuple[SmcLean, tuple]:
         """The command for one state and the integral v for the next tick.
@@ -202,12 +188,6 @@ class SuperTwistingSmc(PaperSmc):
         return SmcLean(u1, u2, s1, s2, th, dth, det, ""), (v1, v2)
 
     # ---------------------------------------------------------------- batched (simulation)
-
-    def step_batch(self, x: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
-        """As :meth:`PaperSmc.step_batch` with fresh integrals."""
-        z = np.full((x.shape[0], ESO_STATE_SIZE), math.nan)
-        u, th, valid, _ = self.step_batch_z(x, z)
-        return u, th, valid
 
     def step_batch_z(self, x: Array, z: Array) -> tuple[Array, Array, NDArray[np.bool_], Array]:
         """:meth:`step_z` for N states: u (N, 2), theta_g (N,), valid (N,), next z (N, 4).
