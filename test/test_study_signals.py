@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from multiprocessing import popen_forkserver
 from pathlib import Path
@@ -106,12 +107,19 @@ def test_a_stop_while_a_worker_starts_still_ends_that_worker(monkeypatch):
     def launch_then_signal(popen, process_obj) -> None:
         launch(popen, process_obj)  # the worker is forked and has its pid
         launched.append(process_obj)
-        os.kill(os.getpid(), signal.SIGTERM)  # its handler runs before start() returns
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.1)  # the thread the kernel picked takes it, all before start() returns
 
     monkeypatch.setattr(popen_forkserver.Popen, "_launch", launch_then_signal)
+    # another thread, as the pool's manager thread is when its second worker starts: the
+    # kernel may hand the signal to it, so blocking the signal in this thread is no defence
+    idle = threading.Event()
+    other = threading.Thread(target=idle.wait, daemon=True)
+    other.start()
     pool = process_pool(1)
     with pytest.raises(Stopped), stop_signals_raise():
         pool.submit(time.sleep, 0)
+    idle.set()
     try:
         assert len(launched) == 1
         worker = launched[0]

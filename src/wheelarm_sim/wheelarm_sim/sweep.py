@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import multiprocessing
 import signal
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -196,15 +197,24 @@ class StoppablePool(ProcessPoolExecutor):
     """
 
     def _adjust_process_count(self) -> None:
-        # A stop signal raised inside Process.start() (after the forkserver has forked the
+        # A stop signal handled inside Process.start() (after the forkserver has forked the
         # worker, before the pool has its pid) leaves a worker that terminate() cannot
         # see; it then outlives the parent and prints a traceback when the parent's
-        # semaphores are gone. SIGINT and SIGTERM wait until the pool knows the worker.
-        held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        # semaphores are gone. So a SIGINT or SIGTERM is noted while a worker starts and
+        # raised again once the pool knows it. (Blocking the signal is not enough: the
+        # kernel hands it to another thread, and Python still runs the handler here.)
+        if threading.current_thread() is not threading.main_thread():
+            super()._adjust_process_count()  # type: ignore[misc]
+            return
+        noted: list[int] = []
+        saved = {sig: signal.signal(sig, lambda n, _f: noted.append(n)) for sig in STOP_SIGNALS}
         try:
             super()._adjust_process_count()  # type: ignore[misc]
         finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+            for sig, handler in saved.items():
+                signal.signal(sig, handler)
+            if noted:
+                signal.raise_signal(noted[0])  # now its own handler runs
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> bool:
         if exc_type is None:
