@@ -127,3 +127,39 @@ def test_a_stop_while_a_worker_starts_still_ends_that_worker(monkeypatch):
     finally:
         pool.terminate()
     assert not worker.is_alive()
+
+
+def start_a_worker() -> None:
+    pool = process_pool(1)
+    try:
+        assert pool.submit(abs, -3).result(timeout=60) == 3
+    finally:
+        pool.terminate()
+
+
+def test_only_a_handler_set_on_purpose_is_swapped_while_a_worker_starts(monkeypatch):
+    """One set from C (getsignal gives None) cannot be put back from Python, and Python's
+    default SIGINT handler may stand for rclpy's, installed from C: the pool leaves both
+    alone and swaps only a stop handler a tool set, which it puts back."""
+    set_handler = signal.signal
+    swapped = []
+    monkeypatch.setattr(signal, "signal", lambda s, h: swapped.append(s) or set_handler(s, h))
+    with monkeypatch.context() as m:
+        m.setattr(signal, "getsignal", lambda s: None)
+        start_a_worker()
+    assert swapped == []
+
+    def tools_handler(signum, frame):
+        raise Stopped(signum)
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    set_handler(signal.SIGINT, signal.default_int_handler)
+    set_handler(signal.SIGTERM, tools_handler)
+    try:
+        start_a_worker()
+        assert signal.getsignal(signal.SIGTERM) is tools_handler  # put back
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        for s, h in saved.items():
+            set_handler(s, h)
+    assert swapped == [signal.SIGTERM, signal.SIGTERM]  # swapped out, then back

@@ -207,7 +207,13 @@ class StoppablePool(ProcessPoolExecutor):
             super()._adjust_process_count()  # type: ignore[misc]
             return
         noted: list[int] = []
-        saved = {sig: signal.signal(sig, lambda n, _f: noted.append(n)) for sig in STOP_SIGNALS}
+        # only a handler a program set on purpose (the tools' stop_signals_raise): Python's
+        # default one may stand for rclpy's, installed from C, which could not be put back
+        saved = {
+            sig: signal.signal(sig, lambda n, _f: noted.append(n))
+            for sig in STOP_SIGNALS
+            if callable(h := signal.getsignal(sig)) and h is not signal.default_int_handler
+        }
         try:
             super()._adjust_process_count()  # type: ignore[misc]
         finally:
