@@ -248,14 +248,18 @@ def _rk4(acc: Callable[..., tuple], k: ModelConstants, x: Sequence, f: Forces, h
     )
 
 
-def _impulse_lean(k: ModelConstants, q1: float, q3: float) -> tuple[float, float, float]:
-    """M^-1 e1 of one state (floats): the rates one unit of q1 impulse gives [1/(kg m^2)].
+def _impulse_lean(
+    k: ModelConstants, q1: Any, q3: Any, cos: Callable[[Any], Any] = math.cos
+) -> tuple[Any, Any, Any]:
+    """M^-1 e1 of a state: the rates one unit of q1 impulse gives [1/(kg m^2)].
 
     The kernel's elimination (:func:`wheelarm_control.model_lean.accel_lean`) with the
-    right-hand side Q = e1 (Q1 - Q3 = 1, Q2 = Q3 = 0) and no C, G.
+    right-hand side Q = e1 (Q1 - Q3 = 1, Q2 = Q3 = 0) and no C, G. Floats with
+    ``math.cos``; the same formula serves arrays (``np.cos``, :func:`floor_rows`) and
+    casadi symbols (``casadi.cos``, :mod:`wheelarm_sim.trajopt`).
     """
-    bme = k.rb1 * math.cos(q1)
-    e = k.e0 * math.cos(q1 + q3)
+    bme = k.rb1 * cos(q1)
+    e = k.e0 * cos(q1 + q3)
     ec = e * k.inv_M13
     bac = bme * k.inv_a_c
     a2 = -bac / (k.M22 - ec * e - bac * bme)
@@ -303,13 +307,7 @@ def floor_rows(k: ModelConstants, x: Sequence[Array]) -> list[Array]:
     w1 = x[3]
     into = on & (w1 * side > 0.0)
     q1n = np.where(on, side, q1)
-    bme = k.rb1 * np.cos(q1n)
-    e = k.e0 * np.cos(q1n + x[2])
-    ec = e * k.inv_M13
-    bac = bme * k.inv_a_c
-    m2 = -bac / (k.M22 - ec * e - bac * bme)
-    m1 = (1.0 - bme * m2) * k.inv_a_c
-    m3 = -e * m2 * k.inv_M13 - m1
+    m1, m2, m3 = _impulse_lean(k, q1n, x[2], np.cos)
     j = np.where(into, w1 / m1, 0.0)
     return [
         q1n,

@@ -15,7 +15,7 @@ no second copy of the equations of motion.
 the trajectory has two phases, chosen before the solve. For the first ``contact_ticks``
 intervals the body lies on the floor: after every 1 ms step it is put back on q1 = pi/2
 and its rate into the floor is stopped by the plant's inelastic impulse (the same
-formula, :func:`_floor_impulse`), and the step must indeed end in the floor
+formula, :func:`wheelarm_sim.plant._impulse_lean`), and the step must indeed end in the floor
 (q1 >= pi/2, dq1 >= 0 before the projection), so the plant would have done the same.
 The arm can move while the body lies (the reaction pushes the body into the floor).
 After that the body is free: |q1| < pi/2 after every 1 ms step, so the plant's floor
@@ -252,17 +252,6 @@ def _rk4_casadi(k: ModelConstants, x: Sequence, u: Sequence, h: float) -> tuple:
     return plant._rk4(accel_rows, k, x, f, h)
 
 
-def _floor_impulse(ca, k: ModelConstants, q3):
-    """M^-1 e1 at q1 = +pi/2 (the plant's :func:`wheelarm_sim.plant._impulse_lean`)."""
-    bme = k.rb1 * math.cos(FLOOR_Q1_RAD)
-    e = k.e0 * ca.cos(FLOOR_Q1_RAD + q3)
-    ec = e * k.inv_M13
-    bac = bme * k.inv_a_c
-    a2 = -bac / (k.M22 - ec * e - bac * bme)
-    a1 = (1.0 - bme * a2) * k.inv_a_c
-    return a1, a2, -e * a2 * k.inv_M13 - a1
-
-
 def floor_step_casadi(k: ModelConstants, x: Sequence, u: Sequence, h: float) -> tuple:
     """One plant step with the body on the floor (q1 > 0 side), on casadi symbols.
 
@@ -278,7 +267,7 @@ def floor_step_casadi(k: ModelConstants, x: Sequence, u: Sequence, h: float) -> 
     """
     ca = _ca()
     y = _rk4_casadi(k, x, u, h)
-    m1, m2, m3 = _floor_impulse(ca, k, y[2])
+    m1, m2, m3 = plant._impulse_lean(k, FLOOR_Q1_RAD, y[2], ca.cos)
     j = y[3] / m1
     return (FLOOR_Q1_RAD, y[1], y[2], 0.0 * y[3], y[4] - m2 * j, y[5] - m3 * j), y[0], y[3]
 
