@@ -47,5 +47,8 @@
     sta_k1: [3.986, 1.723]
     sta_k2: [9.701, 15.14]
     sta_v_max_rad_s2: 40.0
+    arm_first_q3_min_deg: -180.0
+    arm_first_q3_max_deg: 180.0
+    arm_first_i_max_a: 1.5
     wheel_joints: [wheel_left, wheel_right]
     arm_joints: [arm_left, arm_right]

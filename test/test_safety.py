@@ -266,17 +266,21 @@ def configs(robot):
         make_config(robot, load_controller_params(CONFIG_DIR / "controller_robust.yaml")),
         # the super-twisting law as tuned: its integral v is carried tick to tick
         make_config(robot, load_controller_params(CONFIG_DIR / "controller_sta.yaml")),
+        # the robust law with its arm swung into -130..-110 deg first (a wrapper)
+        make_config(robot, load_controller_params(CONFIG_DIR / "controller_robust_af.yaml")),
     ]
 
 
 def test_the_property_covers_every_law(configs):
+    from wheelarm_control.arm_first import ArmFirst
     from wheelarm_control.laws import LAWS
 
     assert {c.law.name for c in configs} == set(LAWS)
+    assert any(isinstance(c.law, ArmFirst) for c in configs)
 
 
 @settings(max_examples=400, deadline=None)
-@given(streams=sample_streams(), which=st.integers(0, 3))
+@given(streams=sample_streams(), which=st.integers(0, 4))
 def test_every_command_is_finite_bounded_and_zero_outside_smc_lqr(configs, streams, which):
     cfg = configs[which]
     tc = tick_config(cfg)

@@ -54,5 +54,8 @@
     sta_k1: [3.82, 3.52]         # super-twisting law: gains of |s|^(1/2) sgn(s) [(rad/s^3)^(1/2)]
     sta_k2: [7.15, 6.05]         # super-twisting law: gains of the integral of sgn(s) [rad/s^3]
     sta_v_max_rad_s2: 40.0       # super-twisting law: bound of its integral v [rad/s^2]
+    arm_first_q3_min_deg: -180.0  # arm first: a start below swings the arm up to it first [deg]; -180/180 = off
+    arm_first_q3_max_deg: 180.0   # arm first: a start above swings the arm down to it first [deg]
+    arm_first_i_max_a: 1.5        # arm first: bound of the arm current while it swings [A]
     wheel_joints: ["wheel_left", "wheel_right"]
     arm_joints: ["arm_left", "arm_right"]

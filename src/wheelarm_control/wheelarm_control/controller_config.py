@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from .laws import Level1Law, make_law
 from .lqr_integral import lqr_integral_gain
 from .model import ModelConstants
+from .paper_smc import PaperSmc
 from .params import ControllerParams, RobotParams
 from .smc import SmcGains, check_proposition1
 
@@ -101,7 +102,7 @@ def make_config(
     )
     K.setflags(write=False)
     level1 = make_law(law, robot, ctrl, det_B_min_rel)
-    smc_law = level1 if law == "smc" else make_law("smc", robot, ctrl, det_B_min_rel)
+    smc_law = level1 if type(level1) is PaperSmc else PaperSmc(robot, ctrl, det_B_min_rel)
     i_max = np.array([ctrl.i_max_arm_a, ctrl.i_max_wheel_a])
     i_max.setflags(write=False)
     return ControllerConfig(

@@ -33,6 +33,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from .arm_first import ArmFirst, arm_first_enabled
 from .baseline import VelocityBlind
 from .errors import ParamError
 from .paper_smc import PaperSmc
@@ -62,7 +63,8 @@ class Level1Law(Protocol):
         The law is one level of a two-level method: the switch to LQR happens
         whatever ``switch_enabled`` says.
     stateful : bool
-        The law has a state the mode machine carries (``step_z``, ``step_batch_z``).
+        The law has a state the mode machine carries (``step_z``, ``step_batch_z``;
+        ``state_size`` floats a row in the batched form).
     """
 
     name: str
@@ -101,13 +103,20 @@ def make_law(
 ) -> Level1Law:
     """The level-1 law called ``name`` for this robot and design.
 
+    With an ``arm_first_q3_*`` window narrower than [-180, 180] deg, the law is wrapped
+    in :class:`~wheelarm_control.arm_first.ArmFirst`.
+
     Raises
     ------
     ParamError
-        For an unknown name, listing the known ones.
+        For an unknown name, listing the known ones, or a window on a law that cannot
+        swing its arm first.
     """
     try:
         factory = LAWS[name]
     except KeyError:
         raise ParamError(f"law = {name!r}: must be one of {', '.join(LAWS)}") from None
-    return factory(robot, ctrl, det_B_min_rel)
+    law = factory(robot, ctrl, det_B_min_rel)
+    if arm_first_enabled(ctrl):  # a start outside the window swings its arm there first
+        return ArmFirst(law, robot, ctrl)
+    return law

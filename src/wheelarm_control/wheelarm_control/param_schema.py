@@ -378,6 +378,28 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
         GAIN_MAX,
         lo_open=True,
     ),
+    "arm_first_q3_min_deg": ParamSpec(
+        -180.0,
+        "arm first: a start with q3 below this swings the arm up to it, the body on the "
+        "floor, before the level-1 law lifts (docs/results/ARM_FIRST.md) [deg]; "
+        "-180 with max 180 = off",
+        -180.0,
+        180.0,
+    ),
+    "arm_first_q3_max_deg": ParamSpec(
+        180.0,
+        "arm first: a start with q3 above this swings the arm down to it first [deg]",
+        -180.0,
+        180.0,
+    ),
+    "arm_first_i_max_a": ParamSpec(
+        1.5,
+        "arm first: the swing's bound of the arm current, below the least current that "
+        "lifts the body from rest [A]",
+        0.0,
+        1e3,
+        lo_open=True,
+    ),
 }
 
 #: The math keys of ``config/controller.yaml`` (the YAML form of ControllerParams).

@@ -259,6 +259,12 @@ class ControllerParams:
     """Super-twisting law: gains of the integral of sgn(s_i) per channel [rad/s^3], > 0."""
     sta_v_max_rad_s2: float = 40.0
     """Super-twisting law: bound of each component of its integral v [rad/s^2], > 0."""
+    arm_first_q3_min_rad: float = -math.pi
+    """Arm first: a start below this q3 swings the arm to it first [rad]; -pi with max pi = off."""
+    arm_first_q3_max_rad: float = math.pi
+    """Arm first: a start above this q3 swings the arm to it first [rad]."""
+    arm_first_i_max_a: float = 1.5
+    """Arm first: bound of the arm current while the arm swings [A], > 0."""
     gyro_accel_limit_deg_s2: float = 1e5
     """A change of dq1 between two gyro samples faster than this is a sensor fault [deg/s^2]."""
 
@@ -307,6 +313,13 @@ class ControllerParams:
             f"must be <= {ESO_WT_MAX * f['rate_hz']:g} at rate_hz = {f['rate_hz']:g} "
             f"(w T = {wt:g}; the cap {ESO_WT_MAX:g} keeps noise out of d_hat and the observer's "
             "poles inside 0.79, far from its stability limit w T < 0.83)",
+        )
+        check_rule(
+            f["arm_first_q3_min_deg"] <= f["arm_first_q3_max_deg"],
+            sec,
+            "arm_first_q3_min_deg",
+            v["arm_first_q3_min_deg"],
+            f"must be <= arm_first_q3_max_deg = {f['arm_first_q3_max_deg']:g}",
         )
         # the inverse of to_mapping: *_deg / *_deg_s keys become *_rad / *_rad_s fields
         out: dict[str, Any] = {}

@@ -97,6 +97,7 @@ class StatefulReachingSmc(PaperSmc):
     which :meth:`step` and :meth:`step_batch` call with a fresh state."""
 
     stateful = True
+    state_size = ESO_STATE_SIZE
 
     def __init__(self, robot: RobotParams, ctrl: ControllerParams, det_B_min_rel: float) -> None:
         super().__init__(robot, ctrl, det_B_min_rel)

@@ -42,7 +42,6 @@ from numpy.typing import NDArray
 
 from .controller_config import ControllerConfig
 from .errors import ShapeError
-from .robust import ESO_STATE_SIZE
 
 __all__ = [
     "BatchOutput",
@@ -271,7 +270,6 @@ def step(
 # simulations); a test checks it against :func:`step` state by state.
 
 _SMC = np.int8(Mode.SMC)
-_LAW_Z = ESO_STATE_SIZE  # floats of a stateful law's state (the robust law's observer)
 _LQR = np.int8(Mode.LQR)
 _FAULT = np.int8(Mode.FAULT)
 
@@ -287,8 +285,9 @@ class BatchState(NamedTuple):
         q2(ts); NaN before the switch.
     switch_time_s : ndarray (N,), s
         ts; NaN before the switch.
-    law_z : ndarray (N, 4) or None
-        The state of a stateful level-1 law (NaN rows = fresh); None = all fresh.
+    law_z : ndarray (N, law.state_size) or None
+        The state of a stateful level-1 law (NaN rows = fresh; the LQR's integral in
+        column 0); None = all fresh.
     """
 
     mode: NDArray[np.int8]
@@ -375,7 +374,7 @@ def step_batch(
         xi = xs[lvl1]
         if law.stateful:
             fresh = law_z is None
-            law_z = np.full((x.shape[0], _LAW_Z), math.nan) if fresh else law_z.copy()
+            law_z = np.full((x.shape[0], law.state_size), math.nan) if fresh else law_z.copy()
             ui, th, valid, law_z[lvl1] = law.step_batch_z(xi, law_z[lvl1])
         else:
             ui, th, valid = law.step_batch(xi)
@@ -402,7 +401,7 @@ def step_batch(
     if lqr.size:
         u[lqr] = _lqr_batch(cfg, xs[lqr], q2_ref[lqr])
         if cfg.K_z != (0.0, 0.0):  # integral action (z in law_z[:, 0]; NaN = 0)
-            law_z = np.full((x.shape[0], _LAW_Z), math.nan) if law_z is None else law_z.copy()
+            law_z = np.full((x.shape[0], 1), math.nan) if law_z is None else law_z.copy()
             z = np.nan_to_num(law_z[lqr, 0])
             u[lqr] -= z[:, None] * np.asarray(cfg.K_z)
             law_z[lqr, 0] = z + xs[lqr, 2] / ctrl.rate_hz

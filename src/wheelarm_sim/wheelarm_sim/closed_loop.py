@@ -343,6 +343,9 @@ class LoopResult(NamedTuple):
         Largest |command| (arm, wheel) after the controller's clipping.
     max_abs_q2_rad : ndarray (N,), rad
         Wheel travel max |q2(t) - q2(0)|.
+    min_arm_clearance : ndarray (N,)
+        Least cos(q1 + q3) at the ticks: the front axle's height above its height on
+        the floor [arm lengths]; below 0 the front wheels went under the floor.
     switch_time_s : ndarray (N,), s
         Time of the switch to the LQR (level 2); NaN if none.
     t : ndarray (T,), s
@@ -362,6 +365,7 @@ class LoopResult(NamedTuple):
     clipped_ticks: NDArray[np.int64]
     peak_u_a: Array
     max_abs_q2_rad: Array
+    min_arm_clearance: Array
     switch_time_s: Array
     t: Array
     x: Array
@@ -482,6 +486,7 @@ def closed_loop(
         clipped_ticks=stats.clipped,
         peak_u_a=stats.peak,
         max_abs_q2_rad=stats.max_q2,
+        min_arm_clearance=stats.min_arm_clearance,
         switch_time_s=end.state.switch_time_s.astype(np.float64),
         t=np.array(rec.t),
         x=rec.series("x", n, (6,)),

@@ -71,7 +71,10 @@ class OutcomeStats:
     """Observer: clipped ticks, peak |command|, wheel travel and the fall of each run.
 
     ``fell_time_s`` is the first time the body, once lifted off the floor, is on it
-    again (:mod:`wheelarm_control.floor`); NaN if it never fell.
+    again (:mod:`wheelarm_control.floor`); NaN if it never fell. ``min_arm_clearance``
+    is the least cos(q1 + q3) at the ticks: the front axle's height above its height
+    on the floor, in arm lengths L; below 0 the front wheels went under the floor,
+    which the plant does not stop (:mod:`wheelarm_control.floor`).
     """
 
     def __init__(self, q2_0: Array) -> None:
@@ -82,6 +85,7 @@ class OutcomeStats:
         self.max_q2 = np.zeros(n)
         self.lifted = np.zeros(n, dtype=bool)
         self.fell_time_s = np.full(n, np.nan)
+        self.min_arm_clearance = np.ones(n)
 
     def on_step(self, i, t_s, rows, u, saturated, state, tick) -> None:
         self.max_q2 = np.maximum(self.max_q2, np.abs(np.nan_to_num(rows[1]) - self.q2_0))
@@ -93,6 +97,8 @@ class OutcomeStats:
         if tick:
             self.clipped += saturated
             self.peak = np.maximum(self.peak, np.abs(u))
+            with np.errstate(invalid="ignore"):  # a non-finite row is parked, NaN ignored
+                self.min_arm_clearance = np.fmin(self.min_arm_clearance, np.cos(rows[0] + rows[2]))
 
 
 def with_progress(callback: Callable[[float], None], n_steps: int) -> Observer:

@@ -78,6 +78,9 @@ class DesignSweep(NamedTuple):
         Outcome with the limits lifted.
     lifted_peak_a : ndarray (N, 2), A
         Peak |current| (arm, wheel) the design commands with the limits lifted.
+    arm_clearance : ndarray (N,)
+        Least cos(q1 + q3) under the limits (closed_loop's ``min_arm_clearance``):
+        below 0 the front wheels went under the floor, which the plant lets them.
     wall_s : float
         Wall time of both runs [s].
     """
@@ -90,6 +93,7 @@ class DesignSweep(NamedTuple):
     peak_a: Array
     lifted_outcome: NDArray[np.int8]
     lifted_peak_a: Array
+    arm_clearance: Array
     wall_s: float
 
     @property
@@ -150,6 +154,7 @@ def limits_sweep(
         peak_a=lim.peak_u_a,
         lifted_outcome=outcome(free),
         lifted_peak_a=free.peak_u_a,
+        arm_clearance=lim.min_arm_clearance,
         wall_s=wall,
     )
 
@@ -188,6 +193,7 @@ def design_summary(d: DesignSweep) -> dict[str, Any]:
         d.lifted_peak_a[:, 1] > d.ctrl.i_max_wheel_a
     )
     k = int(np.count_nonzero(ok))
+    above = d.arm_clearance >= 0.0
     lifted_k = int(np.count_nonzero(d.lifted_outcome == Outcome.SUCCESS))
     return {
         "level1_law": d.ctrl.level1_law,
@@ -200,6 +206,9 @@ def design_summary(d: DesignSweep) -> dict[str, Any]:
         "upright_clipped": int(np.count_nonzero(ok & d.clipped)),
         "clipped_starts": int(np.count_nonzero(d.clipped)),
         "outcomes": _counts(d.outcome),
+        "upright_arm_above_floor": int(np.count_nonzero(ok & above)),
+        "arm_below_floor_starts": int(np.count_nonzero(~above)),
+        "arm_below_floor_ranges_deg": deg_ranges(~above),
         "upright_ranges_deg": deg_ranges(ok),
         "upright_never_clipped_ranges_deg": deg_ranges(ok & ~d.clipped),
         "failure_ranges": fail_ranges,
@@ -398,6 +407,12 @@ def text_report(designs: Sequence[DesignSweep], duration_s: float) -> str:
         )
         spans = ", ".join(f"{a:g}...{b:g}" for a, b in d["upright_never_clipped_ranges_deg"])
         lines.append(f"  never clipped, up    q3(0) in {spans or 'none'} deg")
+        below = ", ".join(f"{a:g}...{b:g}" for a, b in d["arm_below_floor_ranges_deg"])
+        lines.append(
+            f"  arm under the floor  {d['arm_below_floor_starts']} starts"
+            + (f" (q3(0) in {below} deg)" if below else "")
+            + f"; upright with the arm above it {d['upright_arm_above_floor']}/{n}"
+        )
         lines.append(f"  failed               {_outcome_text(d['outcomes']) or 'none'}")
         for r in d["failure_ranges"]:
             what = _outcome_text(r["outcomes"])
