@@ -246,6 +246,12 @@ def test_demo_bag_draws_the_robot_truth_and_estimate_decodable_from_the_file(dem
             last[ns] = msg
     assert schema_names == {("visualization_msgs/msg/MarkerArray", "ros2msg")}
     assert set(last) == {"true", "estimate"}
+    # the run started only once estimate_markers had matched the controller's state (a
+    # late match under load drew the trail from 2.66 s on: 6 points, a CI failure)
+    from wheelarm_sim.robot_markers import ESTIMATE_MATCHED_LINE
+
+    log = bag.parents[1] / "logs" / "estimate_markers.log"
+    assert ESTIMATE_MATCHED_LINE in log.read_text(encoding="utf-8")
     n = demo_run["recorded_topics"]["/robot_markers"]
     assert n >= 2 * 25 * DURATION_S  # about 30 Hz of sim time from each
     from wheelarm_control.params import load_robot_params

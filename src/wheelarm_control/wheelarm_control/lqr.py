@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ShapeError
@@ -122,6 +121,8 @@ def lqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> LqrResult:
     m = B.shape[1]
     Q = _square("Q", Q, n)
     R = _square("R", R, m)
+    import scipy.linalg  # here: a process that never solves one (the simulator) skips 0.2 s
+
     S = scipy.linalg.solve_continuous_are(A, B, Q, R)
     K = np.linalg.solve(R, B.T @ S)
     return LqrResult(K, S, np.linalg.eigvals(A - B @ K))

@@ -26,7 +26,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ShapeError
@@ -317,6 +316,8 @@ def boundary_q3(
     q3_0 : ndarray (n,), rad
         Increasing; empty if the boundary is not crossed (or gamma is undefined).
     """
+    import scipy.optimize  # here: 0.5 s of every node's start, which never calls this
+
     sec = section4(robot, ctrl)
     if not math.isfinite(sec.gamma):
         return np.empty(0)

@@ -27,8 +27,13 @@ from wheelarm_control.ros.spin import run_node
 from wheelarm_msgs.msg import ControllerState
 
 from .marker_pub import MarkerPublisher
+from .robot_markers import ESTIMATE_MATCHED_LINE
 
 __all__ = ["EstimateMarkersNode", "main"]
+
+
+#: How often the node looks whether the controller's state publisher is matched [s].
+MATCH_POLL_S = 0.05
 
 
 class EstimateMarkersNode(Node):
@@ -65,6 +70,15 @@ class EstimateMarkersNode(Node):
             f"drawing {self._sub.topic_name}'s estimate on {self._markers.topic_name} "
             "(namespace estimate)"
         )
+        # said once the controller's publisher is matched: the main job waits for it, since a
+        # lockstep run is far along before a late match (the trail would miss the start)
+        self._match_timer = self.create_timer(MATCH_POLL_S, self._check_matched)
+
+    def _check_matched(self) -> None:
+        n = self._sub.get_publisher_count()
+        if n > 0:
+            self.get_logger().info(f"{ESTIMATE_MATCHED_LINE} ({n} publisher(s))")
+            self.destroy_timer(self._match_timer)
 
     def _on_state(self, msg: ControllerState) -> None:
         try:

@@ -28,6 +28,7 @@ from wheelarm_control.params import RobotParams
 __all__ = [
     "CUBE",
     "CYLINDER",
+    "ESTIMATE_MATCHED_LINE",
     "ESTIMATE_RGBA",
     "FRAME_ID",
     "LINE_STRIP",
@@ -41,6 +42,10 @@ __all__ = [
 CUBE = 1
 CYLINDER = 3
 LINE_STRIP = 4
+
+#: What estimate_markers logs once the controller's state publisher is matched (the main
+#: job waits for it: a lockstep run is far along before a late match).
+ESTIMATE_MATCHED_LINE = "matched the controller's state"
 
 #: The fixed frame of every marker (no TF needed: it is the only frame).
 FRAME_ID = "world"

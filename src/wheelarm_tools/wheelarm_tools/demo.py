@@ -92,6 +92,7 @@ from wheelarm_control.params import (
     load_controller_params,
     load_robot_params,
 )
+from wheelarm_sim.robot_markers import ESTIMATE_MATCHED_LINE
 from wheelarm_sim.sim_params import PHYSICS
 
 from . import preflight
@@ -185,6 +186,14 @@ def last_line(path: Path, limit: int = 300) -> str:
         if line.strip():
             return " ".join(line.split())[:limit]
     return ""
+
+
+def log_text(path: Path) -> str:
+    """A log file's text so far ('' if it cannot be read)."""
+    try:
+        return path.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return ""
 
 
 def exited(name: str, proc: subprocess.Popen, logs: Path | None, what: str) -> BagError:
@@ -515,8 +524,11 @@ def _run(
         )
         change_state(domain_id, Transition.TRANSITION_CONFIGURE)
         wait_for(
-            "the recorder to match the controller",
-            lambda: matched(read_status(status), CONTROLLER_TOPICS),
+            "the recorder and estimate_markers to match the controller",
+            lambda: (
+                matched(read_status(status), CONTROLLER_TOPICS)
+                and ESTIMATE_MATCHED_LINE in log_text(logs / "estimate_markers.log")
+            ),
             timeout_s,
             procs,
             logs,
