@@ -181,6 +181,9 @@ def test_readme_figures() -> None:
         lim["controller_robust"]["upright"],
     )
     assert int(m[3]) == lim["controller"]["starts"]
+    arm_first = load("arm_first/limits.json")["designs"]["controller_robust_af"]
+    m = quoted(text, rf"first, the robust design gets up from {NUM}")
+    assert int(m[1]) == arm_first["upright"]
     # the randomised study on MuJoCo, both designs, and the robust design's worst corner
     mj_robust, mj_paper = load("mujoco/mj_robustness.json"), load("mujoco/paper/mj_robustness.json")
     m = quoted(
