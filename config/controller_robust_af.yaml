@@ -1,10 +1,9 @@
-# Tuned by `wheelarm tune` from robust_stage1.yaml: the design with the best Monte Carlo
-# objective (success rate, wheel travel, peak current) on seed 3, N = 200 per evaluation,
-# 5 generations of 5, mismatch U(1 -/+ 0.1), sensor noise, deadline 15 s.
-# Refused: designs whose nominal run from -120 deg turns the wheels beyond 212.8 deg.
-# Held out (seed 1, N = 1000): this design 97.4 % (95 % CI 96.2-98.2 %),
-# the starting design 97.5 % (95 % CI 96.3-98.3 %).
-# Searched: k1.
+# The shipped robust design (config/controller_robust.yaml) with its arm swung first
+# (wheelarm_control/arm_first.py, docs/results/ARM_FIRST.md): from a start outside
+# q3 = -130...-110 deg (the range it was tuned on) the arm first goes to the nearest bound
+# with the body on the floor (arm current toward lifting the body at most 1.85 A), then
+# the robust law lifts. Inside the window it commands as controller_robust.yaml.
+# Candidate, not the shipped design; nothing else changed.
 # Load with --ros-args --params-file <this file>, or wheelarm robustness --controller.
 /**:
   ros__parameters:

@@ -1,0 +1,63 @@
+"""docs/results/ALTERNATIVES.md: the rows of the paper's law with the new estimator and of
+the integral design with arm first hold the figures of their JSON files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from conftest import CONFIG_DIR
+from wheelarm_control.params import load_controller_params
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs/results"
+
+
+def _load(name: str) -> dict:
+    return json.loads((RESULTS / name).read_text(encoding="utf-8"))
+
+
+def _row(prefix: str) -> str:
+    text = (RESULTS / "ALTERNATIVES.md").read_text(encoding="utf-8")
+    (row,) = [line for line in text.splitlines() if line.startswith(prefix)]
+    return row
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f} %"
+
+
+def test_the_paper_estimator_row_is_the_measured_files():
+    row = _row("| paper's law (11) with the new estimator")
+    mean = _load("alternatives/paper_est_seed31.json")
+    lo, hi = mean["ci95_wilson"]
+    assert (mean["runs"], mean["seed"], mean["mismatch"]) == (1000, 31, 0.1)
+    assert f"{_pct(mean['success_rate'])} ({100 * lo:.1f}–{100 * hi:.1f}" in row
+    worst = _load("alternatives/worstcase_paper_est.json")
+    assert worst["worst_fresh_noise"]["success"] == 0.0 and "**0 %**" in row
+    corners = worst["corner_successes"]
+    assert f"{sum(c == 0 for c in corners)} of {len(corners)} corners fail every draw" in row
+    assert f"{sum(c < 1 for c in corners)} below 100 %" in row
+    torque = _load("alternatives/torque_paper_est.json")
+    assert f"{torque['successes']}/{torque['runs']}; " in row
+    assert f"{torque['outcomes']['not_upright']} not upright" in row
+    nominal = (RESULTS / "alternatives/paper_est_torque_nominal.txt").read_text(encoding="utf-8")
+    assert "final q1 0.8849 deg, q3 -3.4393 deg, dq2 0.2198 deg/s" in nominal
+    assert "0.88°, **−3.44°**, 0.22°/s" in row
+    (lim,) = _load("alternatives/limits_paper_est.json")["designs"].values()
+    assert f"{lim['upright']} ({_pct(lim['upright_share'])}" in row
+    tuned = load_controller_params(CONFIG_DIR / "controller_paper_est.yaml")
+    assert (tuned.level1_law, tuned.eso_bandwidth_rad_s, tuned.reaching_i_frac) == ("smc", 0, 0)
+    assert (tuned.dq2_source, tuned.q1_filter_tau_s) == ("gyro", 0.1)
+
+
+def test_the_integral_arm_first_row_is_the_measured_files():
+    row = _row("| robust + integral of q3, arm first")
+    mean = _load("arm_first/robust_i_af_seed31.json")
+    assert mean["outcomes"] == _load("alternatives/robust_i_seed31.json")["outcomes"]
+    assert f"{_pct(mean['success_rate'])} (the same {mean['successes']} runs" in row
+    torque = _load("arm_first/torque_robust_i_af.json")
+    assert torque["outcomes"] == _load("alternatives/torque_controller_robust_i.json")["outcomes"]
+    assert f"({torque['successes']}/{torque['runs']}, the same outcomes" in row
+    (lim,) = _load("arm_first/limits_robust_i_af.json")["designs"].values()
+    assert f"**{lim['upright']} ({_pct(lim['upright_share'])})**" in row
+    assert f"{lim['upright_arm_above_floor']} with the arm never under the floor" in row
