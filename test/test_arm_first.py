@@ -167,3 +167,21 @@ def test_the_alternatives_row_is_the_measured_files():
     )
     assert f"{100 * mean['success_rate']:.1f} % (the same {mean['successes']} runs" in row
     assert mean["outcomes"] == shipped["outcomes"]  # the study's starts are all in the window
+
+
+@pytest.mark.slow  # a 15 s lockstep run of the controller and simulator nodes over DDS
+def test_the_nodes_swing_the_arm_first_and_stand_up_from_minus_40(ros):
+    """The paper's law falls from q3(0) = -40 deg (test_limits_sweep: it fails above about
+    -63 deg); with the window -130...-110 deg set as node parameters, the controller node
+    swings the arm back on the floor and the simulator node ends upright."""
+    from ros_helpers import run_loop
+
+    window = {"arm_first_q3_min_deg": -130.0, "arm_first_q3_max_deg": -110.0}
+    sim, ctrl, u = run_loop(
+        ros,
+        15.0,
+        sim_params={"initial_q3_deg": -40.0},
+        ctrl_params={**window, "arm_first_i_max_a": 1.85},
+    )
+    assert sim.summary["upright"], sim.summary
+    assert np.max(np.abs(u[:, 0])) <= 4.0 and np.max(np.abs(u[:, 1])) <= 12.0
