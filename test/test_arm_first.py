@@ -177,7 +177,7 @@ def test_the_nodes_swing_the_arm_first_and_stand_up_from_minus_40(ros):
     from ros_helpers import run_loop
 
     window = {"arm_first_q3_min_deg": -130.0, "arm_first_q3_max_deg": -110.0}
-    sim, ctrl, u = run_loop(
+    sim, _ctrl, u = run_loop(
         ros,
         15.0,
         sim_params={"initial_q3_deg": -40.0},
