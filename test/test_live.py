@@ -211,6 +211,7 @@ def test_parameters_set_and_refused_as_ros2_param_set_would(stack):
         await client.send_json({"op": "getParameters", "parameterNames": names, "id": "g"})
         assert await client.pump(lambda c: c.reply("parameterValues", "g"), 15.0)
         before = {p["name"]: p["value"] for p in client.reply("parameterValues", "g")["parameters"]}
+        assert set(before) == set(names), client.statuses()  # an empty reply says why
         k1 = before["/controller.k1"] + 0.5
         # a JSON number that is whole (3 for 3.0, as JavaScript writes it) sets a double too
         await client.send_json(

@@ -120,6 +120,7 @@ class LiveServer:
         self._pubs: dict[tuple[int, int], Any] = {}  # (client, client channel) -> publisher
         self._services: set[str] = set()
         self._param_clients: dict[str, Any] = {}
+        self._absent_said: set[str] = set()  # param nodes said to be absent
         self._work: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
         # (rclpy's EventsExecutor has no guard conditions: a steady timer takes the work)
         from rclpy.clock import Clock, ClockType
@@ -433,9 +434,13 @@ class LiveServer:
             raise TimeoutError(f"{what}: no answer within {self.options.call_timeout_s:g} s")
         return future.result()
 
-    def _node_ready(self, node_name: str) -> bool:
+    def _node_ready(self, node_name: str, wait: bool = False) -> bool:
+        """The node's parameter services are there; with ``wait``, waited for up to
+        ``call_timeout_s`` (under load the graph can lag a node that answered a moment ago)."""
         client = self._param_client(node_name)
-        return client.services_are_ready()
+        if client.services_are_ready():
+            return True
+        return wait and client.wait_for_services(timeout_sec=self.options.call_timeout_s)
 
     def get_parameters(self, keys: list[str]) -> list[Any]:
         """Foxglove parameters for ``keys`` (all of every ``--param-node`` when empty)."""
@@ -444,6 +449,9 @@ class LiveServer:
         if not keys:
             for node_name in nodes:
                 if not self._node_ready(node_name):
+                    if node_name not in self._absent_said:  # said once, not at every refresh
+                        self._absent_said.add(node_name)
+                        self._status(f"parameters: {node_name} is not running", "Warning")
                     continue
                 listed = self._wait(
                     self._param_client(node_name).list_parameters(), f"{node_name} list"
@@ -463,8 +471,12 @@ class LiveServer:
         """(foxglove Parameter, ROS type) of each of ``names`` that the node has."""
         from rclpy.parameter import parameter_value_to_python
 
-        if not names or not self._node_ready(node_name):
+        if not names:
             return []
+        if not self._node_ready(node_name, wait=True):  # said by the caller's guard
+            raise TimeoutError(
+                f"{node_name}: no parameter services within {self.options.call_timeout_s:g} s"
+            )
         got = self._wait(self._param_client(node_name).get_parameters(names), f"{node_name} get")
         out = []
         for name, value in zip(names, got.values, strict=False):
