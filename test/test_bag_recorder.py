@@ -211,3 +211,39 @@ def test_disk_full_stops_the_recorder_with_one_line_and_a_readable_bag(ros, ros_
         assert kept == read_metadata(bag)["rosbag2_bagfile_information"]["message_count"]
         assert kept > 1000
         print(f"disk full after {i} steps published: kept {kept} messages; {lines[0]}")
+
+
+def test_a_stalled_recorder_loses_nothing_of_a_burst_the_stack_publishes(ros, ros_env, tmp_path):
+    """The stack's publishers keep the history a lagging recorder needs (qos.SENSOR_PUB_QOS):
+    a lockstep run publishes far faster than real time, and with a depth of 10 a loaded CI
+    machine lost 11 samples in a row of each sensor. Here the recorder is stopped while
+    900 messages go out at once, then continued: every one is in the bag."""
+    from rclpy.node import Node
+
+    from wheelarm_bag.topics import message_class
+    from wheelarm_control.ros.qos import RECORDED_HISTORY_DEPTH, SENSOR_PUB_QOS
+
+    n = 900
+    assert n < RECORDED_HISTORY_DEPTH
+    bag = tmp_path / "bag"
+    proc = start_recorder(ros, ros_env, bag, "--topics", "/imu/data")
+    try:
+        node = ros.add(Node("burst_pub", context=ros.context))
+        pub = node.create_publisher(
+            message_class("sensor_msgs/msg/Imu"), "imu/data", SENSOR_PUB_QOS
+        )
+        assert ros.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+        time.sleep(0.5)  # the recorder's side of the match settles
+        proc.send_signal(signal.SIGSTOP)
+        for i in range(n):
+            pub.publish(message("sensor_msgs/msg/Imu", i))
+        ros.spin_until(lambda: False, 0.5)
+        proc.send_signal(signal.SIGCONT)
+        ros.spin_until(lambda: False, 5.0)  # resent from its history at its next heartbeat (3 s)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0, proc.stderr.read().decode()
+    finally:
+        proc.send_signal(signal.SIGCONT)
+        proc.kill()
+        proc.wait()
+    assert topic_numbers(bag)["/imu/data"] == list(range(n))

@@ -26,7 +26,7 @@ from wheelarm_msgs.msg import MotorCommand
 
 from ..conventions import set_stamp
 from ..effort import EFFORT_TOPIC, EffortMap
-from .qos import COMMAND_QOS, no_events_pub
+from .qos import COMMAND_PUB_QOS, no_events_pub
 
 __all__ = ["RECENT", "CommandOut"]
 
@@ -69,7 +69,7 @@ class CommandOut:
             self._efforts = []
             msg_type, self.topic = MotorCommand, "motor_command"
         self._pub: Any = node.create_publisher(
-            msg_type, self.topic, COMMAND_QOS, event_callbacks=no_events_pub()
+            msg_type, self.topic, COMMAND_PUB_QOS, event_callbacks=no_events_pub()
         )
 
     @property

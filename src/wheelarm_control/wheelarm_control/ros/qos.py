@@ -31,17 +31,28 @@ def _reliable(depth: int) -> QoSProfile:
     )
 
 
-#: Sensor publishers (imu/data, gyro/data, joint_states, sim/true_state).
-SENSOR_PUB_QOS = _reliable(10)
+#: History of the publishers whose every message a bag must hold [samples]. A reliable
+#: writer resends only what its history still holds, so a recorder that lags further loses
+#: the rest: a lockstep run goes about 9x real time, where a depth of 10 (100 ms of a
+#: 100 Hz stream) was 11 ms of wall time, and a loaded CI machine lost 11 samples in a
+#: row of each sensor. 1000 is 10 s of a 100 Hz stream, about a second of wall time there.
+RECORDED_HISTORY_DEPTH = 1000
+
+#: Sensor publishers (imu/data, gyro/data, joint_states, sim/true_state, robot_markers).
+SENSOR_PUB_QOS = _reliable(RECORDED_HISTORY_DEPTH)
 
 #: Sensor subscriptions of the controller: best effort, keep last 5.
 SENSOR_SUB_QOS = qos_profile_sensor_data
 
-#: motor_command, both ends.
+#: motor_command (and the effort command), subscriptions: the newest 10.
 COMMAND_QOS = _reliable(10)
 
+#: motor_command (and the effort command), the controller's publisher: the history a
+#: recorder needs (a reliable writer serves the subscriptions' depth 10 too).
+COMMAND_PUB_QOS = _reliable(RECORDED_HISTORY_DEPTH)
+
 #: controller/state, both ends.
-STATE_QOS = COMMAND_QOS
+STATE_QOS = _reliable(RECORDED_HISTORY_DEPTH)
 
 #: /clock publisher of the lockstep simulator. rclpy's TimeSource subscribes
 #: best effort with depth 1, which a reliable writer serves.
@@ -52,8 +63,10 @@ DIAGNOSTICS_QOS = _reliable(10)
 
 __all__ = [
     "CLOCK_PUB_QOS",
+    "COMMAND_PUB_QOS",
     "COMMAND_QOS",
     "DIAGNOSTICS_QOS",
+    "RECORDED_HISTORY_DEPTH",
     "SENSOR_PUB_QOS",
     "SENSOR_SUB_QOS",
     "STATE_QOS",
