@@ -65,7 +65,6 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
@@ -95,9 +94,6 @@ __all__ = ["REALTIME_BEHIND", "REALTIME_LATE_S", "SimulatorNode", "main"]
 #: Realtime: a lag behind the wall clock over this (two 100 Hz periods) while the plant
 #: runs is logged, starting with REALTIME_BEHIND, and counted (``realtime_late``) [s].
 REALTIME_LATE_S = 0.02
-#: How long the simulator waits at the end of a run for a recorder to acknowledge every
-#: sample (a missed one is resent at the publisher's next heartbeat, every 3 s in Fast DDS) [s].
-RECORDERS_TIMEOUT_S = 5.0
 REALTIME_BEHIND = "realtime: behind the wall clock"
 
 _LIVE_MODES = (MotorCommand.MODE_SMC, MotorCommand.MODE_LQR)
@@ -513,18 +509,6 @@ class SimulatorNode(Node):
             self._publish_joints(*self._last_joints)
         self._publish_clock()
 
-    def wait_for_recorders(self, timeout_s: float = RECORDERS_TIMEOUT_S) -> bool:
-        """Wait until every reliable reader (a recorder) has acknowledged every sample of
-        the sensor and true-state publishers; False after ``timeout_s``.
-
-        A lockstep run outpaces a loaded recorder; what it missed is resent from the
-        publishers' history (:data:`~wheelarm_control.ros.qos.RECORDED_HISTORY_DEPTH`),
-        but only while they exist: the process waits before it exits.
-        """
-        limit = Duration(seconds=timeout_s)
-        pubs = (self._imu_pub, self._gyro_pub, self._joint_pub, self._true_pub)
-        return all(p.wait_for_all_acked(limit) for p in pubs)
-
     def _finish(self) -> None:
         """duration_s reached: stop, log and hand out the summary."""
         self.done = True
@@ -554,17 +538,8 @@ def main(argv: list[str] | None = None) -> int:
         argv,
         SimulatorNode,
         done=lambda sim: sim.done,
-        on_done=_on_done,
+        on_done=lambda sim: print(json.dumps(sim.summary), flush=True),
     )
-
-
-def _on_done(sim: SimulatorNode) -> None:
-    if not sim.wait_for_recorders():
-        sim.get_logger().warn(
-            f"a reliable reader (a recorder?) has not acknowledged every sample within "
-            f"{RECORDERS_TIMEOUT_S:g} s: its record may miss some"
-        )
-    print(json.dumps(sim.summary), flush=True)
 
 
 if __name__ == "__main__":
