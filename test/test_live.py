@@ -297,12 +297,43 @@ def test_a_client_cannot_advertise_by_default_and_nothing_reaches_motor_command(
         rclpy.try_shutdown(context=ctx)
 
 
+def configure_over_ros(domain: int, node_name: str) -> None:
+    """``ros2 lifecycle set <node> configure``, from an rclpy client on the stack's domain."""
+    import rclpy
+    import rclpy.executors
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    try:
+        node = rclpy.create_node("lifecycle_client", context=ctx)
+        cli = node.create_client(ChangeState, f"{node_name}/change_state")
+        assert cli.wait_for_service(timeout_sec=15.0), f"no {node_name}/change_state"
+        req = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))
+        future = cli.call_async(req)
+        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=15.0)
+        assert future.done() and future.result().success, f"{node_name}: configure failed"
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_services_start_and_reset_called_from_the_client(stack):
-    """Last in the module: ~/start runs the transformation (the simulator then ends)."""
+    """Last in the module: ~/start runs the transformation (the simulator then ends).
+
+    The controller is configured first (as ``ros2 lifecycle set`` would), and the client
+    subscribes to the state that the configure advertises before it calls ~/start: a
+    lockstep run lasts about a second of wall time, less than the server's discovery of
+    a new topic under load (subscribed after ~/start, a CI run got 0 states).
+    """
     from rclpy.serialization import serialize_message
     from std_srvs.srv import Trigger
 
     empty = serialize_message(Trigger.Request())
+    configure_over_ros(stack["domain"], "/controller")
 
     async def go():
         client = await _connected(stack["url"])
@@ -310,11 +341,12 @@ def test_services_start_and_reset_called_from_the_client(stack):
         assert await client.pump(lambda c: want <= set(c.services), 15.0)
         for name in want:
             assert client.services[name]["type"] == "std_srvs/srv/Trigger"
-        await client.call_service("/controller/start", 1, empty)
-        assert await client.pump(lambda c: c.response("/controller/start", 1), 15.0)
         # the controller's state appears once configured; it decodes from its schema
         assert await client.pump(lambda c: "/controller/state" in c.topics(), 15.0)
         await client.subscribe(["/controller/state"])
+        await client.pump(lambda c: False, 1.0)  # the server's ROS subscription matches
+        await client.call_service("/controller/start", 1, empty)
+        assert await client.pump(lambda c: c.response("/controller/start", 1), 15.0)
         await client.pump(lambda c: c.count("/controller/state") >= 5, 20.0)
         await client.call_service("/controller/reset", 2, empty)
         assert await client.pump(lambda c: c.response("/controller/reset", 2), 15.0)
@@ -323,7 +355,7 @@ def test_services_start_and_reset_called_from_the_client(stack):
 
     client = run(go())
     start = client.response("/controller/start", 1)
-    assert start.success is True, start.message
+    assert (start.success, start.message) == (True, "activated")
     states = [m for _, m in client.decoded("/controller/state")]
     assert len(states) >= 5 and all(len(m.q_rad) == 3 for m in states)
     assert {m.mode for m in states} & {1, 2}  # SMC or LQR: the run went
