@@ -61,3 +61,51 @@ def test_the_integral_arm_first_row_is_the_measured_files():
     (lim,) = _load("arm_first/limits_robust_i_af.json")["designs"].values()
     assert f"**{lim['upright']} ({_pct(lim['upright_share'])})**" in row
     assert f"{lim['upright_arm_above_floor']} with the arm never under the floor" in row
+
+
+def test_the_lambda1_row_is_the_measured_files():
+    row = _row("| robust, λ1 = 5")
+    shipped = load_controller_params(CONFIG_DIR / "controller_robust.yaml")
+    l5 = load_controller_params(CONFIG_DIR / "controller_robust_l5.yaml")
+    assert (shipped.lambda1, l5.lambda1) == (4.0, 5.0)
+    assert l5.replace(lambda1=4.0) == shipped  # nothing else changed
+    mean = _load("alternatives/robust_l5_seed31.json")
+    lo, hi = mean["ci95_wilson"]
+    assert (mean["runs"], mean["seed"], mean["mismatch"]) == (1000, 31, 0.1)
+    assert f"{_pct(mean['success_rate'])} ({100 * lo:.1f}–{100 * hi:.1f}) on seed 31" in row
+    held, held_shipped = (
+        _load("alternatives/robust_l5_seed41.json"),
+        _load("alternatives/robust_seed41.json"),
+    )
+    assert held["seed"] == held_shipped["seed"] == 41
+    assert held["successes"] == held_shipped["successes"]
+    assert f"seed 41: {_pct(held['success_rate'])}, the same as the shipped" in row
+    assert f"({held['successes']} runs each)" in row
+    worst = _load("alternatives/worstcase_robust_l5/worstcase.json")
+    fresh = worst["worst_fresh_noise"]
+    assert fresh["factors"] == {"n1": 1.1, "Kt1": 1.1, "m1": 1.1, "l1": 1.1, "J1": 1.1, "n2": 0.9}
+    assert f"{100 * fresh['success']:.0f} % at n1 = Kt1 = m1 = l1 = J1 = 1.1, n2 = 0.9" in row
+    by_q3 = fresh["success_by_q3_0_deg"]
+    assert [by_q3[q] for q in ("-130", "-120", "-110")] == [0.9, 1.0, 0.0]
+    corners = worst["corner_successes"]
+    assert f"{sum(c < 1 for c in corners)} of {len(corners)} corners below 100 %" in row
+    ho, ho_shipped = (
+        _load(f"alternatives/worstcase_{name}_seed43.json") for name in ("robust_l5", "robust")
+    )
+    assert ho["seed"] == ho_shipped["seed"] == 43
+    assert ho["worst_fresh_noise"]["factors"] == fresh["factors"]
+    below = sum(c < 1 for c in ho["corner_successes"])
+    below_shipped = sum(c < 1 for c in ho_shipped["corner_successes"])
+    assert (
+        f"seed 43: {100 * ho['worst_fresh_noise']['success']:.0f} % at the same corner, "
+        f"{below} of 64 corners below 100 %, where the shipped design gets "
+        f"{100 * ho_shipped['worst_fresh_noise']['success']:.0f} % and {below_shipped}"
+    ) in row
+    nominal = _load("alternatives/robust_l5_torque_nominal.json")
+    angles = (nominal["final_q1_deg"], nominal["final_q3_deg"], nominal["final_dq2_deg_s"])
+    assert "{:.2f}°, {:.2f}°, {:.2f}°/s".format(*angles).replace("-", "−") in row
+    torque = _load("alternatives/torque_robust_l5.json")
+    assert f"{100 * torque['success_rate']:.0f} % ({torque['successes']}/{torque['runs']}; " in row
+    assert f"{torque['outcomes']['not_upright']} not upright" in row
+    (lim,) = _load("alternatives/limits_robust_l5.json")["designs"].values()
+    assert f"{lim['upright']} ({_pct(lim['upright_share'])}" in row

@@ -34,11 +34,21 @@ def test_simulate_from_minus_120(capsys, tmp_path):
     assert abs(r["final_q1_deg"]) < 0.002 and abs(r["final_q3_deg"]) < 0.002
 
 
-def test_section5_sweep(capsys):
+def test_section5_sweep(capsys, monkeypatch):
+    """The paper's claim (Section V) on the full 1801-run grid: no run leaves E."""
     # Exact counts hold here by construction: the nearest start to the boundary of E is
     # 2.5e-5 of gamma inside or out (test_the_sweep_starts_are_far_from_the_boundary),
     # every run ends at the origin, deep inside E, and E is invariant (Theorem 1), so
     # "entered" and "left" are properties of the runs, not counts on a knife's edge.
+    import numpy as np
+
+    from wheelarm_sim import sweep
+
+    swept = []  # the command's own sweep, kept for the per-run checks below
+    run_sweep = sweep.sweep
+    monkeypatch.setattr(
+        sweep, "sweep", lambda *a, **k: swept.append(run_sweep(*a, **k)) or swept[-1]
+    )
     r = run_json(capsys, "sweep")
     assert (r["runs"], r["start_in_e"], r["entered_e"], r["left_e_after_entry"]) == (
         1801,
@@ -46,6 +56,12 @@ def test_section5_sweep(capsys):
         1801,
         0,
     )
+    (res,) = swept
+    # E's boundary at q3(0) = -76.7 deg (Fig. 4): the starts just below are in E
+    q3 = np.degrees(res.q3_0_rad)
+    assert np.all(res.start_in_e[(q3 > -100.0) & (q3 < -76.8)])
+    assert not np.any(res.start_in_e[q3 > -76.6])
+    assert np.all(np.abs(np.degrees(res.final_x[:, [0, 2]])) < 0.5)
 
 
 def test_the_sweep_starts_are_far_from_the_boundary():

@@ -240,20 +240,6 @@ def test_sweep_grid() -> None:
     assert math.degrees(g[1] - g[0]) == pytest.approx(0.1)
 
 
-def test_sweep_no_run_leaves_e_after_entering(robot, ctrl) -> None:
-    """The paper's claim (Section V), on the full 1801-run grid."""
-    res = sweep.sweep(sweep.section5_config(robot, ctrl), workers=2)
-    c = res.counts()
-    assert c["runs"] == 1801
-    assert c["left_e_after_entry"] == 0
-    assert 0 < c["start_in_e"] < c["entered_e"] <= 1801
-    # E's boundary at q3(0) = -76.7 deg (Fig. 4): the starts just below are in E
-    q3 = np.degrees(res.q3_0_rad)
-    assert np.all(res.start_in_e[(q3 > -100.0) & (q3 < -76.8)])
-    assert not np.any(res.start_in_e[q3 > -76.6])
-    assert np.all(np.abs(res.final_x[:, [0, 2]]) < HALF_DEG)
-
-
 @pytest.mark.parametrize("per_run_plant", [False, True])
 def test_one_run_steps_like_a_row_of_a_batch(robot, per_run_plant):
     """rk4_batch_step's one-run path (numpy scalars) is the batch's formula: a run that
