@@ -109,3 +109,35 @@ def test_the_lambda1_row_is_the_measured_files():
     assert f"{torque['outcomes']['not_upright']} not upright" in row
     (lim,) = _load("alternatives/limits_robust_l5.json")["designs"].values()
     assert f"{lim['upright']} ({_pct(lim['upright_share'])}" in row
+
+
+def test_the_wheel_angle_row_is_the_measured_files():
+    row = _row("| robust + integral of q3, wheel angle weighted")
+    integral = load_controller_params(CONFIG_DIR / "controller_robust_i.yaml")
+    iw = load_controller_params(CONFIG_DIR / "controller_robust_iw.yaml")
+    assert (integral.q_lq[1], iw.q_lq[1]) == (0.1508, 0.8)
+    assert iw.replace(q_lq=integral.q_lq) == integral  # nothing else changed
+    mean = _load("alternatives/robust_iw_seed31.json")
+    lo, hi = mean["ci95_wilson"]
+    assert (mean["runs"], mean["seed"], mean["mismatch"]) == (1000, 31, 0.1)
+    assert f"{_pct(mean['success_rate'])} ({100 * lo:.1f}–{100 * hi:.1f};" in row
+    moving = _load("alternatives/robust_i_seed31.json")["outcomes"]["moving"]
+    assert f"{mean['outcomes']['moving']} runs still moving at 15 s, against {moving}" in row
+    worst = _load("alternatives/worstcase_robust_iw.json")
+    by_q3 = worst["worst_fresh_noise"]["success_by_q3_0_deg"]
+    assert f"{100 * worst['worst_fresh_noise']['success']:.0f} % at the same corner" in row
+    assert [by_q3[q] for q in ("-130", "-120", "-110")] == [0.0, 0.0, 0.9]
+    corners = worst["corner_successes"]
+    assert f"{sum(c < 1 for c in corners)} of {len(corners)} corners below 100 %" in row
+    nominal = _load("alternatives/robust_iw_torque_nominal.json")
+    angles = (nominal["final_q1_deg"], nominal["final_q3_deg"], nominal["final_dq2_deg_s"])
+    assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0
+    assert "{:.2f}°, {:.2f}°, {:.2f}°/s".format(*angles).replace("-", "−") in row
+    torque = _load("alternatives/torque_robust_iw.json")
+    assert f"{100 * torque['success_rate']:.0f} % ({torque['successes']}/{torque['runs']}" in row
+    assert f"{torque['outcomes']['moving']} still moving" in row
+    (lim,) = _load("alternatives/limits_robust_iw.json")["designs"].values()
+    assert f"{lim['upright']} ({_pct(lim['upright_share'])}" in row
+    seed61 = [_load(f"alternatives/robust_{n}_seed61.json")["success_rate"] for n in ("iw", "i")]
+    notes = " ".join((RESULTS / "ALTERNATIVES.md").read_text(encoding="utf-8").split())
+    assert f"at seed 61 it is {_pct(seed61[0])} against {_pct(seed61[1])}" in notes
