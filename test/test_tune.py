@@ -365,17 +365,18 @@ def test_an_existing_output_is_listed_with_the_other_argument_errors(tmp_path, c
 
 #: A search that can only make the design worse: k1 (the first reaching gain, 2 in the
 #: paper's design) confined to [0.001, 0.002], where the reaching phase is far too slow
-#: to stand up by the deadline: 1 of the 24 held-out runs against 7 for the start.
+#: to stand up by the deadline: 1 of the 24 held-out runs against 6 for the start
+#: (deadline 5 s: 7 at 8 s, for half again the time).
 WORSE = [
     "tune",
     *CONFIG_ARGS,
     "--n", "2", "--iterations", "1", "--popsize", "5", "--n-final", "24",
-    "--duration", "8", "--workers", "1",
+    "--duration", "5", "--workers", "1",
     "--only-params", "--param", "k1=0.001:0.002",
 ]  # fmt: skip
 
 
-@pytest.mark.slow  # a tuning run with 8 s deadlines
+@pytest.mark.slow  # a tuning run with 5 s deadlines
 def test_a_worse_tuned_design_is_said_in_one_line_and_not_written(tmp_path, capsys, monkeypatch):
     from wheelarm_tools import tune
 
