@@ -14,11 +14,14 @@ from wheelarm_tools.cli import main
 
 #: 19 starts, -180 ... 0 deg in 10 deg.
 COARSE = np.radians(np.linspace(-180.0, 0.0, 19))
+#: Deadline of the coarse sweeps [s]: the paper's design is up and at rest from -120 deg
+#: by 10 s (Fig. 5); the study's 15 s would add half again the time, and no check here.
+COARSE_DEADLINE_S = 10.0
 
 
 @pytest.fixture(scope="module")
 def paper(robot, ctrl):
-    return ls.limits_sweep(robot, ctrl, COARSE, label="paper")
+    return ls.limits_sweep(robot, ctrl, COARSE, label="paper", duration_s=COARSE_DEADLINE_S)
 
 
 def test_counts_add_up_to_the_grid(paper):
@@ -54,7 +57,8 @@ def test_minus_100_deg_is_clipped(paper, ctrl):
 
 
 def test_lifting_the_limits_brings_up_at_least_as_many(robot, ctrl, paper):
-    rated = ls.limits_sweep(robot, ctrl.replace(i_max_arm_a=20.0, i_max_wheel_a=20.0), COARSE)
+    lifted = ctrl.replace(i_max_arm_a=20.0, i_max_wheel_a=20.0)
+    rated = ls.limits_sweep(robot, lifted, COARSE, duration_s=COARSE_DEADLINE_S)
     n_412 = int(np.count_nonzero(paper.upright))
     assert int(np.count_nonzero(rated.upright)) >= n_412
     assert int(np.count_nonzero(paper.lifted_outcome == Outcome.SUCCESS)) >= n_412
