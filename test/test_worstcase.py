@@ -42,6 +42,7 @@ def test_worstcase_finds_a_corner_no_better_than_the_mean(robot, robust):
         params=("n1", "Kt1", "m1", "l1"),
         q3_0_deg=(-130.0,),
         draws=1,
+        duration_s=10.0,  # the corner's over-current comes at the lift, in the first 2 s
         sensors=None,  # the issue's corner fails on the true state too
     )
     res = worst_case(spec, iterations=0, n_final=1, n_mean=16)
@@ -131,14 +132,14 @@ def test_integral_is_carried_alike_by_the_scalar_and_batched_mode_machine(robot,
 
 def test_integral_action_rejects_a_constant_body_torque(robot, robust):
     """1 N m from t = 0, nominal plant, true state: without the integral the arm stays
-    3.7 deg off (measured); with it both angles are within 1 deg at 15 s, and by 40 s the
+    3.7 deg off (measured); with it both angles are within 1 deg at 15 s, and by 30 s the
     arm is in line and the body leans as the statics demand (0.83 deg)."""
     x0 = start(np.radians([-120.0]))
     tau = DriveEffects(body_torque_nm=1.0)
     plain = closed_loop(make_config(robot, robust), x0, 15.0, effects=tau).final_x[0]
     assert abs(math.degrees(plain[2])) > 2.0
     cfg = make_config(robot, robust.replace(lqr_q3_integral_weight=40.0))
-    r = closed_loop(cfg, x0, 40.0, effects=tau, record_every=100)
+    r = closed_loop(cfg, x0, 30.0, effects=tau, record_every=100)
     at15 = r.x[0, int(np.argmin(np.abs(r.t - 15.0)))]
     assert abs(math.degrees(at15[0])) < 1.0 and abs(math.degrees(at15[2])) < 1.0
     end = r.x[0, -1]
