@@ -91,12 +91,25 @@ def test_scalar_and_batched_forms_agree_along_a_run(robot, arm_first, q3_0_deg):
     assert phases == {0.0, 1.0}  # both the swing and the law were compared
 
 
-@pytest.mark.parametrize("q3_0_deg,bound_deg", [(-160.0, -130.0), (-60.0, -110.0), (0.0, -110.0)])
-def test_the_arm_swings_on_the_floor_then_the_law_lifts_it_upright(
-    robot, arm_first, q3_0_deg, bound_deg
-):
+#: Starts outside the window and the bound each swings to [deg].
+SWINGS = {-160.0: -130.0, -60.0: -110.0, 0.0: -110.0}
+
+
+@pytest.fixture(scope="module")
+def swung(robot, arm_first):
+    """The runs from the SWINGS starts, one batch (the rows are independent runs)."""
     cfg = make_config(robot, arm_first)
-    res = closed_loop(cfg, plant.initial_state(np.radians([q3_0_deg])), 15.0, record_every=1)
+    return cfg, closed_loop(
+        cfg, plant.initial_state(np.radians(list(SWINGS))), 15.0, record_every=1
+    )
+
+
+@pytest.mark.parametrize("q3_0_deg", list(SWINGS))
+def test_the_arm_swings_on_the_floor_then_the_law_lifts_it_upright(swung, arm_first, q3_0_deg):
+    bound_deg = SWINGS[q3_0_deg]
+    cfg, batch = swung
+    i = list(SWINGS).index(q3_0_deg)
+    res = batch._replace(**{f: getattr(batch, f)[i : i + 1] for f in batch._fields if f != "t"})
     x = res.x[0]
     law = cfg.law
     z: tuple = ()
