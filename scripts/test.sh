@@ -14,6 +14,7 @@ cd "$root"
 workers=${WHEELARM_TEST_WORKERS:-2}
 xdist=()
 if [ "$workers" != 0 ]; then
-    xdist=(-n "$workers" --dist loadfile)
+    # the modules in conftest's order (LONG_MODULES first), not xdist's (the most tests first)
+    xdist=(-n "$workers" --dist loadfile --no-loadscope-reorder)
 fi
 "$venv/bin/python" -m pytest "${xdist[@]}" "$@"

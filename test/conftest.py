@@ -163,10 +163,37 @@ SLOW_ELSEWHERE = {
 }
 
 
+#: The modules that take longest (seconds of a worker, measured with --durations on two
+#: workers), longest first. They run first, so that the two workers finish together:
+#: xdist's own order (the most tests first) left the long modules with few tests, such as
+#: test_figures.py, to the end, with one worker idle beside them.
+LONG_MODULES = (
+    "test_figures.py",
+    "test_bag_demo.py",
+    "test_video.py",
+    "test_rerun_setups.py",
+    "test_tune.py",
+    "test_bag_recorder.py",
+    "test_live.py",
+    "test_tool_errors.py",
+    "test_ros2_run.py",
+    "test_limits_sweep.py",
+    "test_cli.py",
+    "test_worstcase.py",
+    "test_roa.py",
+    "test_bag_tools.py",
+    "test_study_signals.py",
+    "test_trajopt.py",
+    "test_plant.py",
+)
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         if item.originalname in SLOW_ELSEWHERE.get(item.path.name, ()):
             item.add_marker(pytest.mark.slow)
+    rank = {name: i for i, name in enumerate(LONG_MODULES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: module order kept
 
 
 # ------------------------------------------------------------ reference parameters
