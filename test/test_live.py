@@ -70,8 +70,11 @@ def stack(tmp_path_factory):
         start(
             "simulator",
             [str(LIB / "wheelarm_sim" / "simulator"), "--ros-args",
-             "-p", "clock_mode:=lockstep", "-p", "duration_s:=6.0"],
+             "-p", "clock_mode:=lockstep", "-p", "duration_s:=30.0"],
         )  # fmt: skip
+        # 30 s of plant time from ~/start: about 3 s of wall time at the lockstep pace, so
+        # the state stream outlasts the live server's best-effort match (a 6 s run, 0.7 s
+        # of wall time, sent no state to the client in a loaded run)
         start(
             "controller",
             [str(LIB / "wheelarm_control" / "controller"), "--ros-args",
@@ -325,9 +328,9 @@ def test_services_start_and_reset_called_from_the_client(stack):
     """Last in the module: ~/start runs the transformation (the simulator then ends).
 
     The controller is configured first (as ``ros2 lifecycle set`` would), and the client
-    subscribes to the state that the configure advertises before it calls ~/start: a
-    lockstep run lasts about a second of wall time, less than the server's discovery of
-    a new topic under load (subscribed after ~/start, a CI run got 0 states).
+    subscribes to the state that the configure advertises before it calls ~/start: the
+    server's discovery of a new topic under load took longer than a short lockstep run
+    (subscribed after ~/start, a CI run got 0 states).
     """
     from rclpy.serialization import serialize_message
     from std_srvs.srv import Trigger
