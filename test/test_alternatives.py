@@ -63,6 +63,18 @@ def test_the_integral_arm_first_row_is_the_measured_files():
     assert f"{lim['upright_arm_above_floor']} with the arm never under the floor" in row
 
 
+def _torque_and_limit_columns(row: str, name: str) -> tuple[tuple[float, ...], dict]:
+    """The row's nominal 1 N m run, its torque study and its limits sweep are the files'."""
+    nominal = _load(f"alternatives/{name}_torque_nominal.json")
+    angles = (nominal["final_q1_deg"], nominal["final_q3_deg"], nominal["final_dq2_deg_s"])
+    assert "{:.2f}°, {:.2f}°, {:.2f}°/s".format(*angles).replace("-", "−") in row
+    torque = _load(f"alternatives/torque_{name}.json")
+    assert f"{100 * torque['success_rate']:.0f} % ({torque['successes']}/{torque['runs']}" in row
+    (lim,) = _load(f"alternatives/limits_{name}.json")["designs"].values()
+    assert f"{lim['upright']} ({_pct(lim['upright_share'])}" in row
+    return angles, torque
+
+
 def test_the_lambda1_row_is_the_measured_files():
     row = _row("| robust, λ1 = 5")
     shipped = load_controller_params(CONFIG_DIR / "controller_robust.yaml")
@@ -101,14 +113,8 @@ def test_the_lambda1_row_is_the_measured_files():
         f"{below} of 64 corners below 100 %, where the shipped design gets "
         f"{100 * ho_shipped['worst_fresh_noise']['success']:.0f} % and {below_shipped}"
     ) in row
-    nominal = _load("alternatives/robust_l5_torque_nominal.json")
-    angles = (nominal["final_q1_deg"], nominal["final_q3_deg"], nominal["final_dq2_deg_s"])
-    assert "{:.2f}°, {:.2f}°, {:.2f}°/s".format(*angles).replace("-", "−") in row
-    torque = _load("alternatives/torque_robust_l5.json")
-    assert f"{100 * torque['success_rate']:.0f} % ({torque['successes']}/{torque['runs']}; " in row
+    _, torque = _torque_and_limit_columns(row, "robust_l5")
     assert f"{torque['outcomes']['not_upright']} not upright" in row
-    (lim,) = _load("alternatives/limits_robust_l5.json")["designs"].values()
-    assert f"{lim['upright']} ({_pct(lim['upright_share'])}" in row
 
 
 def test_the_wheel_angle_row_is_the_measured_files():
@@ -129,15 +135,9 @@ def test_the_wheel_angle_row_is_the_measured_files():
     assert [by_q3[q] for q in ("-130", "-120", "-110")] == [0.0, 0.0, 0.9]
     corners = worst["corner_successes"]
     assert f"{sum(c < 1 for c in corners)} of {len(corners)} corners below 100 %" in row
-    nominal = _load("alternatives/robust_iw_torque_nominal.json")
-    angles = (nominal["final_q1_deg"], nominal["final_q3_deg"], nominal["final_dq2_deg_s"])
-    assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0
-    assert "{:.2f}°, {:.2f}°, {:.2f}°/s".format(*angles).replace("-", "−") in row
-    torque = _load("alternatives/torque_robust_iw.json")
-    assert f"{100 * torque['success_rate']:.0f} % ({torque['successes']}/{torque['runs']}" in row
+    angles, torque = _torque_and_limit_columns(row, "robust_iw")
+    assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0  # at rest
     assert f"{torque['outcomes']['moving']} still moving" in row
-    (lim,) = _load("alternatives/limits_robust_iw.json")["designs"].values()
-    assert f"{lim['upright']} ({_pct(lim['upright_share'])}" in row
     seed61 = [_load(f"alternatives/robust_{n}_seed61.json")["success_rate"] for n in ("iw", "i")]
     notes = " ".join((RESULTS / "ALTERNATIVES.md").read_text(encoding="utf-8").split())
     assert f"at seed 61 it is {_pct(seed61[0])} against {_pct(seed61[1])}" in notes
