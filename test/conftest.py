@@ -164,9 +164,9 @@ SLOW_ELSEWHERE = {
 
 
 #: The modules that take longest (seconds of a worker, measured with --durations on two
-#: workers), longest first. They run first, so that the two workers finish together:
-#: xdist's own order (the most tests first) left the long modules with few tests, such as
-#: test_figures.py, to the end, with one worker idle beside them.
+#: workers), longest first. They run first, so that the two workers finish together (6 s
+#: apart, measured): xdist's own order puts the modules with the most tests first, and so
+#: a long module with few tests, such as test_figures.py, near the end.
 LONG_MODULES = (
     "test_figures.py",
     "test_bag_demo.py",

@@ -46,9 +46,12 @@ def test_section5_sweep(capsys, monkeypatch):
 
     swept = []  # the command's own sweep, kept for the per-run checks below
     run_sweep = sweep.sweep
-    monkeypatch.setattr(
-        sweep, "sweep", lambda *a, **k: swept.append(run_sweep(*a, **k)) or swept[-1]
-    )
+
+    def keep(*args, **kwargs):
+        swept.append(run_sweep(*args, **kwargs))
+        return swept[-1]
+
+    monkeypatch.setattr(sweep, "sweep", keep)
     r = run_json(capsys, "sweep")
     assert (r["runs"], r["start_in_e"], r["entered_e"], r["left_e_after_entry"]) == (
         1801,
