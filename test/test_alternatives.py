@@ -76,7 +76,7 @@ def _torque_and_limit_columns(row: str, name: str) -> tuple[tuple[float, ...], d
 
 
 def test_the_lambda1_row_is_the_measured_files():
-    row = _row("| robust, λ1 = 5")
+    row = _row("| robust, λ1 = 5 (`controller_robust_l5.yaml`)")
     shipped = load_controller_params(CONFIG_DIR / "controller_robust.yaml")
     l5 = load_controller_params(CONFIG_DIR / "controller_robust_l5.yaml")
     assert (shipped.lambda1, l5.lambda1) == (4.0, 5.0)
@@ -141,3 +141,29 @@ def test_the_wheel_angle_row_is_the_measured_files():
     seed61 = [_load(f"alternatives/robust_{n}_seed61.json")["success_rate"] for n in ("iw", "i")]
     notes = " ".join((RESULTS / "ALTERNATIVES.md").read_text(encoding="utf-8").split())
     assert f"at seed 61 it is {_pct(seed61[0])} against {_pct(seed61[1])}" in notes
+
+
+def test_the_two_candidates_together_are_the_measured_files():
+    row = _row("| robust, λ1 = 5, integral of q3, wheel angle weighted")
+    iw = load_controller_params(CONFIG_DIR / "controller_robust_iw.yaml")
+    both = load_controller_params(CONFIG_DIR / "controller_robust_l5_iw.yaml")
+    assert both.lambda1 == 5.0 and both.replace(lambda1=4.0) == iw  # nothing else changed
+    mean = _load("alternatives/robust_l5_iw_seed31.json")
+    lo, hi = mean["ci95_wilson"]
+    assert (mean["runs"], mean["seed"], mean["mismatch"]) == (1000, 31, 0.1)
+    assert f"{_pct(mean['success_rate'])} ({100 * lo:.1f}–{100 * hi:.1f}) on seed 31" in row
+    held, base = (_load(f"alternatives/robust_{n}_seed81.json") for n in ("l5_iw", "i"))
+    assert held["seed"] == base["seed"] == 81 and held["successes"] == base["successes"]
+    assert f"seed 81: {_pct(held['success_rate'])}, the same as" in row
+    assert f"({held['successes']} runs each)" in row
+    corner = {"n1": 1.1, "Kt1": 1.1, "m1": 1.1, "l1": 1.1, "J1": 1.1, "n2": 0.9}
+    for name, text in (("", "{:.0f} % at n1 = Kt1"), ("_seed83", "seed 83: {:.0f} % at the same")):
+        worst = _load(f"alternatives/worstcase_robust_l5_iw{name}.json")
+        fresh = worst["worst_fresh_noise"]
+        assert fresh["factors"] == corner
+        assert text.format(100 * fresh["success"]) in row
+        below = sum(c < 1 for c in worst["corner_successes"])
+        assert f"{below} of 64 corners below 100 %" in row
+    angles, torque = _torque_and_limit_columns(row, "robust_l5_iw")
+    assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0  # at rest
+    assert f"{torque['outcomes']['moving']} still moving" in row
