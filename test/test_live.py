@@ -300,30 +300,6 @@ def test_a_client_cannot_advertise_by_default_and_nothing_reaches_motor_command(
         rclpy.try_shutdown(context=ctx)
 
 
-def configure_over_ros(domain: int, node_name: str) -> None:
-    """``ros2 lifecycle set <node> configure``, from an rclpy client on the stack's domain."""
-    import rclpy
-    import rclpy.executors
-    from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    try:
-        node = rclpy.create_node("lifecycle_client", context=ctx)
-        cli = node.create_client(ChangeState, f"{node_name}/change_state")
-        assert cli.wait_for_service(timeout_sec=15.0), f"no {node_name}/change_state"
-        req = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))
-        future = cli.call_async(req)
-        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        executor.spin_until_future_complete(future, timeout_sec=15.0)
-        assert future.done() and future.result().success, f"{node_name}: configure failed"
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
 def test_services_start_and_reset_called_from_the_client(stack):
     """Last in the module: ~/start runs the transformation (the simulator then ends).
 
@@ -332,11 +308,14 @@ def test_services_start_and_reset_called_from_the_client(stack):
     server's discovery of a new topic under load took longer than a short lockstep run
     (subscribed after ~/start, a CI run got 0 states).
     """
+    from lifecycle_msgs.msg import Transition
     from rclpy.serialization import serialize_message
     from std_srvs.srv import Trigger
 
+    from wheelarm_tools.demo import change_state
+
     empty = serialize_message(Trigger.Request())
-    configure_over_ros(stack["domain"], "/controller")
+    change_state(stack["domain"], Transition.TRANSITION_CONFIGURE)
 
     async def go():
         client = await _connected(stack["url"])
