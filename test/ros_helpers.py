@@ -8,7 +8,10 @@ in sim time.
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,6 +30,7 @@ __all__ = [
     "ScriptedRobot",
     "call",
     "core_pipeline",
+    "demo_failure",
     "make_controller",
     "run_loop",
     "stamp_ns",
@@ -293,3 +297,21 @@ def core_pipeline(n_periods: int, q3_0_deg: float = -120.0) -> np.ndarray:
         us.append(out.u_a)
         x = rk4_steps(k, x, out.u_a, 1e-3, 10)
     return np.array(us)
+
+
+def demo_failure(out: subprocess.CompletedProcess, runs_dir: Path, lines: int = 15) -> str:
+    """Why a ``demo`` child ended as it did: exit code, verdict, faults, the logs' tails.
+
+    With ``--json`` the verdict goes to stdout and stderr stays empty, so an assert on
+    stderr alone says nothing; the controller's log says why it faulted.
+    """
+    text = [f"exit code {out.returncode}", out.stderr.decode(errors="replace")[-2000:]]
+    try:
+        summary = json.loads(out.stdout)
+        text += [summary["verdict"]["line"], f"faults: {summary.get('faults')}"]
+    except (ValueError, KeyError, TypeError):
+        text.append(out.stdout.decode(errors="replace")[-2000:])
+    for log in sorted(Path(runs_dir).glob("*/logs/*.log")):
+        tail = log.read_text(errors="replace").splitlines()[-lines:]
+        text += [f"--- {log.name}:", *tail]
+    return "\n".join(text)

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_helpers import demo_failure
 
 from wheelarm_bag.player import Player, play, select_topics
 from wheelarm_bag.reader import iter_raw, topic_types
@@ -38,7 +39,7 @@ def demo_run(tmp_path_factory):
          "--runs-dir", str(runs), "--domain-id", str(next_domain_id()), "--json"],
         capture_output=True, timeout=240, check=False,
     )  # fmt: skip
-    assert out.returncode == 0, out.stderr.decode()[-3000:]
+    assert out.returncode == 0, demo_failure(out, runs)
     return json.loads(out.stdout)
 
 
@@ -283,7 +284,7 @@ def test_demo_with_the_robust_design_and_a_mismatched_simulator(tmp_path):
          "--params-file", str(controller), "--sim-params-file", str(simulator)],
         capture_output=True, timeout=240, check=False,
     )  # fmt: skip
-    assert out.returncode == 0, out.stderr.decode()[-3000:]
+    assert out.returncode == 0, demo_failure(out, tmp_path)
     summary = json.loads(out.stdout)
     params = Path(summary["run_dir"]) / "bag" / "params"
     ctrl = yaml.safe_load((params / "controller.yaml").read_text())["/**"]["ros__parameters"]

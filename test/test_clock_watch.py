@@ -13,8 +13,11 @@ FAULT = 3
 def test_clock_stopped_rule():
     assert clock_stopped(0.0, "/clock", 1, CLOCK_TIMEOUT_S) == ""
     assert clock_stopped(CLOCK_TIMEOUT_S - 0.01, "/clock", 1, CLOCK_TIMEOUT_S) == ""
-    line = clock_stopped(1.2, "/r1/clock", 1, CLOCK_TIMEOUT_S)
-    assert line.startswith("clock stopped: ROS time has not advanced for 1.20 s (wall)")
+    assert clock_stopped(1.4, "/clock", 1, CLOCK_TIMEOUT_S) == ""  # a starved simulator
+    line = clock_stopped(CLOCK_TIMEOUT_S + 0.2, "/r1/clock", 1, CLOCK_TIMEOUT_S)
+    assert line.startswith(
+        f"clock stopped: ROS time has not advanced for {CLOCK_TIMEOUT_S + 0.2:.2f} s (wall)"
+    )
     assert "/r1/clock has 1 publisher(s)" in line and "~/reset" in line
 
 
@@ -60,6 +63,19 @@ def test_a_clock_publisher_that_dies_faults_the_controller_with_zero_current(ros
     ros.wait_for(lambda: commands[-1].mode == FAULT, 5.0, "the zero command")
     last = commands[-1]
     assert (last.arm_current_a, last.wheel_current_a) == (0.0, 0.0)
+
+
+def test_a_simulator_starved_for_a_second_and_a_half_only_pauses_the_world(ros):
+    # a loaded machine held a lockstep simulator up for over a second: with a 1 s bound
+    # that faulted the demo (exit 4); the world only paused, and the run goes on
+    sim, ctrl, _ = lockstep_pair(ros)
+    ros.executor.remove_node(sim)  # the simulator gets no time; the controller spins on
+    ros.spin_for(1.5)
+    assert ctrl.supervisor_state.mode in LIVE_MODES, ctrl.supervisor_state.fault_reason
+    ros.executor.add_node(sim)
+    t_s = sim.plant_time_s
+    ros.wait_for(lambda: sim.plant_time_s > t_s + 0.5, 30.0, "the lockstep run to go on")
+    assert ctrl.supervisor_state.mode in LIVE_MODES, ctrl.supervisor_state.fault_reason
 
 
 @pytest.mark.parametrize("value", [True, False])

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from ros_helpers import demo_failure
 
 from conftest import next_domain_id
 from wheelarm_bag.rerun import analyse
@@ -64,7 +65,7 @@ def recorded(request, tmp_path_factory):
         cmd += ["--params-file", str(_params_file(d / "ctl.yaml", ctrl))]
     out = subprocess.run(cmd, capture_output=True, timeout=240, check=False)
     # 0 upright, 6 not yet inside the band at the end: either way a whole recorded run
-    assert out.returncode in (0, 6), out.stderr.decode()[-3000:]
+    assert out.returncode in (0, 6), demo_failure(out, d / "runs")
     return request.param, _recorded_part(load_run(Path(json.loads(out.stdout)["files"]["bag"])))
 
 

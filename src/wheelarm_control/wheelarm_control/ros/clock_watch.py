@@ -9,7 +9,7 @@ calls ``on_stop`` once with the reason (the node latches FAULT and sends zero cu
 
 The timeout is longer than the sensor timeout on purpose: a simulator that the machine
 starves for a few hundred milliseconds only pauses the world (its controller waits with
-it); a clock that is gone for a second is a dead or hung time source.
+it); a clock that is gone for seconds is a dead or hung time source.
 """
 
 from __future__ import annotations
@@ -22,8 +22,10 @@ from rclpy.clock import Clock, ClockType
 
 __all__ = ["CHECK_PERIOD_S", "CLOCK_TIMEOUT_S", "ClockWatch", "clock_stopped"]
 
-#: How long ROS time may stand still while driving on use_sim_time [s, wall].
-CLOCK_TIMEOUT_S = 1.0
+#: How long ROS time may stand still while driving on use_sim_time [s, wall]. 1 s faulted
+#: a lockstep demo on a loaded 2-core CI machine (a simulator stopped for 1.4 s gives it):
+#: a starved simulator only pauses the world, and 3 s is the startup watch's silence too.
+CLOCK_TIMEOUT_S = 3.0
 #: How often the watch looks [s, wall].
 CHECK_PERIOD_S = 0.05
 #: A gap between two looks longer than this means the process was paused [s, wall].
