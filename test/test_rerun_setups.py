@@ -30,20 +30,23 @@ from wheelarm_control.tick import tick_config
 
 DURATION_S = 6.0
 
-#: case -> (simulator parameters, controller parameters) on top of the shipped files
+#: case -> (simulator parameters, controller parameters) on top of the shipped files. Two
+#: recorded runs cover every setup the node accepts: each feature is in one of them, and the
+#: shipped one (the simulator's own joint_states, velocities from positions) is test_bag_demo's.
 SETUPS = {
-    "one combined IMU, rolled 180 and turned 90 deg, no gyro/data": (
-        {"imu_mount_rpy_deg": [180.0, 0.0, 90.0]},
-        {"rate_from_imu": True, "imu_mount_rpy_deg": [180.0, 0.0, 90.0]},
+    "one combined IMU rolled 180 and turned 90 deg (no gyro/data), broadcaster-shaped "
+    "joint_states with encoder velocities": (
+        {"imu_mount_rpy_deg": [180.0, 0.0, 90.0], "joint_states_style": "broadcaster"},
+        {
+            "rate_from_imu": True,
+            "imu_mount_rpy_deg": [180.0, 0.0, 90.0],
+            "use_encoder_velocities": True,
+        },
     ),
-    "IMU mounted upside down, gyro/data": (
+    "IMU mounted upside down with gyro/data, broadcaster-shaped joint_states, velocities "
+    "from positions": (
+        {"imu_mount_rpy_deg": [180.0, 0.0, 0.0], "joint_states_style": "broadcaster"},
         {"imu_mount_rpy_deg": [180.0, 0.0, 0.0]},
-        {"imu_mount_rpy_deg": [180.0, 0.0, 0.0]},
-    ),
-    "broadcaster-shaped joint_states": ({"joint_states_style": "broadcaster"}, {}),
-    "encoder velocities": (
-        {"joint_states_style": "broadcaster"},
-        {"use_encoder_velocities": True},
     ),
 }
 

@@ -27,6 +27,7 @@ from ros_helpers import call
 
 from conftest import CONFIG_DIR, next_domain_id
 from wheelarm_control.ros.startup_watch import clock_mismatch, missing_sensors
+from wheelarm_control.supervisor import Mode
 from wheelarm_sim.node import REALTIME_BEHIND
 
 LIB = Path(sys.prefix) / "lib"
@@ -129,7 +130,7 @@ class Robot:
         last = self.true[-n:]
         return (
             len(last) == n
-            and 2 in self.modes
+            and int(Mode.LQR) in self.modes
             and all(
                 abs(m.position[0]) < math.radians(1.0)
                 and abs(m.position[2]) < math.radians(2.0)
@@ -137,6 +138,10 @@ class Robot:
                 for m in last
             )
         )
+
+    def faulted(self) -> bool:
+        """The controller latched FAULT: it cannot stand up without a ~/reset."""
+        return int(Mode.FAULT) in self.modes
 
     def state(self) -> str:
         if not self.true:
@@ -162,7 +167,13 @@ def run_until_standing(
     """start(tag) starts the processes and returns the robots to watch; wait until all stand."""
     for attempt in range(attempts):
         robots = start(f"_{attempt}")
-        if ros.spin_until(lambda rs=robots: all(r.stood_up() for r in rs), STAND_UP_TIMEOUT_S):
+        # a latched FAULT ends the wait at once: the robot cannot stand up from it, and
+        # waiting out the timeout cost 90 s of a stalled CI run before its second attempt
+        ros.spin_until(
+            lambda rs=robots: all(r.stood_up() for r in rs) or any(r.faulted() for r in rs),
+            STAND_UP_TIMEOUT_S,
+        )
+        if all(r.stood_up() for r in robots):
             return robots
         states = "\n".join(r.state() for r in robots)
         report = states + "\n" + procs.logs()
