@@ -11,7 +11,9 @@ built once per session (all frozen, so sharing them is safe).
 
 from __future__ import annotations
 
+import importlib
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -286,3 +288,56 @@ def ros_env() -> Callable[[int], dict[str, str]]:
         return env
 
     return make
+
+
+# ------------------------------------------------------------ tools in process
+
+#: Each tool's main(argv): its executable calls sys.exit(main()) and nothing else.
+TOOL_MAINS = {
+    "wheelarm": "wheelarm_tools.cli",
+    "report": "wheelarm_tools.report_cli",
+    "demo": "wheelarm_tools.demo",
+    "rerun": "wheelarm_bag.rerun",
+    "player": "wheelarm_bag.player",
+    "recorder": "wheelarm_bag.recorder",
+    "recover": "wheelarm_bag.recover",
+}
+
+
+@dataclass
+class Ran:
+    """What a main(argv) run in this process did, shaped like a CompletedProcess."""
+
+    returncode: int
+    stdout: bytes
+    stderr: bytes
+
+
+@pytest.fixture
+def in_process(monkeypatch, capfd) -> Iterator[Callable[[str, list[str], Path], Ran]]:
+    """in_process(tool, args, cwd): the tool's main(args) in this process, in cwd, with the
+    environment its executable gets (a domain of its own, no WHEELARM_DEBUG); what reached
+    file descriptors 1 and 2 (C code's writes too) and the exit code it returned. A main
+    that raises SystemExit fails the test: main returns the code, its executable exits.
+    A fresh interpreter per case cost about 1.5 s of CPU each (rclpy's imports)."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    monkeypatch.delenv("WHEELARM_DEBUG", raising=False)
+
+    def run(tool: str, args: list[str], cwd: Path) -> Ran:
+        main = importlib.import_module(TOOL_MAINS[tool]).main
+        monkeypatch.chdir(cwd)
+        monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
+        capfd.readouterr()
+        try:
+            code = main(list(args))
+        except SystemExit as exc:
+            pytest.fail(f"{tool}: main({args}) raised SystemExit({exc.code!r})")
+        out, err = capfd.readouterr()
+        assert isinstance(code, int), code
+        return Ran(code, out.encode(), err.encode())
+
+    try:
+        yield run
+    finally:
+        for s, handler in saved.items():  # the tools' mains install their stop handlers
+            signal.signal(s, handler)

@@ -86,61 +86,37 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, tool: str) -> str:
     return lines[0]
 
 
-#: recover needs no ROS: its cases run in process through main(argv), but for this one,
-#: its executable's exit path.
-RECOVER_EXIT_PATH = "recover-no-argument"
-IN_PROCESS = [
-    c for c, (tool, _, _) in CASES.items() if tool == "recover" and c != RECOVER_EXIT_PATH
-]
-PROCESSES = [c for c in CASES if c not in IN_PROCESS]
+#: One case per executable through its real exit path (a fresh interpreter, sys.exit): a
+#: usage error for the player, refused inputs for the others. The rest run in process
+#: through each tool's main(argv), which is what the executable calls.
+EXIT_PATH = ["player-unknown-option", "recorder-bad-storage", "recover-no-argument"]
 
 
-@pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    """Every process case run once, four at a time: case -> (process, before, after)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    # the directories are made here, in the main thread: tmp_path_factory is not thread-safe
-    dirs = {case: tmp_path_factory.mktemp(case) for case in PROCESSES}
-
-    def one(case: str):
-        tool, build, args = CASES[case]
-        d = dirs[case]
-        path = build(d) if build is not None else None
-        before = snapshot(d)
-        proc = run_tool(tool, [a.format(path) for a in args], d)
-        return proc, before, snapshot(d)
-
-    with ThreadPoolExecutor(4) as pool:
-        return dict(zip(PROCESSES, pool.map(one, PROCESSES), strict=True))
-
-
-@pytest.mark.slow  # a ROS tool process per case
-@pytest.mark.parametrize("case", PROCESSES)
-def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, results):
-    tool = CASES[case][0]
-    proc, before, after = results[case]
-    line = assert_one_line_error(proc, tool)
-    assert proc.stdout == b"", proc.stdout
-    assert after == before, line  # nothing made, removed or changed
-
-
-@pytest.mark.parametrize("case", IN_PROCESS)
-def test_bad_input_to_recover_in_process_is_one_line_nonzero(case, tmp_path, monkeypatch, capfd):
-    from wheelarm_bag.recover import main
-
-    _, build, args = CASES[case]
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, in_process, tmp_path):
+    tool, build, args = CASES[case]
     path = build(tmp_path) if build is not None else None
     before = snapshot(tmp_path)
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("WHEELARM_DEBUG", raising=False)
-    capfd.readouterr()
-    code = main([a.format(path) for a in args])  # returns: never a SystemExit
-    out, err = capfd.readouterr()
-    proc = subprocess.CompletedProcess(args, code, out.encode(), err.encode())
-    line = assert_one_line_error(proc, "recover")
-    assert out == "", out
-    assert snapshot(tmp_path) == before, line
+    proc = in_process(tool, [a.format(path) for a in args], tmp_path)
+    line = assert_one_line_error(proc, tool)
+    assert proc.stdout == b"", proc.stdout
+    assert snapshot(tmp_path) == before, line  # nothing made, removed or changed
+
+
+@pytest.mark.parametrize("case", EXIT_PATH)
+def test_the_executable_exits_with_the_code_and_the_line_of_its_main(case, in_process, tmp_path):
+    tool, build, args = CASES[case]
+    (tmp_path / "exe").mkdir()
+    (tmp_path / "main").mkdir()
+    path = build(tmp_path / "exe") if build is not None else None
+    before = snapshot(tmp_path / "exe")
+    proc = run_tool(tool, [a.format(path) for a in args], tmp_path / "exe")
+    line = assert_one_line_error(proc, tool)
+    assert proc.stdout == b"", proc.stdout
+    assert snapshot(tmp_path / "exe") == before, line
+    path = build(tmp_path / "main") if build is not None else None
+    ran = in_process(tool, [a.format(path) for a in args], tmp_path / "main")
+    assert (proc.returncode, proc.stderr) == (ran.returncode, ran.stderr)
 
 
 @pytest.fixture

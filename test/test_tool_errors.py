@@ -11,7 +11,6 @@ the writes; where mounting is not allowed, in-process tests inject the same OSEr
 from __future__ import annotations
 
 import errno
-import importlib
 import json
 import os
 import random
@@ -22,13 +21,12 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from bag_helpers import BAD_INPUTS, a_file, env, good_bag, snapshot
 
-from conftest import REPO_ROOT, next_domain_id
+from conftest import REPO_ROOT, Ran, next_domain_id
 
 TOOLS = {
     "wheelarm": Path(sys.prefix) / "lib" / "wheelarm_tools" / "wheelarm",
@@ -293,53 +291,6 @@ def run_tool(
     return subprocess.run(
         [str(TOOLS[tool]), *args], cwd=cwd, env=env(), capture_output=True, timeout=timeout
     )
-
-
-#: Each tool's main(argv): the executable calls sys.exit(main()) and nothing else.
-MAINS = {
-    "wheelarm": "wheelarm_tools.cli",
-    "report": "wheelarm_tools.report_cli",
-    "demo": "wheelarm_tools.demo",
-    "rerun": "wheelarm_bag.rerun",
-}
-
-
-@dataclass
-class Ran:
-    """What a main(argv) run in this process did, shaped like a CompletedProcess."""
-
-    returncode: int
-    stdout: bytes
-    stderr: bytes
-
-
-@pytest.fixture
-def in_process(monkeypatch, capfd) -> Callable[[str, list[str], Path], Ran]:
-    """in_process(tool, args, cwd): the tool's main(args) in this process, in cwd, with the
-    environment its executable gets (a domain of its own, no WHEELARM_DEBUG); what reached
-    file descriptors 1 and 2 (C code's writes too) and the exit code it returned. A main
-    that raises SystemExit fails the test: main returns the code, its executable exits."""
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    monkeypatch.delenv("WHEELARM_DEBUG", raising=False)
-
-    def run(tool: str, args: list[str], cwd: Path) -> Ran:
-        main = importlib.import_module(MAINS[tool]).main
-        monkeypatch.chdir(cwd)
-        monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
-        capfd.readouterr()
-        try:
-            code = main(list(args))
-        except SystemExit as exc:
-            pytest.fail(f"{tool}: main({args}) raised SystemExit({exc.code!r})")
-        out, err = capfd.readouterr()
-        assert isinstance(code, int), code
-        return Ran(code, out.encode(), err.encode())
-
-    try:
-        yield run
-    finally:
-        for s, handler in saved.items():  # demo's main installs its stop handlers
-            signal.signal(s, handler)
 
 
 def case_args(case: str, path: object) -> list[str]:
@@ -728,7 +679,7 @@ def test_a_stop_signal_while_the_demo_starts_a_child_still_stops_that_child(
     interrupts, tmp_path, monkeypatch
 ):
     """SIGTERM inside Popen (found: an orphaned controller after the interrupted demo)."""
-    from conftest import CONFIG_DIR, next_domain_id
+    from conftest import CONFIG_DIR
     from wheelarm_tools import demo
 
     monkeypatch.setattr(demo, "INTERRUPTS", interrupts)
