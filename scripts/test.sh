@@ -17,4 +17,5 @@ if [ "$workers" != 0 ]; then
     # the modules in conftest's order (LONG_MODULES first), not xdist's (the most tests first)
     xdist=(-n "$workers" --dist loadfile --no-loadscope-reorder)
 fi
-"$venv/bin/python" -m pytest "${xdist[@]}" "$@"
+# the 25 longest steps at the end of the log: where the time of a slow run went
+"$venv/bin/python" -m pytest "${xdist[@]}" --durations=25 "$@"
