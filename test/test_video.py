@@ -195,6 +195,9 @@ def mujoco_run(tmp_path_factory):
 def test_the_main_job_on_mujoco_writes_the_video_and_the_strip(mujoco_run):
     run = Path(mujoco_run["run_dir"])
     assert mujoco_run["physics"] == "mujoco_ideal"
+    # the simulator's log names the plant it steps (not the model's RK4)
+    log = (run / "logs" / "simulator.log").read_text()
+    assert "lockstep simulation, idealised MuJoCo (implicitfast) at 1000 Hz" in log, log[:500]
     files = mujoco_run["files"]
     assert Path(files["video"]) == run / "video.mp4"
     assert Path(files["frames"]) == run / "frames.png"

@@ -232,8 +232,12 @@ class SimulatorNode(Node):
         if cfg.publishes_clock:
             self._publish_clock()
         p = self.params
+        # the plant named as it is: a MuJoCo run is not the model's RK4
+        engine = {"model": "RK4", "mujoco": "MuJoCo", "mujoco_ideal": "idealised MuJoCo"}[p.physics]
+        if p.physics != "model":
+            engine += f" ({p.mujoco_integrator})"
         self.get_logger().info(
-            f"{'lockstep' if cfg.lockstep else 'realtime'} simulation, RK4 at "
+            f"{'lockstep' if cfg.lockstep else 'realtime'} simulation, {engine} at "
             f"{1e9 / cfg.dt_ns:g} Hz, from q1 = {math.degrees(cfg.x0[0]):g} deg, "
             f"q3 = {math.degrees(cfg.x0[2]):g} deg; publishing "
             f"{self._imu_pub.topic_name} ({p.imu_rate_hz:g} Hz), "
