@@ -167,3 +167,31 @@ def test_the_two_candidates_together_are_the_measured_files():
     angles, torque = _torque_and_limit_columns(row, "robust_l5_iw")
     assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0  # at rest
     assert f"{torque['outcomes']['moving']} still moving" in row
+
+
+def test_the_combined_arm_first_row_is_the_measured_files():
+    row = _row("| robust + arm first, λ1 = 5, integral of q3, wheel angle weighted")
+    both, af, design = (
+        load_controller_params(CONFIG_DIR / f"controller_robust_{name}.yaml").to_mapping()
+        for name in ("l5_iw", "af", "l5_iw_af")
+    )
+    window = {k for k in design if k.startswith("arm_first_")}
+    assert {k for k in design if design[k] != both[k]} == window  # nothing else changed
+    assert all(design[k] == af[k] for k in window)
+    mean = _load("arm_first/robust_l5_iw_af_seed31.json")
+    assert mean["outcomes"] == _load("alternatives/robust_l5_iw_seed31.json")["outcomes"]
+    assert f"{_pct(mean['success_rate'])} on seed 31 (the same {mean['successes']} runs" in row
+    torque = _load("arm_first/torque_robust_l5_iw_af.json")
+    assert torque["outcomes"] == _load("alternatives/torque_robust_l5_iw.json")["outcomes"]
+    assert f"({torque['successes']}/{torque['runs']}, the same outcomes" in row
+    (lim,) = _load("arm_first/limits_robust_l5_iw_af.json")["designs"].values()
+    assert lim["starts"] == 1801 and lim["clipped_starts"] == 0
+    assert f"**{lim['upright']} ({_pct(lim['upright_share'])})**, the most of any design" in row
+    others = [
+        _load(f"arm_first/{name}.json")["designs"].values()
+        for name in ("limits", "limits_robust_i_af")
+    ]
+    assert all(lim["upright"] > d["upright"] for ds in others for d in ds)
+    assert f"{lim['upright_arm_above_floor']} with the arm never under the floor" in row
+    spans = [f"{r['from_deg']:g}…{r['to_deg']:g}°".replace("-", "−") for r in lim["failure_ranges"]]
+    assert f"fails {spans[0]} and {spans[1]}" in row
