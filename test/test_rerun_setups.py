@@ -34,7 +34,7 @@ DURATION_S = 6.0
 #: recorded runs cover every setup the node accepts: each feature is in one of them, and the
 #: shipped one (the simulator's own joint_states, velocities from positions) is test_bag_demo's.
 SETUPS = {
-    "one combined IMU rolled 180 and turned 90 deg (no gyro/data), broadcaster-shaped "
+    "one combined IMU rolled 180 and turned 90 deg, no gyro/data, broadcaster-shaped "
     "joint_states with encoder velocities": (
         {"imu_mount_rpy_deg": [180.0, 0.0, 90.0], "joint_states_style": "broadcaster"},
         {
@@ -56,7 +56,11 @@ def _params_file(path: Path, params: dict) -> Path:
     return path
 
 
-@pytest.fixture(scope="module", params=list(SETUPS))
+#: Short test ids (pytest falls back to "recorded0" for the first description).
+IDS = ["combined IMU turned, encoder velocities", "IMU upside down, gyro, position velocities"]
+
+
+@pytest.fixture(scope="module", params=list(SETUPS), ids=IDS)
 def recorded(request, tmp_path_factory):
     sim, ctrl = SETUPS[request.param]
     d = tmp_path_factory.mktemp("setup")
