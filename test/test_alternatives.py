@@ -195,3 +195,54 @@ def test_the_combined_arm_first_row_is_the_measured_files():
     assert f"{lim['upright_arm_above_floor']} with the arm never under the floor" in row
     spans = [f"{r['from_deg']:g}…{r['to_deg']:g}°".replace("-", "−") for r in lim["failure_ranges"]]
     assert f"fails {spans[0]} and {spans[1]}" in row
+
+
+def test_the_worst_corner_rows_are_the_measured_files():
+    row = _row("| robust, λ1 = 5.5, λ2 = 2.5")
+    base, design = (
+        load_controller_params(CONFIG_DIR / f"controller_robust_{name}.yaml").to_mapping()
+        for name in ("l5_iw", "corner")
+    )
+    changed = {k for k in design if design[k] != base[k]}
+    assert changed == {"lambda1", "lambda2", "p_diag", "p_rotation_rad"}, changed
+    assert (design["lambda1"], design["lambda2"]) == (5.5, 2.5)
+    means = {n: _load(f"alternatives/robust_corner_seed{n}.json") for n in (31, 41, 81)}
+    lo, hi = means[31]["ci95_wilson"]
+    assert f"{_pct(means[31]['success_rate'])} ({100 * lo:.1f}–{100 * hi:.1f}) on seed 31" in row
+    assert f"{_pct(means[41]['success_rate'])} at seed 41" in row
+    assert f"{_pct(means[81]['success_rate'])} at seed 81" in row
+    for m in means.values():
+        assert m["runs"] == 1000 and m["successes"] + m["outcomes"]["moving"] == 1000
+    worst = {
+        n: _load(f"alternatives/worstcase_robust_corner{n}.json")
+        for n in ("", "_seed43", "_seed83")
+    }
+    fresh = worst[""]["worst_fresh_noise"]
+    assert fresh["factors"] == {"n1": 1.1, "Kt1": 1.1, "m1": 1.1, "l1": 1.1, "J1": 0.9, "n2": 0.9}
+    assert f"**{100 * fresh['success']:.0f} %** at n1 = Kt1 = m1 = l1 = 1.1, J1 = n2 = 0.9" in row
+    for name, w in worst.items():
+        corners = w["corner_successes"]
+        lowest = min(min(corners), w["worst_fresh_noise"]["success"])
+        assert lowest >= 0.9, name  # the goal of issue 24, held out too
+        assert f"{sum(c < 1 for c in corners)} of 64 corners below 100 %" in row
+    assert f"seed 83: {100 * worst['_seed83']['worst_fresh_noise']['success']:.0f} %" in row
+    angles, torque = _torque_and_limit_columns(row, "robust_corner")
+    assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0  # at rest
+    assert f"{torque['outcomes']['moving']} still moving" in row
+    af = _row("| robust + arm first, λ1 = 5.5, λ2 = 2.5")
+    mean = _load("arm_first/robust_corner_af_seed31.json")
+    assert mean["outcomes"] == means[31]["outcomes"]
+    assert f"the same {mean['successes']} runs as `controller_robust_corner.yaml`" in af
+    assert _load("arm_first/torque_robust_corner_af.json")["outcomes"] == torque["outcomes"]
+    (lim,) = _load("arm_first/limits_robust_corner_af.json")["designs"].values()
+    assert f"**{lim['upright']} ({_pct(lim['upright_share'])})**" in af and lim["starts"] == 1801
+
+
+def test_the_worst_corner_design_holds_assumption_1_and_p_is_analysis_only(robot):
+    from wheelarm_control import stability
+
+    design = load_controller_params(CONFIG_DIR / "controller_robust_corner.yaml")
+    shipped_p = design.replace(p_diag=(40.0, 1.0), p_rotation_rad=0.031415926535897934)
+    assert not stability.assumption1_holds(stability.section4(robot, shipped_p))
+    sec = stability.section4(robot, design)
+    assert stability.assumption1_holds(sec) and round(sec.gamma, 1) == 44.9
