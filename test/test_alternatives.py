@@ -50,16 +50,27 @@ def test_the_paper_estimator_row_is_the_measured_files():
     assert (tuned.dq2_source, tuned.q1_filter_tau_s) == ("gyro", 0.1)
 
 
+def _arm_first_columns(row: str, name: str, mean_of: str, torque_of: str) -> dict:
+    """An arm-first row: inside the window its mean and torque runs are the wrapped design's
+    (files ``mean_of``, ``torque_of``); the row holds those counts. Returns its limits sweep."""
+    mean = _load(f"arm_first/robust_{name}_seed31.json")
+    assert mean["outcomes"] == _load(mean_of)["outcomes"]
+    assert f"{_pct(mean['success_rate'])}" in row and f"the same {mean['successes']} runs" in row
+    torque = _load(f"arm_first/torque_robust_{name}.json")
+    assert torque["outcomes"] == _load(torque_of)["outcomes"]
+    assert f"({torque['successes']}/{torque['runs']}, the same outcomes" in row
+    (lim,) = _load(f"arm_first/limits_robust_{name}.json")["designs"].values()
+    assert lim["starts"] == 1801
+    assert f"**{lim['upright']} ({_pct(lim['upright_share'])})**" in row
+    return lim
+
+
 def test_the_integral_arm_first_row_is_the_measured_files():
     row = _row("| robust + integral of q3, arm first")
-    mean = _load("arm_first/robust_i_af_seed31.json")
-    assert mean["outcomes"] == _load("alternatives/robust_i_seed31.json")["outcomes"]
-    assert f"{_pct(mean['success_rate'])} (the same {mean['successes']} runs" in row
-    torque = _load("arm_first/torque_robust_i_af.json")
-    assert torque["outcomes"] == _load("alternatives/torque_controller_robust_i.json")["outcomes"]
-    assert f"({torque['successes']}/{torque['runs']}, the same outcomes" in row
-    (lim,) = _load("arm_first/limits_robust_i_af.json")["designs"].values()
-    assert f"**{lim['upright']} ({_pct(lim['upright_share'])})**" in row
+    lim = _arm_first_columns(
+        row, "i_af", "alternatives/robust_i_seed31.json",
+        "alternatives/torque_controller_robust_i.json",
+    )  # fmt: skip
     assert f"{lim['upright_arm_above_floor']} with the arm never under the floor" in row
 
 
@@ -178,15 +189,11 @@ def test_the_combined_arm_first_row_is_the_measured_files():
     window = {k for k in design if k.startswith("arm_first_")}
     assert {k for k in design if design[k] != both[k]} == window  # nothing else changed
     assert all(design[k] == af[k] for k in window)
-    mean = _load("arm_first/robust_l5_iw_af_seed31.json")
-    assert mean["outcomes"] == _load("alternatives/robust_l5_iw_seed31.json")["outcomes"]
-    assert f"{_pct(mean['success_rate'])} on seed 31 (the same {mean['successes']} runs" in row
-    torque = _load("arm_first/torque_robust_l5_iw_af.json")
-    assert torque["outcomes"] == _load("alternatives/torque_robust_l5_iw.json")["outcomes"]
-    assert f"({torque['successes']}/{torque['runs']}, the same outcomes" in row
-    (lim,) = _load("arm_first/limits_robust_l5_iw_af.json")["designs"].values()
-    assert lim["starts"] == 1801 and lim["clipped_starts"] == 0
-    assert f"**{lim['upright']} ({_pct(lim['upright_share'])})**, the most of any design" in row
+    lim = _arm_first_columns(
+        row, "l5_iw_af", "alternatives/robust_l5_iw_seed31.json",
+        "alternatives/torque_robust_l5_iw.json",
+    )  # fmt: skip
+    assert lim["clipped_starts"] == 0 and "the most of any design" in row
     others = [
         _load(f"arm_first/{name}.json")["designs"].values()
         for name in ("limits", "limits_robust_i_af")
@@ -230,12 +237,10 @@ def test_the_worst_corner_rows_are_the_measured_files():
     assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0  # at rest
     assert f"{torque['outcomes']['moving']} still moving" in row
     af = _row("| robust + arm first, λ1 = 5.5, λ2 = 2.5")
-    mean = _load("arm_first/robust_corner_af_seed31.json")
-    assert mean["outcomes"] == means[31]["outcomes"]
-    assert f"the same {mean['successes']} runs as `controller_robust_corner.yaml`" in af
-    assert _load("arm_first/torque_robust_corner_af.json")["outcomes"] == torque["outcomes"]
-    (lim,) = _load("arm_first/limits_robust_corner_af.json")["designs"].values()
-    assert f"**{lim['upright']} ({_pct(lim['upright_share'])})**" in af and lim["starts"] == 1801
+    _arm_first_columns(
+        af, "corner_af", "alternatives/robust_corner_seed31.json",
+        "alternatives/torque_robust_corner.json",
+    )  # fmt: skip
 
 
 def test_the_worst_corner_design_holds_assumption_1_and_p_is_analysis_only(robot):
