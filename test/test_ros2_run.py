@@ -153,16 +153,18 @@ class Robot:
 
 
 #: What a stalled machine does to a real-time loop: a controller faults on a stale sensor
-#: (this shared VM at times stops a process for seconds). A real-time run is tried again
-#: once on that fault alone; any other failure, or a second one, fails the test.
+#: (this shared VM at times stops a process for seconds). A real-time run is tried again,
+#: up to twice, on that fault alone; any other failure, or a third one, fails the test.
 STALE_FAULT = "stale: last received"
+#: The wait before a real-time run is tried again [s, wall].
+RETRY_PAUSE_S = 5.0
 #: What the logs say when the machine, not the stack, stalled a real-time run: a
 #: controller's stale-sensor fault, or the simulator behind the wall clock.
 MACHINE_STALLED = (STALE_FAULT, REALTIME_BEHIND)
 
 
 def run_until_standing(
-    ros: Any, procs: Procs, start: Callable[[str], list[Robot]], attempts: int = 2
+    ros: Any, procs: Procs, start: Callable[[str], list[Robot]], attempts: int = 3
 ) -> list[Robot]:
     """start(tag) starts the processes and returns the robots to watch; wait until all stand."""
     for attempt in range(attempts):
@@ -187,6 +189,9 @@ def run_until_standing(
             stacklevel=2,
         )
         procs.restart()
+        # a pause before the next try: the load that stalled this one (the other worker's
+        # study, say) often lasts seconds, and a try at once met it again in CI
+        time.sleep(RETRY_PAUSE_S)
     raise AssertionError("unreachable")
 
 

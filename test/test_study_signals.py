@@ -163,3 +163,36 @@ def test_only_a_handler_set_on_purpose_is_swapped_while_a_worker_starts(monkeypa
         for s, h in saved.items():
             set_handler(s, h)
     assert swapped == [signal.SIGTERM, signal.SIGTERM]  # swapped out, then back
+
+
+#: CPython's gh-107219 race made deterministic: futures cancelled as a stopped pool.map
+#: cancels them, then the worker ended, so the pool's manager thread marks the cancelled
+#: futures failed (InvalidStateError on Python 3.11). HOOK=0 keeps Python's own hook.
+RACE = """
+import os, sys, threading, time
+from wheelarm_sim import sweep
+previous = threading.excepthook
+pool = sweep.process_pool(1)
+if os.environ["HOOK"] == "0":
+    threading.excepthook = previous = sweep._previous_excepthook
+futures = [pool.submit(time.sleep, 5) for _ in range(6)]
+time.sleep(1.0)  # the first task runs; the rest wait in the pool
+print(sum(f.cancel() for f in futures), "cancelled", flush=True)
+for p in list(pool._processes.values()):
+    p.kill()
+time.sleep(2.0)  # the manager thread sees the pool broken and fails what is pending
+"""
+
+
+@pytest.mark.parametrize("hook", ["0", "1"])
+def test_a_stopped_pool_prints_no_traceback_of_pythons_cancelled_future_race(hook):
+    out = subprocess.run(
+        [sys.executable, "-c", RACE], env={**os.environ, "HOOK": hook},
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.split()[0]) >= 1, out.stdout  # the race's precondition held
+    if sys.version_info >= (3, 12) or hook == "1":  # fixed upstream; or the hook drops it
+        assert "Traceback" not in out.stderr, out.stderr
+    else:  # the race this guards against, on this Python
+        assert "InvalidStateError" in out.stderr, out.stderr

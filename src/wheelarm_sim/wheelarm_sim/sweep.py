@@ -14,7 +14,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import InvalidStateError, ProcessPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
@@ -186,6 +186,23 @@ def _worker_init() -> None:
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
+_previous_excepthook = threading.excepthook
+
+
+def _ignore_cancelled_future_race(args: threading.ExceptHookArgs) -> None:
+    """threading.excepthook without CPython's gh-107219 race (fixed upstream in 3.12).
+
+    A stopped ``pool.map`` cancels its pending futures; when the workers are then ended,
+    the pool's manager thread marks every pending future failed, and on a cancelled one
+    Python 3.11 raises InvalidStateError there: a traceback on stderr after the tool's
+    one stop line. That exception of that thread is dropped; every other goes on.
+    """
+    if isinstance(args.exc_value, InvalidStateError) and (
+        type(args.thread).__name__ == "_ExecutorManagerThread"
+    ):
+        return
+    _previous_excepthook(args)
+
 
 class StoppablePool(ProcessPoolExecutor):
     """A ProcessPoolExecutor that, left by an exception (a stop signal: KeyboardInterrupt),
@@ -251,8 +268,10 @@ def process_pool(max_workers: int) -> StoppablePool:
     Never ``fork`` the caller: it may hold DDS threads (an rclpy node, a test
     harness), and a forked copy of a threaded process can die or deadlock. The workers
     ignore SIGINT, and an exception (a stop signal) leaving the ``with`` block ends them
-    at once (:class:`StoppablePool`).
+    at once (:class:`StoppablePool`), with no traceback of Python's own race in doing so
+    (:func:`_ignore_cancelled_future_race`).
     """
+    threading.excepthook = _ignore_cancelled_future_race
     return StoppablePool(
         max_workers=max_workers,
         mp_context=multiprocessing.get_context("forkserver"),
