@@ -171,10 +171,9 @@ def test_only_a_handler_set_on_purpose_is_swapped_while_a_worker_starts(monkeypa
 RACE = """
 import os, sys, threading, time
 from wheelarm_sim import sweep
-previous = threading.excepthook
 pool = sweep.process_pool(1)
 if os.environ["HOOK"] == "0":
-    threading.excepthook = previous = sweep._previous_excepthook
+    threading.excepthook = sweep._previous_excepthook  # Python's own, as before the pool
 futures = [pool.submit(time.sleep, 5) for _ in range(6)]
 time.sleep(1.0)  # the first task runs; the rest wait in the pool
 print(sum(f.cancel() for f in futures), "cancelled", flush=True)

@@ -186,6 +186,8 @@ def _worker_init() -> None:
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
+#: The hook :func:`_ignore_cancelled_future_race` passes every other exception to (the one
+#: in place when :func:`process_pool` installed it).
 _previous_excepthook = threading.excepthook
 
 
@@ -271,7 +273,12 @@ def process_pool(max_workers: int) -> StoppablePool:
     at once (:class:`StoppablePool`), with no traceback of Python's own race in doing so
     (:func:`_ignore_cancelled_future_race`).
     """
-    threading.excepthook = _ignore_cancelled_future_race
+    global _previous_excepthook
+    if threading.excepthook is not _ignore_cancelled_future_race:
+        _previous_excepthook, threading.excepthook = (
+            threading.excepthook,
+            _ignore_cancelled_future_race,
+        )
     return StoppablePool(
         max_workers=max_workers,
         mp_context=multiprocessing.get_context("forkserver"),
