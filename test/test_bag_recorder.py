@@ -135,6 +135,10 @@ def test_every_message_recorded_and_bag_closed_on(sig, ros, ros_env, tmp_path):
 
 
 @pytest.mark.slow  # a recorder process killed
+# One rerun: the bound is on wall time, and a machine that starves the recorder (two test
+# workers and their studies on two cores) once left it 1.77 s behind what was published.
+# A recorder that loses more than a second every time still fails.
+@pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize("extra", [(), ("--split-period-s", "0.5")], ids=["one-file", "split"])
 def test_sigkill_loses_at_most_the_last_second(ros, ros_env, tmp_path, extra):
     bag = tmp_path / "bag"
