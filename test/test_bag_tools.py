@@ -12,6 +12,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from bag_helpers import (
@@ -92,30 +93,30 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, tool: str) -> str:
 EXIT_PATH = ["player-unknown-option", "recorder-bad-storage", "recover-no-argument"]
 
 
-@pytest.mark.parametrize("case", list(CASES))
-def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, in_process, tmp_path):
+def check_case(case: str, run: Callable, d: Path) -> Any:
+    """Run ``case`` in directory d with ``run(tool, args, cwd)``: one error line, nothing
+    on stdout, nothing made, removed or changed in d. Returns what ran."""
     tool, build, args = CASES[case]
-    path = build(tmp_path) if build is not None else None
-    before = snapshot(tmp_path)
-    proc = in_process(tool, [a.format(path) for a in args], tmp_path)
+    path = build(d) if build is not None else None
+    before = snapshot(d)
+    proc = run(tool, [a.format(path) for a in args], d)
     line = assert_one_line_error(proc, tool)
     assert proc.stdout == b"", proc.stdout
-    assert snapshot(tmp_path) == before, line  # nothing made, removed or changed
+    assert snapshot(d) == before, line
+    return proc
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_is_one_line_nonzero_and_leaves_nothing(case, in_process, tmp_path):
+    check_case(case, in_process, tmp_path)
 
 
 @pytest.mark.parametrize("case", EXIT_PATH)
 def test_the_executable_exits_with_the_code_and_the_line_of_its_main(case, in_process, tmp_path):
-    tool, build, args = CASES[case]
     (tmp_path / "exe").mkdir()
     (tmp_path / "main").mkdir()
-    path = build(tmp_path / "exe") if build is not None else None
-    before = snapshot(tmp_path / "exe")
-    proc = run_tool(tool, [a.format(path) for a in args], tmp_path / "exe")
-    line = assert_one_line_error(proc, tool)
-    assert proc.stdout == b"", proc.stdout
-    assert snapshot(tmp_path / "exe") == before, line
-    path = build(tmp_path / "main") if build is not None else None
-    ran = in_process(tool, [a.format(path) for a in args], tmp_path / "main")
+    proc = check_case(case, run_tool, tmp_path / "exe")
+    ran = check_case(case, in_process, tmp_path / "main")
     assert (proc.returncode, proc.stderr) == (ran.returncode, ran.stderr)
 
 

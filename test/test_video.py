@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from ros_helpers import demo_failure
 
 from wheelarm_control import share
 from wheelarm_control.params import load_robot_params
@@ -187,8 +188,9 @@ def _demo(runs: Path, *args: str, env: dict[str, str] | None = None) -> subproce
 
 @pytest.fixture(scope="module")
 def mujoco_run(tmp_path_factory):
-    out = _demo(tmp_path_factory.mktemp("runs"), "--duration-s", "8", "--physics", "mujoco_ideal")
-    assert out.returncode == 0, out.stderr.decode()[-3000:]
+    runs = tmp_path_factory.mktemp("runs")
+    out = _demo(runs, "--duration-s", "8", "--physics", "mujoco_ideal")
+    assert out.returncode == 0, demo_failure(out, runs)
     return json.loads(out.stdout)
 
 
@@ -244,7 +246,7 @@ def test_report_video_without_egl_is_one_line_and_the_report(mujoco_run, tmp_pat
 
 def test_the_main_job_without_egl_says_so_in_one_line_and_goes_on(tmp_path):
     out = _demo(tmp_path, "--duration-s", "8", "--physics", "mujoco_ideal", env=NO_EGL)
-    assert out.returncode == 0, out.stderr.decode()[-3000:]  # upright, as with the video
+    assert out.returncode == 0, demo_failure(out, tmp_path)  # upright, as with the video
     lines = out.stderr.decode().splitlines()
     assert len(lines) == 1 and lines[0].startswith("demo: no video: no offscreen OpenGL"), lines
     summary = json.loads(out.stdout)
