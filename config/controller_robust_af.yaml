@@ -42,6 +42,7 @@
     eso_d_max_rad_s2: 40.0
     reaching_i_frac: 0.95
     lqr_q3_integral_weight: 0.0
+    lqr_velocity_filter_tau_s: 0.0
     sta_k1: [3.8, 3.5]
     sta_k2: [7.2, 6.1]
     sta_v_max_rad_s2: 40.0

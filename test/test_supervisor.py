@@ -177,3 +177,58 @@ def test_batch_step_matches_supervisor_step(cfg) -> None:
         np.testing.assert_equal(out.state.switch_time_s[i], ref.state.switch_time_s)
     assert np.count_nonzero(out.state.mode[:10] == Mode.LQR) == 10
     assert out.state.mode[10] == Mode.FAULT and out.state.mode[11] == Mode.FAULT
+
+
+# ------------------------------------------------------------------ the LQR's velocity low-pass
+
+
+def test_the_lqr_velocity_low_pass_acts_on_dq2_dq3_from_the_estimate_at_the_switch(robot, ctrl):
+    tau_s = 0.05
+    cfg = make_config(robot, ctrl.replace(lqr_velocity_filter_tau_s=tau_s))
+    plain = make_config(robot, ctrl)
+    out = step(cfg, initial_state(), NEAR, 4.9)
+    # the switch tick commands as the plain design does; the low-pass starts there
+    np.testing.assert_allclose(out.u_a, step(plain, initial_state(), NEAR, 4.9).u_a, rtol=1e-15)
+    assert out.state.lqr_v == (NEAR[4], NEAR[5])
+    nxt = (0.04, 1.31, 0.01, 0.02, 0.5, -0.4)  # a jump of dq2 and dq3 (noise)
+    out2 = step(cfg, out.state, nxt, 4.91)
+    a = 0.01 / (tau_s + 0.01)
+    v = (NEAR[4] + a * (nxt[4] - NEAR[4]), NEAR[5] + a * (nxt[5] - NEAR[5]))
+    assert out2.state.lqr_v == pytest.approx(v, rel=1e-12)
+    xr = np.array([0.0, NEAR[1], 0.0, 0.0, 0.0, 0.0])
+    seen = np.array([*nxt[:4], *v])
+    np.testing.assert_allclose(out2.u_a, -cfg.K_lq @ (seen - xr), rtol=1e-12)
+    # a sixth of the jump reaches the command, not all of it
+    raw = -cfg.K_lq @ (np.array(nxt) - xr)
+    assert abs(out2.u_a[1] - out.u_a[1]) < abs(raw[1] - out.u_a[1])
+    # off (the default): no filter state, the raw estimate
+    off = step(plain, initial_state(), NEAR, 4.9).state
+    assert off.lqr_v == () and step(plain, off, nxt, 4.91).state.lqr_v == ()
+    np.testing.assert_allclose(step(plain, off, nxt, 4.91).u_a, raw, rtol=1e-12)
+
+
+def test_the_lqr_velocity_low_pass_is_carried_alike_by_the_scalar_and_batched_machines(
+    robot, ctrl
+) -> None:
+    tuned = ctrl.replace(lqr_velocity_filter_tau_s=0.08, lqr_q3_integral_weight=40.0)
+    cfg = make_config(robot, tuned)
+    g = np.random.default_rng(9)
+    n, ticks = 6, 40
+    xs = g.normal(0.0, 0.02, (ticks, n, 6))
+    xs[:, :, 4:6] += g.normal(0.0, 0.5, (ticks, n, 2))  # noisy velocities
+    for j in range(n):  # run j leans 0.6 rad for its first 3 j ticks: the runs switch apart
+        xs[: 3 * j, j, 0] += 0.6
+    states = [initial_state() for _ in range(n)]
+    bstate = supervisor.initial_batch_state(n)
+    for k in range(ticks):
+        bout = supervisor.step_batch(cfg, bstate, xs[k], 0.01 * k)
+        for j in range(n):
+            out = step(cfg, states[j], tuple(xs[k, j]), 0.01 * k)
+            np.testing.assert_allclose(bout.u[j], out.u_a, rtol=1e-12, atol=1e-12)
+            assert bout.state.mode[j] == out.state.mode
+            if out.state.lqr_v:
+                np.testing.assert_allclose(bout.state.lqr_v[j], out.state.lqr_v, rtol=1e-12)
+            states[j] = out.state
+        bstate = bout.state
+    assert all(s.mode == Mode.LQR for s in states)
+    assert len({s.switch_time_s for s in states}) == n  # each from its own switch

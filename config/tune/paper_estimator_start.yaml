@@ -51,6 +51,7 @@
     eso_d_max_rad_s2: 40.0       # robust law: bound of the estimated disturbance [rad/s^2]
     reaching_i_frac: 0.0         # robust law: reaching term kept within this share of the limits; 0 = off
     lqr_q3_integral_weight: 0.0
+    lqr_velocity_filter_tau_s: 0.0
     sta_k1: [3.8, 3.5]           # super-twisting law: gains of |s|^(1/2) sgn(s) [(rad/s^3)^(1/2)]
     sta_k2: [7.2, 6.1]           # super-twisting law: gains of the integral of sgn(s) [rad/s^3]
     sta_v_max_rad_s2: 40.0       # super-twisting law: bound of its integral v [rad/s^2]

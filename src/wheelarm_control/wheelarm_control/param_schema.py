@@ -355,6 +355,13 @@ CONTROLLER_SCHEMA: dict[str, ParamSpec] = {
         0.0,
         1e6,
     ),
+    "lqr_velocity_filter_tau_s": ParamSpec(
+        0.0,
+        "LQR: time constant of a first-order low-pass on the estimated dq2 and dq3 the LQR "
+        "acts on, from the switch (sensor noise out of the balancing command) [s]; 0 = off",
+        0.0,
+        1.0,
+    ),
     "sta_k1": ParamSpec(
         [3.8, 3.5],
         "super-twisting law: gain k1 of k1 |s_i|^(1/2) sgn(s_i) for s1, s2 "

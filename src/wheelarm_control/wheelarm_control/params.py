@@ -253,6 +253,8 @@ class ControllerParams:
     """Robust law: share of the current limits the reaching term may fill [-]; 0 = off."""
     lqr_q3_integral_weight: float = 0.0
     """LQR: weight of the integral of q3 in the LQR cost (integral action); 0 = off."""
+    lqr_velocity_filter_tau_s: float = 0.0
+    """LQR: low-pass time constant of the dq2, dq3 the LQR acts on [s], >= 0; 0 = off."""
     sta_k1: tuple[float, float] = (3.8, 3.5)
     """Super-twisting law: gains of |s_i|^(1/2) sgn(s_i) per channel [(rad/s^3)^(1/2)], > 0."""
     sta_k2: tuple[float, float] = (7.2, 6.1)

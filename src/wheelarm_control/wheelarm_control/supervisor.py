@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from .controller_config import ControllerConfig
 from .errors import ShapeError
+from .params import ControllerParams
 
 __all__ = [
     "BatchOutput",
@@ -83,6 +84,9 @@ class SupervisorState:
     law_z : tuple of floats
         The state of a stateful level-1 law in SMC (its observer); ``()`` = fresh
         (at activation) and in every other mode and law.
+    lqr_v : tuple of floats, rad/s
+        In LQR with ``lqr_velocity_filter_tau_s > 0``: the low-passed (dq2, dq3) the LQR
+        acts on, from the estimate at the switch; ``()`` otherwise.
     """
 
     mode: Mode
@@ -90,6 +94,7 @@ class SupervisorState:
     switch_time_s: float = math.nan
     fault_reason: str = ""
     law_z: tuple[float, ...] = ()
+    lqr_v: tuple[float, ...] = ()
 
 
 class StepOutput(NamedTuple):
@@ -154,6 +159,12 @@ _NAN = math.nan
 _isfinite = math.isfinite
 # Module constants: an IntEnum member lookup (Mode.SMC) costs ~0.1 us on Python 3.11.
 _M_IDLE, _M_SMC, _M_LQR, _M_FAULT = Mode.IDLE, Mode.SMC, Mode.LQR, Mode.FAULT
+
+
+def _lqr_filter_gain(ctrl: ControllerParams) -> float:
+    """a of the LQR's velocity low-pass v += a (raw - v): backward Euler over one period."""
+    period_s = 1.0 / ctrl.rate_hz
+    return period_s / (ctrl.lqr_velocity_filter_tau_s + period_s)
 
 
 def _lqr_u(cfg: ControllerConfig, x: tuple[float, ...], q2_ref: float) -> tuple[float, float]:
@@ -236,20 +247,31 @@ def step(
                 and abs(xf[2]) < ctrl.switch_q3_rad
                 and (abs(xf[4]) < ctrl.switch_dq2_rad_s or not law.switch_on_dq2)
             ):
-                state = SupervisorState(_M_LQR, xf[1], float(t_s), "")
+                lqr_v = (xf[4], xf[5]) if ctrl.lqr_velocity_filter_tau_s > 0.0 else ()
+                state = SupervisorState(_M_LQR, xf[1], float(t_s), "", (), lqr_v)
                 u1, u2 = _lqr_u(cfg, xf, xf[1])
             else:
                 u1, u2 = res.u1, res.u2
                 det_B = res.det_B
         else:  # LQR
             th, dth, s1, s2 = law.surface(xf)
-            u1, u2 = _lqr_u(cfg, xf, state.q2_ref_rad)
+            lqr_v = state.lqr_v
+            xl = xf
+            if ctrl.lqr_velocity_filter_tau_s > 0.0:  # the wheels' sensor noise out of u
+                a = _lqr_filter_gain(ctrl)
+                v2, v3 = lqr_v or (xf[4], xf[5])
+                lqr_v = (v2 + a * (xf[4] - v2), v3 + a * (xf[5] - v3))
+                xl = (*xf[:4], *lqr_v)
+            u1, u2 = _lqr_u(cfg, xl, state.q2_ref_rad)
+            z_next = state.law_z
             if cfg.K_z != (0.0, 0.0):  # integral action: z = int q3 dt from the switch
                 z = state.law_z[0] if state.law_z else 0.0
                 u1 -= cfg.K_z[0] * z
                 u2 -= cfg.K_z[1] * z
+                z_next = (z + xf[2] / ctrl.rate_hz,)
+            if lqr_v or z_next:
                 state = SupervisorState(
-                    mode, state.q2_ref_rad, state.switch_time_s, "", (z + xf[2] / ctrl.rate_hz,)
+                    mode, state.q2_ref_rad, state.switch_time_s, "", z_next, lqr_v
                 )
     except (ArithmeticError, ValueError) as err:  # overflow inside the law: never a NaN out
         new = fault(state, f"{mode.name}: arithmetic error in the control law: {err}")
@@ -288,12 +310,16 @@ class BatchState(NamedTuple):
     law_z : ndarray (N, law.state_size) or None
         The state of a stateful level-1 law (NaN rows = fresh; the LQR's integral in
         column 0); None = all fresh.
+    lqr_v : ndarray (N, 2) or None, rad/s
+        The LQR's low-passed (dq2, dq3) (``lqr_velocity_filter_tau_s > 0``; NaN rows
+        before the switch); None = none yet.
     """
 
     mode: NDArray[np.int8]
     q2_ref_rad: NDArray[np.float64]
     switch_time_s: NDArray[np.float64]
     law_z: NDArray[np.float64] | None = None
+    lqr_v: NDArray[np.float64] | None = None
 
 
 class BatchOutput(NamedTuple):
@@ -369,6 +395,8 @@ def step_batch(
 
     u = np.zeros((x.shape[0], 2))
     law_z = state.law_z
+    lqr_v = state.lqr_v
+    filtered = ctrl.lqr_velocity_filter_tau_s > 0.0
     lvl1 = np.flatnonzero(mode == _SMC)
     if lvl1.size:
         xi = xs[lvl1]
@@ -397,9 +425,23 @@ def step_batch(
         mode[swi] = _LQR
         q2_ref[swi] = xs[swi, 1]
         ts[swi] = float(t_s)
+        if filtered and swi.size:  # the low-pass starts from the estimate at the switch
+            lqr_v = np.full((x.shape[0], 2), math.nan) if lqr_v is None else lqr_v.copy()
+            lqr_v[swi] = xs[swi, 4:6]
     lqr = np.flatnonzero((mode == _LQR) & (state.mode == _LQR))
     if lqr.size:
-        u[lqr] = _lqr_batch(cfg, xs[lqr], q2_ref[lqr])
+        xl = xs[lqr]
+        if filtered:
+            if lqr_v is None:
+                lqr_v = np.full((x.shape[0], 2), math.nan)
+            elif lqr_v is state.lqr_v:
+                lqr_v = lqr_v.copy()
+            prev = np.where(np.isnan(lqr_v[lqr]), xl[:, 4:6], lqr_v[lqr])
+            v = prev + _lqr_filter_gain(ctrl) * (xl[:, 4:6] - prev)
+            lqr_v[lqr] = v
+            xl = xl.copy()
+            xl[:, 4:6] = v
+        u[lqr] = _lqr_batch(cfg, xl, q2_ref[lqr])
         if cfg.K_z != (0.0, 0.0):  # integral action (z in law_z[:, 0]; NaN = 0)
             law_z = np.full((x.shape[0], 1), math.nan) if law_z is None else law_z.copy()
             z = np.nan_to_num(law_z[lqr, 0])
@@ -410,7 +452,7 @@ def step_batch(
         mode[bad] = _FAULT
         u[bad] = 0.0
     uc, sat = _clip_batch(cfg, u)
-    return BatchOutput(uc, sat, BatchState(mode, q2_ref, ts, law_z))
+    return BatchOutput(uc, sat, BatchState(mode, q2_ref, ts, law_z, lqr_v))
 
 
 def law_batch(
