@@ -251,3 +251,65 @@ def test_the_worst_corner_design_holds_assumption_1_and_p_is_analysis_only(robot
     assert not stability.assumption1_holds(stability.section4(robot, shipped_p))
     sec = stability.section4(robot, design)
     assert stability.assumption1_holds(sec) and round(sec.gamma, 1) == 44.9
+
+
+#: ``--n-final`` of the worst-case commands in ALTERNATIVES.md: fresh draws per start at the
+#: worst point, beside the ``draws`` per start of the corner search (in the JSON).
+N_FINAL = 10
+
+
+def _pooled_worst(w: dict) -> float:
+    """The worst point's success over all its draws: the search's and the fresh ones."""
+    n_search = w["draws"] * len(w["q3_0_deg"])
+    n_fresh = N_FINAL * len(w["q3_0_deg"])
+    assert w["worst"]["factors"] == w["worst_fresh_noise"]["factors"]
+    won = w["worst"]["success"] * n_search + w["worst_fresh_noise"]["success"] * n_fresh
+    return won / (n_search + n_fresh)
+
+
+def test_the_four_goals_rows_are_the_measured_files():
+    row = _row("| robust, LQR velocity low-pass")
+    base, design = (
+        load_controller_params(CONFIG_DIR / f"controller_robust_{name}.yaml").to_mapping()
+        for name in ("corner", "corner_lf")
+    )
+    assert {k for k in design if design[k] != base[k]} == {"lqr_velocity_filter_tau_s"}
+    assert design["lqr_velocity_filter_tau_s"] == 0.1
+    means = {n: _load(f"alternatives/robust_corner_lf_seed{n}.json") for n in (31, 41, 61, 81)}
+    for n, m in means.items():
+        assert (m["runs"], m["seed"], m["mismatch"]) == (1000, n, 0.1)
+    lo, hi = means[31]["ci95_wilson"]
+    ci = f"({100 * lo:.1f}–{100 * hi:.1f})"
+    assert f"**{_pct(means[31]['success_rate'])}** {ci} on seed 31" in row
+    for n in (41, 81):
+        assert f"**{_pct(means[n]['success_rate'])}** at seed {n}" in row
+    assert f"seed 61: {_pct(means[61]['success_rate'])}" in row
+    # issue 24's goal, on the seeds the choice did not see
+    assert min(means[n]["success_rate"] for n in (31, 41, 81)) >= 0.98
+    corner = {n: _load(f"alternatives/robust_corner_seed{n}.json") for n in (31, 41, 81)}
+    assert all(means[n]["successes"] > corner[n]["successes"] for n in corner)
+    for m in (*means.values(), *corner.values()):  # the misses: wheels still moving at 15 s
+        assert m["outcomes"]["moving"] >= m["runs"] - m["successes"] - 1
+    true_state = _load("alternatives/robust_corner_seed31_true_state.json")
+    assert true_state["sensors"] is None and true_state["successes"] == 1000
+    worst = {
+        n: _load(f"alternatives/worstcase_robust_corner_lf{n}.json")
+        for n in ("", "_seed43", "_seed83")
+    }
+    for name, w in worst.items():
+        pooled = _pooled_worst(w)
+        assert pooled >= 0.9, name  # the goal of issue 24, held out too
+        n_all = (w["draws"] + N_FINAL) * len(w["q3_0_deg"])
+        assert f"{round(pooled * n_all)} of its {n_all} draws" in row, name
+        assert f"{sum(c < 1 for c in w['corner_successes'])} of 64 corners below 100 %" in row
+    fresh = worst[""]["worst_fresh_noise"]
+    assert f"**{100 * fresh['success']:.0f} %** on fresh noise" in row
+    angles, torque = _torque_and_limit_columns(row, "robust_corner_lf")
+    assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0  # at rest
+    assert f"{torque['outcomes']['moving']} still moving" in row
+    af = _row("| robust + arm first, LQR velocity low-pass")
+    lim = _arm_first_columns(
+        af, "corner_lf_af", "alternatives/robust_corner_lf_seed31.json",
+        "alternatives/torque_robust_corner_lf.json",
+    )  # fmt: skip
+    assert lim["upright_share"] >= 0.75 and lim["clipped_starts"] == 0

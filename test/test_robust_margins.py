@@ -67,35 +67,31 @@ def _real(p: complex) -> float:
     return p.real
 
 
-def test_every_figure_of_the_stability_section_is_what_the_code_computes(table, robot, shipped):
-    T = 1.0 / shipped.rate_hz
-    w = shipped.eso_bandwidth_rad_s
-    k = (shipped.k1, shipped.k2)
-    mu_low = 0.649  # the smallest real part of the measured mu (the table's text)
-    d95 = [float(v) for v in table["delta_p95"]]
-    dmax = [float(v) for v in table["delta_max"]]
+def _derived(robot, design, d95: list[float], dmax: list[float], mu_low: float) -> dict:
+    """The figures the section derives for one design from its measured rates and mu."""
+    w = design.eso_bandwidth_rad_s
+    wT = w / design.rate_hz
+    k = (design.k1, design.k2)
     ebar95 = [eso_steady_error(d, w) for d in d95]
-    computed = {
-        "wT_limit": [ESO_WT_STABLE],
-        "poles_w25": [_real(p) for p in eso_poles(25.0 * T)],
-        "poles_shipped": [_real(p) for p in eso_poles(w * T)],
-        "poles_cap": [_real(p) for p in eso_poles(0.4)],
-        "mu_max_shipped": [eso_mu_max(w * T)],
-        "radius_mu_low": [eso_radius(w * T, mu_low)],
-        "ebar_p95": ebar95,
-        "ebar_p95_mu_low": [eso_steady_error(d95[0], w, mu_low)],
-        "ebar_max": [eso_steady_error(d, w) for d in dmax],
-        "layer_p95": [boundary_layer(e, ki, shipped.c) for e, ki in zip(ebar95, k, strict=True)],
-        "alpha_min_mu_low": [eso_steady_error(d95[0], w, mu_low) / k[0]],
-        "u_eq_start": list(u_eq(robot, shipped, start_state(math.radians(-120.0)))),
-    }
     q3 = np.radians(np.linspace(-180.0, 0.0, 1801))
     x = np.zeros((q3.size, 6))
     x[:, 0] = math.pi / 2
     x[:, 2] = q3
-    ue = u_eq(robot, shipped, x)
-    inside = (np.abs(ue[:, 0]) <= shipped.i_max_arm_a) & (np.abs(ue[:, 1]) <= shipped.i_max_wheel_a)
-    computed["u_eq_inside_starts"] = [float(np.count_nonzero(inside))]
+    ue = u_eq(robot, design, x)
+    inside = (np.abs(ue[:, 0]) <= design.i_max_arm_a) & (np.abs(ue[:, 1]) <= design.i_max_wheel_a)
+    return {
+        "radius_mu_low": [eso_radius(wT, mu_low)],
+        "ebar_p95": ebar95,
+        "ebar_p95_mu_low": [eso_steady_error(d95[0], w, mu_low)],
+        "ebar_max": [eso_steady_error(d, w) for d in dmax],
+        "layer_p95": [boundary_layer(e, ki, design.c) for e, ki in zip(ebar95, k, strict=True)],
+        "alpha_min_mu_low": [eso_steady_error(d95[0], w, mu_low) / k[0]],
+        "u_eq_start": list(u_eq(robot, design, start_state(math.radians(-120.0)))),
+        "u_eq_inside_starts": [float(np.count_nonzero(inside))],
+    }
+
+
+def _holds(table: dict[str, list[str]], computed: dict[str, list[float]]) -> None:
     for key, values in computed.items():
         doc = table[key]
         assert len(doc) == len(values), key
@@ -104,8 +100,42 @@ def test_every_figure_of_the_stability_section_is_what_the_code_computes(table, 
                 assert abs(float(dv) - cv) < 0.5, (key, dv, cv)
             else:
                 assert _close(dv, cv), (key, dv, cv)
+
+
+def test_every_figure_of_the_stability_section_is_what_the_code_computes(table, robot, shipped):
+    T = 1.0 / shipped.rate_hz
+    w = shipped.eso_bandwidth_rad_s
+    k = (shipped.k1, shipped.k2)
+    mu_low = 0.649  # the smallest real part of the measured mu (the table's text)
+    d95 = [float(v) for v in table["delta_p95"]]
+    dmax = [float(v) for v in table["delta_max"]]
+    computed = {
+        "wT_limit": [ESO_WT_STABLE],
+        "poles_w25": [_real(p) for p in eso_poles(25.0 * T)],
+        "poles_shipped": [_real(p) for p in eso_poles(w * T)],
+        "poles_cap": [_real(p) for p in eso_poles(0.4)],
+        "mu_max_shipped": [eso_mu_max(w * T)],
+        **_derived(robot, shipped, d95, dmax, mu_low),
+    }
+    _holds(table, computed)
     # what the text says of them: the peak rate breaks the margin of channel 1 only
     assert computed["ebar_max"][0] > k[0] and computed["ebar_max"][1] < k[1]
+
+
+def test_the_four_goals_designs_figures_are_what_the_code_computes(table, robot, shipped):
+    from wheelarm_control import stability
+
+    design = load_controller_params(CONFIG_DIR / "controller_robust_corner_lf.yaml")
+    # the observer's own figures (poles, limits) are the shipped design's: same w, T, k, c
+    for name in ("eso_bandwidth_rad_s", "rate_hz", "k1", "k2", "c"):
+        assert getattr(design, name) == getattr(shipped, name), name
+    mu_low = float(table["mu_real_lf"][0])
+    d95 = [float(v) for v in table["delta_p95_lf"]]
+    dmax = [float(v) for v in table["delta_max_lf"]]
+    computed = _derived(robot, design, d95, dmax, mu_low)
+    computed["gamma"] = [stability.section4(robot, design).gamma]
+    _holds(table, {f"{key}_lf": values for key, values in computed.items()})
+    assert computed["ebar_max"][0] > design.k1 and computed["ebar_max"][1] < design.k2
 
 
 @pytest.mark.parametrize("wT", [0.05, 0.159, 0.25, 0.4, 0.7])
