@@ -198,6 +198,32 @@ def test_readme_figures() -> None:
     assert (mj_robust["physics"], mj_robust["mismatch"]) == ("mujoco", 0.1)
     worst = load("worstcase/worstcase.json")["worst_fresh_noise"]
     check(quoted(text, rf"stands up in {NUM} % of its runs")[1], worst["success"], 100)
+    # the design shipped as robust since issue 24, and its four goals
+    held_out = [load(f"alternatives/robust_corner_lf_seed{n}.json") for n in (31, 41, 81)]
+    m = quoted(text, rf"goals: {NUM}–{NUM} % at ±10 % on three held-out seeds, {NUM} of {NUM} runs")
+    check(m[1], min(r["success_rate"] for r in held_out), 100)
+    check(m[2], max(r["success_rate"] for r in held_out), 100)
+    worst_points = [
+        load(f"alternatives/worstcase_robust_corner_lf{n}.json") for n in ("", "_seed43", "_seed83")
+    ]
+    won = [
+        w["worst"]["success"] * w["draws"] * 3 + w["worst_fresh_noise"]["success"] * 10 * 3
+        for w in worst_points
+    ]  # the search's draws and the 10 fresh ones per start (ALTERNATIVES.md's commands)
+    assert (int(m[3]), int(m[4])) == (round(min(won)), (4 + 10) * 3)
+    shipped_af = load("arm_first/limits_robust_corner_lf_af.json")["designs"]
+    m = quoted(text, rf"{NUM} of the {NUM} starts under the limits; on\s+MuJoCo {NUM} %")
+    assert (int(m[1]), int(m[2])) == (
+        shipped_af["controller_robust_corner_lf_af"]["upright"],
+        shipped_af["controller_robust_corner_lf_af"]["starts"],
+    )
+    mj_lf = load("mujoco/corner_lf/mj_robustness.json")
+    check(m[3], mj_lf["success_rate"], 100)
+    assert (mj_lf["runs"], mj_lf["seed"], mj_lf["design"]) == (
+        400,
+        22,
+        "config/controller_robust_corner_lf.yaml",
+    )
     # the alternative beside which the robust design ships (docs/results/ALTERNATIVES.md)
     sta = load("alternatives/sta_seed31.json")
     check(quoted(text, rf"a super-twisting SMC gets {NUM} %")[1], sta["success_rate"], 100)
