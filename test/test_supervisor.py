@@ -205,6 +205,12 @@ def test_the_lqr_velocity_low_pass_acts_on_dq2_dq3_from_the_estimate_at_the_swit
     off = step(plain, initial_state(), NEAR, 4.9).state
     assert off.lqr_v == () and step(plain, off, nxt, 4.91).state.lqr_v == ()
     np.testing.assert_allclose(step(plain, off, nxt, 4.91).u_a, raw, rtol=1e-12)
+    # switched off at run time (a parameter set), then on again: it starts afresh from the
+    # estimate of that tick, not from the value it had before
+    cleared = step(plain, out2.state, nxt, 4.92).state
+    assert cleared.lqr_v == ()
+    later = (0.0, 1.3, 0.0, 0.0, -0.2, 0.1)
+    assert step(cfg, cleared, later, 4.93).state.lqr_v == pytest.approx((-0.2, 0.1), rel=1e-12)
 
 
 def test_the_lqr_velocity_low_pass_is_carried_alike_by_the_scalar_and_batched_machines(

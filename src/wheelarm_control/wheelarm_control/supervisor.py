@@ -255,11 +255,11 @@ def step(
                 det_B = res.det_B
         else:  # LQR
             th, dth, s1, s2 = law.surface(xf)
-            lqr_v = state.lqr_v
+            lqr_v: tuple[float, ...] = ()  # a filter switched off forgets its state
             xl = xf
             if ctrl.lqr_velocity_filter_tau_s > 0.0:  # the wheels' sensor noise out of u
                 a = _lqr_filter_gain(ctrl)
-                v2, v3 = lqr_v or (xf[4], xf[5])
+                v2, v3 = state.lqr_v or (xf[4], xf[5])
                 lqr_v = (v2 + a * (xf[4] - v2), v3 + a * (xf[5] - v3))
                 xl = (*xf[:4], *lqr_v)
             u1, u2 = _lqr_u(cfg, xl, state.q2_ref_rad)
@@ -269,7 +269,7 @@ def step(
                 u1 -= cfg.K_z[0] * z
                 u2 -= cfg.K_z[1] * z
                 z_next = (z + xf[2] / ctrl.rate_hz,)
-            if lqr_v or z_next:
+            if lqr_v or state.lqr_v or z_next:
                 state = SupervisorState(
                     mode, state.q2_ref_rad, state.switch_time_s, "", z_next, lqr_v
                 )
@@ -395,8 +395,8 @@ def step_batch(
 
     u = np.zeros((x.shape[0], 2))
     law_z = state.law_z
-    lqr_v = state.lqr_v
     filtered = ctrl.lqr_velocity_filter_tau_s > 0.0
+    lqr_v = state.lqr_v if filtered else None  # a filter switched off forgets its state
     lvl1 = np.flatnonzero(mode == _SMC)
     if lvl1.size:
         xi = xs[lvl1]
