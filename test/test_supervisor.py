@@ -238,3 +238,12 @@ def test_the_lqr_velocity_low_pass_is_carried_alike_by_the_scalar_and_batched_ma
         bstate = bout.state
     assert all(s.mode == Mode.LQR for s in states)
     assert len({s.switch_time_s for s in states}) == n  # each from its own switch
+
+
+def test_continuous_control_is_refused_with_the_lqr_velocity_low_pass(robot, ctrl):
+    from wheelarm_sim.closed_loop import simulate
+    from wheelarm_sim.plant import initial_state as x_start
+
+    filtered = make_config(robot, ctrl.replace(lqr_velocity_filter_tau_s=0.1))
+    with pytest.raises(ParamError, match="velocity low-pass runs at the control rate"):
+        simulate(filtered, x_start(-2.0), 0.1, rate_hz=None)

@@ -128,6 +128,8 @@ def run(
         )
     if rate_hz is None and cfg.K_z != (0.0, 0.0):
         raise ParamError("rate_hz = None: the LQR's integral runs at the control rate")
+    if rate_hz is None and cfg.ctrl.lqr_velocity_filter_tau_s > 0.0:
+        raise ParamError("rate_hz = None: the LQR's velocity low-pass runs at the control rate")
     N = x0.shape[0]
     K = plant.constants(cfg.robot, N)
     rows = [x0[:, j].copy() for j in range(6)]
