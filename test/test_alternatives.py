@@ -304,6 +304,11 @@ def test_the_four_goals_rows_are_the_measured_files():
         assert f"{sum(c < 1 for c in w['corner_successes'])} of 64 corners below 100 %" in row
     fresh = worst[""]["worst_fresh_noise"]
     assert f"**{100 * fresh['success']:.0f} %** on fresh noise" in row
+    more = _load("alternatives/worstcase_robust_corner_lf_seed43_n40.json")  # --n-final 40
+    assert more["worst"]["factors"] == worst["_seed43"]["worst"]["factors"]
+    n_more = 40 * len(more["q3_0_deg"])
+    won = round(more["worst_fresh_noise"]["success"] * n_more)
+    assert won >= 0.9 * n_more and f"with 40 fresh draws per start, {won} of {n_more}" in row
     angles, torque = _torque_and_limit_columns(row, "robust_corner_lf")
     assert max(abs(angles[0]), abs(angles[1])) < 1.0 and abs(angles[2]) < 1.0  # at rest
     assert f"{torque['outcomes']['moving']} still moving" in row
