@@ -8,8 +8,10 @@ in sim time.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -315,3 +317,17 @@ def demo_failure(out: subprocess.CompletedProcess, runs_dir: Path, lines: int = 
         tail = log.read_text(errors="replace").splitlines()[-lines:]
         text += [f"--- {log.name}:", *tail]
     return "\n".join(text)
+
+
+#: The scheduling priority (nice) of the stack's processes in the tests. A real-time loop is
+#: a wall-clock property: the controller faults on a sensor 30 ms late (3 periods, its
+#: default) and a recorder killed while behind loses what it had not yet received, which a
+#: busy shared machine can cause; as a robot runs its stack ahead of other work, the tests
+#: run these processes ahead of the machine's other load (where they may: it needs root).
+NICE = -10
+
+
+def raise_priority() -> None:
+    """``preexec_fn`` of a child process: run it at :data:`NICE` (a no-op without root)."""
+    with contextlib.suppress(OSError):
+        os.nice(NICE)

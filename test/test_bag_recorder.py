@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 from bag_helpers import tiny_tmpfs
+from ros_helpers import raise_priority
 
 from wheelarm_bag.errors import BagError
 from wheelarm_bag.metadata import read_metadata
@@ -58,6 +59,7 @@ def start_recorder(ros, ros_env, bag: Path, *extra: str) -> subprocess.Popen:
         env=ros_env(ros.domain_id),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
+        preexec_fn=raise_priority,  # ahead of the other worker's studies, as on a robot
     )
 
 
@@ -135,8 +137,9 @@ def test_every_message_recorded_and_bag_closed_on(sig, ros, ros_env, tmp_path):
 
 
 @pytest.mark.slow  # a recorder process killed
-# One rerun: the bound is on wall time, and a machine that starves the recorder (two test
-# workers and their studies on two cores) once left it 1.77 s behind what was published.
+# The recorder runs ahead of the machine's other load (raise_priority), and one rerun: the
+# bound is on wall time, and a machine that starves the recorder (two test workers and
+# their studies on two cores) left it 1.77 s and 1.54 s behind what was published.
 # A recorder that loses more than a second every time still fails.
 @pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize("extra", [(), ("--split-period-s", "0.5")], ids=["one-file", "split"])

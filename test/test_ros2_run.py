@@ -8,10 +8,8 @@ watches from its own rclpy context.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -23,7 +21,7 @@ from typing import Any
 
 import pytest
 import yaml
-from ros_helpers import call
+from ros_helpers import call, raise_priority
 
 from conftest import CONFIG_DIR, next_domain_id
 from wheelarm_control.ros.startup_watch import clock_mismatch, missing_sensors
@@ -39,16 +37,6 @@ SIMULATOR = LIB / "wheelarm_sim" / "simulator"
 STAND_UP_TIMEOUT_S = 90.0
 #: The node topics of a domain that are global by design (not under a robot's namespace).
 GLOBAL_TOPICS = {"/diagnostics", "/rosout", "/parameter_events"}
-#: The nodes' scheduling priority (nice). A real-time loop is a wall-clock property: the
-#: controller faults on a sensor 30 ms late (3 periods, its default), which a busy shared
-#: machine can cause; as a robot runs its control stack ahead of other work, the test
-#: runs its nodes ahead of the machine's other load (where it may: it needs root).
-NICE = -10
-
-
-def _raise_priority() -> None:
-    with contextlib.suppress(OSError):
-        os.nice(NICE)
 
 
 class Procs:
@@ -63,7 +51,7 @@ class Procs:
         with open(self.log_dir / f"{name}.log", "wb") as log:
             proc = subprocess.Popen(
                 [str(exe), *args], env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, preexec_fn=_raise_priority,
+                stdin=subprocess.DEVNULL, preexec_fn=raise_priority,
             )  # fmt: skip
         self.procs[name] = proc
         return proc
@@ -163,6 +151,22 @@ RETRY_PAUSE_S = 5.0
 MACHINE_STALLED = (STALE_FAULT, REALTIME_BEHIND)
 
 
+#: How long a controller's log may lag behind the FAULT its mode topic showed [s, wall]:
+#: the mode is seen at once, the process's log line is flushed later.
+FAULT_LOG_WAIT_S = 5.0
+
+
+def logs_with_the_fault(procs: Procs, robots: list[Robot]) -> str:
+    """The processes' logs, once they hold the FAULT line of each robot that faulted."""
+    faulted = sum(r.faulted() for r in robots)
+    deadline = time.monotonic() + FAULT_LOG_WAIT_S
+    logs = procs.logs()
+    while logs.count("FAULT at t = ") < faulted and time.monotonic() < deadline:
+        time.sleep(0.1)
+        logs = procs.logs()
+    return logs
+
+
 def run_until_standing(
     ros: Any, procs: Procs, start: Callable[[str], list[Robot]], attempts: int = 3
 ) -> list[Robot]:
@@ -178,7 +182,7 @@ def run_until_standing(
         if all(r.stood_up() for r in robots):
             return robots
         states = "\n".join(r.state() for r in robots)
-        report = states + "\n" + procs.logs()
+        report = states + "\n" + logs_with_the_fault(procs, robots)
         # the lines that name a stall: whether to try again, and what the warning quotes
         stalled = [line for line in report.splitlines() if any(m in line for m in MACHINE_STALLED)]
         if attempt + 1 == attempts or not stalled:
