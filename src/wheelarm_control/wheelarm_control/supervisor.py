@@ -395,8 +395,10 @@ def step_batch(
 
     u = np.zeros((x.shape[0], 2))
     law_z = state.law_z
-    filtered = ctrl.lqr_velocity_filter_tau_s > 0.0
-    lqr_v = state.lqr_v if filtered else None  # a filter switched off forgets its state
+    lqr_v = None  # the LQR's velocity low-pass; one switched off forgets its state
+    if ctrl.lqr_velocity_filter_tau_s > 0.0:
+        fresh_v = state.lqr_v is None
+        lqr_v = np.full((x.shape[0], 2), math.nan) if fresh_v else state.lqr_v.copy()
     lvl1 = np.flatnonzero(mode == _SMC)
     if lvl1.size:
         xi = xs[lvl1]
@@ -425,17 +427,12 @@ def step_batch(
         mode[swi] = _LQR
         q2_ref[swi] = xs[swi, 1]
         ts[swi] = float(t_s)
-        if filtered and swi.size:  # the low-pass starts from the estimate at the switch
-            lqr_v = np.full((x.shape[0], 2), math.nan) if lqr_v is None else lqr_v.copy()
+        if lqr_v is not None:  # the low-pass starts from the estimate at the switch
             lqr_v[swi] = xs[swi, 4:6]
     lqr = np.flatnonzero((mode == _LQR) & (state.mode == _LQR))
     if lqr.size:
         xl = xs[lqr]
-        if filtered:
-            if lqr_v is None:
-                lqr_v = np.full((x.shape[0], 2), math.nan)
-            elif lqr_v is state.lqr_v:
-                lqr_v = lqr_v.copy()
+        if lqr_v is not None:
             prev = np.where(np.isnan(lqr_v[lqr]), xl[:, 4:6], lqr_v[lqr])
             v = prev + _lqr_filter_gain(ctrl) * (xl[:, 4:6] - prev)
             lqr_v[lqr] = v
