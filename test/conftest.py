@@ -250,6 +250,21 @@ def random_states(n: int, seed: int = 1) -> Any:
     return x
 
 
+#: ``--n-final`` of the worst-case commands of docs/results/ALTERNATIVES.md: fresh draws per
+#: start at the worst point, beside the ``draws`` per start of the corner search (in the JSON).
+WORSTCASE_N_FINAL = 10
+
+
+def pooled_worst(w: dict[str, Any], n_final: int = WORSTCASE_N_FINAL) -> tuple[int, int]:
+    """(runs won, runs) at a ``wheelarm worstcase`` JSON's worst point: the search's and the
+    fresh draws together."""
+    starts = len(w["q3_0_deg"])
+    assert w["worst"]["factors"] == w["worst_fresh_noise"]["factors"]
+    won = w["worst"]["success"] * w["draws"] * starts
+    won += w["worst_fresh_noise"]["success"] * n_final * starts
+    return round(won), (w["draws"] + n_final) * starts
+
+
 # ------------------------------------------------------------ ROS
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from conftest import CONFIG_DIR
+from conftest import CONFIG_DIR, pooled_worst
 from wheelarm_control.params import load_controller_params
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs/results"
@@ -253,20 +253,6 @@ def test_the_worst_corner_design_holds_assumption_1_and_p_is_analysis_only(robot
     assert stability.assumption1_holds(sec) and round(sec.gamma, 1) == 44.9
 
 
-#: ``--n-final`` of the worst-case commands in ALTERNATIVES.md: fresh draws per start at the
-#: worst point, beside the ``draws`` per start of the corner search (in the JSON).
-N_FINAL = 10
-
-
-def _pooled_worst(w: dict) -> float:
-    """The worst point's success over all its draws: the search's and the fresh ones."""
-    n_search = w["draws"] * len(w["q3_0_deg"])
-    n_fresh = N_FINAL * len(w["q3_0_deg"])
-    assert w["worst"]["factors"] == w["worst_fresh_noise"]["factors"]
-    won = w["worst"]["success"] * n_search + w["worst_fresh_noise"]["success"] * n_fresh
-    return won / (n_search + n_fresh)
-
-
 def test_the_four_goals_rows_are_the_measured_files():
     row = _row("| robust, LQR velocity low-pass")
     base, design = (
@@ -297,10 +283,9 @@ def test_the_four_goals_rows_are_the_measured_files():
         for n in ("", "_seed43", "_seed83")
     }
     for name, w in worst.items():
-        pooled = _pooled_worst(w)
-        assert pooled >= 0.9, name  # the goal of issue 24, held out too
-        n_all = (w["draws"] + N_FINAL) * len(w["q3_0_deg"])
-        assert f"{round(pooled * n_all)} of its {n_all} draws" in row, name
+        won, n_all = pooled_worst(w)
+        assert won >= 0.9 * n_all, name  # the goal of issue 24, held out too
+        assert f"{won} of its {n_all} draws" in row, name
         assert f"{sum(c < 1 for c in w['corner_successes'])} of 64 corners below 100 %" in row
     fresh = worst[""]["worst_fresh_noise"]
     assert f"**{100 * fresh['success']:.0f} %** on fresh noise" in row

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from conftest import REPO_ROOT
+from conftest import REPO_ROOT, pooled_worst
 
 README = REPO_ROOT / "README.md"
 DOCS_DIR = REPO_ROOT / "docs"
@@ -203,20 +203,15 @@ def test_readme_figures() -> None:
     m = quoted(text, rf"goals: {NUM}–{NUM} % at ±10 % on three held-out seeds, {NUM} of {NUM} runs")
     check(m[1], min(r["success_rate"] for r in held_out), 100)
     check(m[2], max(r["success_rate"] for r in held_out), 100)
-    worst_points = [
-        load(f"alternatives/worstcase_robust_corner_lf{n}.json") for n in ("", "_seed43", "_seed83")
+    pooled = [
+        pooled_worst(load(f"alternatives/worstcase_robust_corner_lf{n}.json"))
+        for n in ("", "_seed43", "_seed83")
     ]
-    won = [
-        w["worst"]["success"] * w["draws"] * 3 + w["worst_fresh_noise"]["success"] * 10 * 3
-        for w in worst_points
-    ]  # the search's draws and the 10 fresh ones per start (ALTERNATIVES.md's commands)
-    assert (int(m[3]), int(m[4])) == (round(min(won)), (4 + 10) * 3)
+    assert (int(m[3]), int(m[4])) == min(pooled)
     shipped_af = load("arm_first/limits_robust_corner_lf_af.json")["designs"]
+    lim_af = shipped_af["controller_robust_corner_lf_af"]
     m = quoted(text, rf"{NUM} of the {NUM} starts under the limits; on\s+MuJoCo {NUM} %")
-    assert (int(m[1]), int(m[2])) == (
-        shipped_af["controller_robust_corner_lf_af"]["upright"],
-        shipped_af["controller_robust_corner_lf_af"]["starts"],
-    )
+    assert (int(m[1]), int(m[2])) == (lim_af["upright"], lim_af["starts"])
     mj_lf = load("mujoco/corner_lf/mj_robustness.json")
     check(m[3], mj_lf["success_rate"], 100)
     assert (mj_lf["runs"], mj_lf["seed"], mj_lf["design"]) == (
