@@ -242,21 +242,52 @@ def test_sweep_grid() -> None:
 
 @pytest.mark.parametrize("per_run_plant", [False, True])
 def test_one_run_steps_like_a_row_of_a_batch(robot, per_run_plant):
-    """rk4_batch_step's one-run path (numpy scalars) is the batch's formula: a run that
-    falls into the floor and lies on it, stepped alone and as row 0 of a batch of two."""
+    """A run stepped alone is row 0 of a batch of two, bit for bit (the compiled step runs
+    run by run): a run that falls into the floor and lies on it."""
     robots = [robot, robot.scaled({"m1": 1.1})]
     k2 = plant.plant_constants(robots) if per_run_plant else plant.plant_constants(robot)
     k1 = type(k2)(*(v[:1] for v in k2)) if per_run_plant else k2
-    batch = [np.array([v, -v]) for v in (1.5, 0.1, -2.0, 0.9, 0.5, -0.2)]
+    batch = np.array([[v, -v] for v in (1.5, 0.1, -2.0, 0.9, 0.5, -0.2)])
     forces = tuple(np.array([v, v]) for v in (0.5, 1.0, 0.2))
-    alone = [r[:1].copy() for r in batch]
+    alone = batch[:, :1].copy()
     for _ in range(3000):
         batch = plant.rk4_batch_step(k2, batch, forces, 1e-3)
         alone = plant.rk4_batch_step(k1, alone, tuple(f[:1] for f in forces), 1e-3)
-        assert all(isinstance(r, np.ndarray) and r.shape == (1,) for r in alone)
+        assert alone.shape == (6, 1)
     assert float(alone[0][0]) == pytest.approx(math.pi / 2)  # on the floor
-    # the same ufunc loops give the same bits here; another CPU's SIMD loops for a
-    # two-element array may round the last bit otherwise, so: within 1e-12
-    np.testing.assert_allclose(
-        [float(r[0]) for r in alone], [float(r[0]) for r in batch], rtol=1e-12, atol=1e-12
-    )
+    assert alone[:, 0].tolist() == batch[:, 0].tolist()
+
+
+def numpy_sin_is_libm(x: np.ndarray) -> bool:
+    """numpy's sin and cos on these values are the C library's (no SIMD kernel of its own)."""
+    return np.sin(x).tolist() == [math.sin(v) for v in x] and np.cos(x).tolist() == [
+        math.cos(v) for v in x
+    ]
+
+
+@pytest.mark.parametrize("per_run_plant", [False, True])
+def test_the_compiled_step_is_the_numpy_rows_formula(robot, per_run_plant):
+    """rk4_batch_step (compiled, run by run) == _rk4 of accel_rows then floor_rows on numpy
+    arrays: the same bits where numpy's sin/cos are libm's, as on x86-64 without AVX-512
+    (within 1e-12 elsewhere). Runs in the air, into the floor, on it, and diverged ones."""
+    rng = np.random.default_rng(5)
+    n = 400
+    robots = [robot.scaled({"m1": f, "l2": 2.0 - f}) for f in rng.uniform(0.9, 1.1, n)]
+    k = plant.plant_constants(robots) if per_run_plant else plant.plant_constants(robot)
+    x = np.stack([rng.normal(0.0, s, n) for s in (1.0, 3.0, 2.0, 5.0, 5.0, 5.0)])
+    x[0, : n // 2] = np.sign(x[0, : n // 2]) * (plant.FLOOR_Q1_RAD - rng.uniform(0, 1e-3, n // 2))
+    x[:, -3] = np.nan
+    x[3, -2] = np.inf
+    x[4, -1] = np.nan
+    f = tuple(rng.normal(0.0, 3.0, n) for _ in range(3))
+    h = 2e-3
+    got = plant.rk4_batch_step(k, x, f, h)
+    with np.errstate(invalid="ignore"):  # the diverged runs
+        want = np.stack(plant.floor_rows(k, plant._rk4(model_lean.accel_rows, k, list(x), f, h)))
+    on_floor = np.abs(got[0]) == plant.FLOOR_Q1_RAD
+    assert 50 < np.sum(on_floor) < n - 50  # both cases are there
+    if numpy_sin_is_libm(np.concatenate([x[0], x[0] + x[2]])[: n - 3]):
+        np.testing.assert_array_equal(got, want)
+    else:
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert np.isnan(got[:, -3]).all() and not np.isfinite(got[:, -2:]).all(axis=0).any()

@@ -90,6 +90,7 @@ KEYS: dict[str, tuple[str, str]] = {
         "apt ros-jazzy-rosidl-default-runtime",
     ),
     # the rosdep database
+    "python3-numba": (f"{_PY}:5920", "apt python3-numba"),
     "python3-numpy": (f"{_PY}:5923", "apt python3-numpy"),
     "python3-scipy": (f"{_PY}:8194", "apt python3-scipy"),
     "python3-yaml": (f"{_PY}:9553", "apt python3-yaml"),
@@ -113,6 +114,7 @@ PACKAGES = sorted(p.parent.name for p in (REPO_ROOT / "src").glob("*/package.xml
 #: Imported top-level module -> the key that provides it (ROS Python packages: their name).
 MODULE_KEYS = {
     "numpy": "python3-numpy",
+    "numba": "python3-numba",
     "scipy": "python3-scipy",
     "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib",

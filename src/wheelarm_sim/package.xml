@@ -18,6 +18,8 @@
   <exec_depend>wheelarm_msgs</exec_depend>
   <exec_depend>wheelarm_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- the batched plant step, compiled (wheelarm_sim.plant_kernel); imported on its first use -->
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- the MuJoCo plant (wheelarm_sim.mujoco_plant, physics: mujoco); imported only there -->
   <exec_depend>python3-mujoco-pip</exec_depend>

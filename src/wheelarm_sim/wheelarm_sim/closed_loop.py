@@ -132,36 +132,29 @@ def run(
         raise ParamError("rate_hz = None: the LQR's velocity low-pass runs at the control rate")
     N = x0.shape[0]
     K = plant.constants(cfg.robot, N)
-    rows = [x0[:, j].copy() for j in range(6)]
+    x = np.ascontiguousarray(x0.T, dtype=np.float64)  # (6, N): the rows q1 .. dq3
     state = initial_batch_state(N)
     u = np.zeros((N, 2))
     sat = np.zeros(N, dtype=bool)
     nonfinite = np.zeros(N, dtype=bool)
     forces: Any = None
     tau_held = 0.0
-    stack_each_step = park_nonfinite or sensors is not None
     for i in range(n + 1):
         t = i * dt
-        xt = np.stack(rows, axis=-1) if stack_each_step else None
         if park_nonfinite:
-            bad = ~np.all(np.isfinite(xt), axis=-1)
+            bad = ~np.isfinite(x).all(axis=0)
             if np.any(bad):
                 nonfinite |= bad
-                xt[bad] = 0.0
-                for r in rows:
-                    r[bad] = 0.0
+                x[:, bad] = 0.0
         if sensors is not None:
-            sensors.observe(i, xt)
+            sensors.observe(i, x.T)
         tick = i % sub == 0
         if tick:
-            if sensors is not None:
-                meas = sensors.measure(i // sub, t, i)
-            else:
-                meas = xt if xt is not None else np.stack(rows, axis=-1)
+            meas = sensors.measure(i // sub, t, i) if sensors is not None else x.T.copy()
             u, sat, state = step_batch(cfg, state, meas, t)
             forces = None
         for ob in observers:
-            ob.on_step(i, t, rows, u, sat, state, tick)
+            ob.on_step(i, t, x, u, sat, state, tick)
         if i == n:
             break
         tau = plant.push_at(t)
@@ -171,13 +164,13 @@ def run(
                 f = plant.forces(K, law_batch(cfg, _s, y)[0], _tau)
                 return np.stack(accel_rows(K, y[:, 0], y[:, 2], y[:, 3], y[:, 5], *f), axis=-1)
 
-            rows = floor_rows(K, list(_rk4_feedback(acc, np.stack(rows, axis=-1), dt).T.copy()))
+            x = np.stack(floor_rows(K, list(_rk4_feedback(acc, x.T.copy(), dt).T.copy())))
             continue
         if forces is None or tau != tau_held:
             forces = plant.forces(K, u, tau)
             tau_held = tau
-        rows = rk4_batch_step(K, rows, forces, dt)
-    final = np.stack(rows, axis=-1)
+        x = rk4_batch_step(K, x, forces, dt)
+    final = x.T.copy()
     final[nonfinite] = np.nan
     return LoopEnd(final, state, nonfinite)
 

@@ -28,13 +28,17 @@ class Observer(Protocol):
         self,
         i: int,
         t_s: float,
-        rows: list[Array],
+        rows: Array,
         u: Array,
         saturated: NDArray[np.bool_],
         state: BatchState,
         tick: bool,
     ) -> None:
-        """Step i at t_s: the true state as 6 rows (N,), the held command, the modes."""
+        """Step i at t_s: the true state as rows (6, N), the held command, the modes.
+
+        The rows are the loop's own array: copy what is kept (the next step makes a new
+        one, and a diverged run is parked at 0 in place).
+        """
         ...
 
 
@@ -52,7 +56,7 @@ class Recorder:
     def on_step(self, i, t_s, rows, u, saturated, state, tick) -> None:
         if i % self.every == 0:
             self.t.append(t_s)
-            self.x.append(np.stack(rows, axis=-1))
+            self.x.append(rows.T.copy())
             self.u.append(u.copy())
             self.mode.append(state.mode.copy())
             self.saturated.append(saturated.copy())
@@ -88,7 +92,8 @@ class OutcomeStats:
         self.min_arm_clearance = np.ones(n)
 
     def on_step(self, i, t_s, rows, u, saturated, state, tick) -> None:
-        self.max_q2 = np.maximum(self.max_q2, np.abs(np.nan_to_num(rows[1]) - self.q2_0))
+        # the loop parks a non-finite run at 0 before its observers see it: all finite here
+        np.maximum(self.max_q2, np.abs(rows[1] - self.q2_0), out=self.max_q2)
         q1 = np.abs(rows[0])
         self.lifted |= q1 < FLOOR_Q1_RAD - LIFT_OFF_RAD
         down = self.lifted & (q1 >= FLOOR_Q1_RAD - 1e-9) & np.isnan(self.fell_time_s)

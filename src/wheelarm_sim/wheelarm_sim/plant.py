@@ -41,8 +41,10 @@ from wheelarm_control import model
 from wheelarm_control.errors import ParamError
 from wheelarm_control.floor import FLOOR_Q1_RAD
 from wheelarm_control.model import ModelConstants, model_constants
-from wheelarm_control.model_lean import accel_lean, accel_rows, generalised_forces
+from wheelarm_control.model_lean import accel_lean, generalised_forces
 from wheelarm_control.params import RobotParams
+
+from . import plant_kernel
 
 __all__ = [
     "Forces",
@@ -287,7 +289,7 @@ def floor_lean(k: ModelConstants, x: Sequence[float]) -> tuple[float, ...]:
         return tuple(x)
     side = FLOOR_Q1_RAD if q1 > 0.0 else -FLOOR_Q1_RAD
     w1 = x[3]
-    if w1 * side <= 0.0:  # on the floor, moving away from it (or at rest)
+    if not w1 * side > 0.0:  # on the floor, moving away from it, at rest (or NaN: as rows)
         return (side, x[1], x[2], w1, x[4], x[5])
     m1, m2, m3 = _impulse_lean(k, side, x[2])
     j = w1 / m1
@@ -319,17 +321,19 @@ def floor_rows(k: ModelConstants, x: Sequence[Array]) -> list[Array]:
     ]
 
 
-def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float) -> list[Array]:
+def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float) -> Array:
     """One RK4 step of a batch held as rows, with the generalised forces held (unchecked).
 
-    The batched twin of :func:`rk4_steps` (same stages and update, then the floor,
-    :func:`floor_rows`).
+    The batched twin of :func:`rk4_steps`: the stages of :func:`_rk4` with
+    :func:`~wheelarm_control.model_lean.accel_rows`, then the floor (:func:`floor_lean`;
+    :func:`floor_rows` on the rows), compiled and run run by run
+    (:mod:`wheelarm_sim.plant_kernel`, the same bits as those numpy functions).
 
     Parameters
     ----------
     k : ModelConstants
         From :func:`plant_constants`: floats, or (N,) arrays (one plant per run).
-    x : sequence of 6 ndarray (N,)
+    x : ndarray (6, N) or sequence of 6 ndarray (N,)
         The rows [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
     f : Forces
         (Q1 - Q3, Q2, Q3) [N m], floats or (N,) arrays, e.g. :meth:`PlantOptions.forces`.
@@ -338,25 +342,17 @@ def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float
 
     Returns
     -------
-    list of 6 ndarray (N,)
-        The rows after the step (new arrays; x is not modified).
+    ndarray (6, N)
+        The rows after the step (a new array; x is not modified).
     """
-    if x[0].shape == (1,):
-        # One run (a simulate, a plot): the same formulas on numpy scalars run the same
-        # ufunc loops, so the same bits, without most of the cost of 1-element arrays
-        # (about 3x faster a step).
-        k1 = _first_row(k)
-        one = floor_rows(k1, _rk4(accel_rows, k1, [r[0] for r in x], _first_row(f), dt_s))
-        return [np.reshape(v, (1,)) for v in one]
-    return floor_rows(k, _rk4(accel_rows, k, x, f, dt_s))
+    global _kmat_of
+    if _kmat_of[0] is not k:  # the loops hand the same constants in every step
+        _kmat_of = (k, plant_kernel.constants_matrix(k))
+    return plant_kernel.rk4_floor_rows(_kmat_of[1], x, f, dt_s)
 
 
-def _first_row(values: Any) -> Any:
-    """A tuple (or ModelConstants) of floats or (1,) arrays, with each array's one value."""
-    if not any(isinstance(v, np.ndarray) for v in values):
-        return values
-    items = [v[0] if isinstance(v, np.ndarray) else v for v in values]
-    return type(values)(*items) if hasattr(values, "_fields") else tuple(items)
+#: The last constants rk4_batch_step was given and their matrix (kept: they rarely change).
+_kmat_of: tuple[Any, Any] = (None, None)
 
 
 def _rk4_feedback(acc: Callable[[Array], Array], x: Array, h: float) -> Array:

@@ -24,8 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import differential_evolution
-from scipy.stats import qmc
 
 __all__ = ["Iteration", "OptimiseResult", "minimise"]
 
@@ -105,6 +103,11 @@ def minimise(
         raise ValueError(f"popsize {popsize}: must be >= {MIN_POPSIZE}")
     if iterations < 1:
         raise ValueError(f"iterations {iterations}: must be >= 1")
+    # scipy.stats and .optimize take a second to import: only where a search runs, not in
+    # every start of the wheelarm command (which imports this module for MIN_POPSIZE)
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+
     rng = np.random.default_rng(seed)
     unit = qmc.LatinHypercube(d=lo.size, rng=rng).random(popsize)
     init = lo + unit * (hi - lo)
