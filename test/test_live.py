@@ -312,10 +312,14 @@ def test_services_start_and_reset_called_from_the_client(stack):
     from rclpy.serialization import serialize_message
     from std_srvs.srv import Trigger
 
-    from wheelarm_tools.demo import change_state
+    from wheelarm_tools.demo import Lifecycle
 
     empty = serialize_message(Trigger.Request())
-    change_state(stack["domain"], Transition.TRANSITION_CONFIGURE)
+    lifecycle = Lifecycle(stack["domain"])
+    try:
+        lifecycle.change(Transition.TRANSITION_CONFIGURE)
+    finally:
+        lifecycle.close()
 
     async def go():
         client = await _connected(stack["url"])

@@ -71,7 +71,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -220,45 +220,70 @@ def wait_for(
         time.sleep(0.05)
 
 
-def change_state(domain_id: int, transition: int, timeout_s: float = 20.0) -> None:
-    """Ask /controller/change_state for a lifecycle transition; BagError unless it succeeds."""
-    import rclpy
-    from lifecycle_msgs.srv import ChangeState
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+class Lifecycle:
+    """A client of /controller/change_state: one ROS context and node for every transition
+    of a run (discovery once, not per call). Close it with :meth:`close`."""
 
-    context = rclpy.Context()
-    # the demo handles SIGINT/SIGTERM itself (stop the children, remove the run)
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = rclpy.create_node("wheelarm_demo", context=context)
-        client = node.create_client(ChangeState, "/controller/change_state")
-        if not client.wait_for_service(timeout_sec=timeout_s):
+    def __init__(self, domain_id: int, timeout_s: float = 20.0) -> None:
+        import rclpy
+        from lifecycle_msgs.srv import ChangeState
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.timeout_s = timeout_s
+        self.context = rclpy.Context()
+        # the demo handles SIGINT/SIGTERM itself (stop the children, remove the run)
+        no_handlers = SignalHandlerOptions.NO
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=no_handlers)
+        try:
+            self.node = rclpy.create_node("wheelarm_demo", context=self.context)
+            self.client = self.node.create_client(ChangeState, "/controller/change_state")
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
+
+    def change(self, transition: int) -> None:
+        """Ask for a lifecycle transition; BagError unless it succeeds."""
+        from lifecycle_msgs.srv import ChangeState
+
+        if not self.client.wait_for_service(timeout_sec=self.timeout_s):
             raise BagError("/controller/change_state: service not available")
         req = ChangeState.Request()
         req.transition.id = transition
-        future = client.call_async(req)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-        executor.shutdown()
+        future = self.client.call_async(req)
+        self.executor.spin_until_future_complete(future, timeout_sec=self.timeout_s)
         if not future.done() or not future.result().success:
             raise BagError(f"controller: lifecycle transition {transition} failed")
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
 
 def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
     """SIGINT, wait, then SIGKILL if it does not end; return the exit code."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
+    stop_all([proc], timeout_s)
+    return proc.returncode
+
+
+def stop_all(procs: Iterable[subprocess.Popen], timeout_s: float = 10.0) -> None:
+    """:func:`stop` of each, at once: SIGINT to all, then wait for all, then SIGKILL any left."""
+    procs = list(procs)
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
+    for proc in procs:
         try:
-            proc.wait(timeout=timeout_s)
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-    return proc.returncode
 
 
 def new_run_dir(runs_dir: Path) -> Path:
@@ -465,6 +490,7 @@ def _run(
             )
 
     went_through = False
+    lifecycle: Lifecycle | None = None
     try:
         if live is not None:
             live_status = run / "live_status.json"
@@ -522,7 +548,8 @@ def _run(
             procs,
             logs,
         )
-        change_state(domain_id, Transition.TRANSITION_CONFIGURE)
+        lifecycle = Lifecycle(domain_id)
+        lifecycle.change(Transition.TRANSITION_CONFIGURE)
         wait_for(
             "the recorder and estimate_markers to match the controller",
             lambda: (
@@ -536,7 +563,9 @@ def _run(
         if live is not None:
             _wait_for_client(run / "live_status.json", live.wait_s, procs, logs)
         t0 = time.monotonic()
-        change_state(domain_id, Transition.TRANSITION_ACTIVATE)
+        lifecycle.change(Transition.TRANSITION_ACTIVATE)
+        lifecycle.close()
+        lifecycle = None
         sim = procs["simulator"]
         try:
             sim.wait(timeout=timeout_s + 10 * duration_s)
@@ -551,11 +580,15 @@ def _run(
         went_through = True
     finally:
         with INTERRUPTS.held():  # a second Ctrl-C does not cut the stopping short
+            if lifecycle is not None:
+                lifecycle.close()
+            ending = []
             for name, proc in procs.items():
                 if live is not None and went_through and name in LIVE_KEEPS:
                     live.kept[name] = proc  # the caller stops them (Ctrl-C)
                 else:
-                    stop(proc)
+                    ending.append(proc)
+            stop_all(ending)
             for fh in handles:
                 fh.close()
     summary, paths = make_report(bag, run, video=video)
@@ -623,8 +656,7 @@ class LiveRun:
             pass
         finally:
             with INTERRUPTS.held():
-                for proc in self.kept.values():
-                    stop(proc)
+                stop_all(self.kept.values())
 
 
 def _wait_for_client(status: Path, wait_s: float, procs: dict, logs: Path) -> None:
@@ -770,8 +802,7 @@ def _main(args: argparse.Namespace) -> int:
         )
     except BaseException:
         if live is not None:
-            for proc in live.kept.values():
-                stop(proc)
+            stop_all(live.kept.values())
         raise
     if "unavailable" in summary.get("video", {}):  # the machine cannot draw: say so, go on
         print(f"{PROG}: {summary['video']['unavailable']}", file=sys.stderr)
