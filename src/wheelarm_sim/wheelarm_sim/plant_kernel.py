@@ -11,8 +11,11 @@ every run sees the same IEEE operations in the same order as the numpy rows, and
 whose numpy uses them too (x86-64 without AVX-512, as here; ``test_plant`` compares the
 two paths run by run).
 
-numba is imported, and the kernel compiled (about 1 s), on the first batched step of a
-process: the nodes and the tools that never run a batch do not pay for it.
+numba is imported (0.4 s) and the kernel compiled on the first batched step of a process,
+so the nodes and the tools that never run a batch do not pay for it. The compiled code is
+cached in ``~/.cache/wheelarm/numba-<hash>`` (``$XDG_CACHE_HOME``), one directory per
+version of the sources it is compiled from: about 2 s the first time, 0.5 s after. Where
+that directory cannot be written, every process compiles.
 """
 
 from __future__ import annotations
