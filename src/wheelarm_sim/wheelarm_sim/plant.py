@@ -332,7 +332,8 @@ def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float
     Parameters
     ----------
     k : ModelConstants
-        From :func:`plant_constants`: floats, or (N,) arrays (one plant per run).
+        From :func:`plant_constants`: floats, or (N,) arrays (one plant per run). Its
+        values are read once per object (do not change its arrays in place).
     x : ndarray (6, N) or sequence of 6 ndarray (N,)
         The rows [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
     f : Forces
@@ -346,9 +347,10 @@ def rk4_batch_step(k: ModelConstants, x: Sequence[Array], f: Forces, dt_s: float
         The rows after the step (a new array; x is not modified).
     """
     global _kmat_of
-    if _kmat_of[0] is not k:  # the loops hand the same constants in every step
-        _kmat_of = (k, plant_kernel.constants_matrix(k))
-    return plant_kernel.rk4_floor_rows(_kmat_of[1], x, f, dt_s)
+    kept = _kmat_of  # read once: another thread may replace it
+    if kept[0] is not k:  # the loops hand the same constants in every step
+        kept = _kmat_of = (k, plant_kernel.constants_matrix(k))
+    return plant_kernel.rk4_floor_rows(kept[1], x, f, dt_s)
 
 
 #: The last constants rk4_batch_step was given and their matrix (kept: they rarely change).
