@@ -291,3 +291,28 @@ def test_the_compiled_step_is_the_numpy_rows_formula(robot, per_run_plant):
     else:
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     assert np.isnan(got[:, -3]).all() and not np.isfinite(got[:, -2:]).all(axis=0).any()
+
+
+def test_without_numba_a_batched_step_is_one_clear_error(monkeypatch, robot):
+    """A machine without numba: the first batched step names what to install (the CLI
+    prints a WheelarmError as one line), and nothing half-compiled is kept."""
+    import builtins
+    import sys
+
+    from wheelarm_control.errors import WheelarmError
+    from wheelarm_sim import plant_kernel
+
+    real_import = builtins.__import__
+
+    def no_numba(name, *args, **kwargs):
+        if name == "numba" or name.startswith("numba."):
+            raise ImportError(f"No module named {name!r}")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(plant_kernel, "_kernel", None)
+    monkeypatch.delitem(sys.modules, "numba", raising=False)
+    monkeypatch.setattr(builtins, "__import__", no_numba)
+    k = plant.plant_constants(robot)
+    with pytest.raises(WheelarmError, match=r"^numba is not installed.*python3-numba"):
+        plant.rk4_batch_step(k, np.zeros((6, 2)), (0.0, 0.0, 0.0), 1e-3)
+    assert plant_kernel._kernel is None

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wheelarm_control import model
+from wheelarm_control.errors import WheelarmError
 from wheelarm_control.floor import FLOOR_Q1_RAD
 from wheelarm_control.model import ModelConstants
 
@@ -110,7 +111,13 @@ def _compile() -> Callable[..., None]:
     (inlined, so ``accel_rows`` is a constant of it and the result can be cached) and
     ``floor_lean`` with its ``_impulse_lean`` compiled too.
     """
-    import numba
+    try:
+        import numba
+    except ImportError:
+        raise WheelarmError(
+            "numba is not installed, which the batched simulations need (pip install "
+            "numba==0.68.0, or rosdep install: the python3-numba key)"
+        ) from None
 
     from wheelarm_control.model_lean import accel_rows
 
