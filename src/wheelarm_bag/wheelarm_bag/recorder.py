@@ -42,7 +42,7 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -57,6 +57,7 @@ from rosbags.interfaces import (
 )
 
 from wheelarm_control.files import write_text_atomic
+from wheelarm_control.ros.spin import default_executor, make_executor
 
 from .errors import BagError, DiskFullError
 from .metadata import METADATA_NAME, TopicSpec
@@ -401,7 +402,7 @@ def _record(args: Any, args_all: list[str]) -> int:
         try:
             with held_stderr():
                 rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
-            executor = SingleThreadedExecutor()
+            executor = make_executor(default_executor())  # events, as the nodes
             writer.open()
             writer.custom_data.update(_copy_params(output, args.params_file))
             node = Recorder(
