@@ -316,3 +316,25 @@ def test_without_numba_a_batched_step_is_one_clear_error(monkeypatch, robot):
     with pytest.raises(WheelarmError, match=r"^numba is not installed.*python3-numba"):
         plant.rk4_batch_step(k, np.zeros((6, 2)), (0.0, 0.0, 0.0), 1e-3)
     assert plant_kernel._kernel is None
+
+
+def test_the_compiled_step_caches_by_its_sources_and_runs_without_a_cache(tmp_path, monkeypatch):
+    """The cache directory is named by the kernel's sources (a change to them is a new
+    one); where it cannot be made (a file in its place), there is none, and no error."""
+    import numba
+
+    from wheelarm_sim import plant_kernel
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    made = plant_kernel._cache_dir(numba)
+    assert made is not None and made.is_dir() and made.parent == tmp_path / "cache" / "wheelarm"
+    assert made.name.startswith("numba-") and plant_kernel._cache_dir(numba) == made
+    monkeypatch.setattr(plant_kernel, "_SOURCES", (*plant_kernel._SOURCES, "errors.py"))
+    assert plant_kernel._cache_dir(numba) not in (None, made)  # other sources, other cache
+    monkeypatch.undo()
+    monkeypatch.setattr(numba, "__version__", "0.0.test")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert plant_kernel._cache_dir(numba) not in (None, made)  # another numba, too
+    (tmp_path / "file").write_text("")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "file"))
+    assert plant_kernel._cache_dir(numba) is None

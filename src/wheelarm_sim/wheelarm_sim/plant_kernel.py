@@ -95,11 +95,11 @@ def _cache_dir(numba: Any) -> Path | None:
     digest = hashlib.sha256(numba.__version__.encode())
     for path in [here / "plant.py", here / "plant_kernel.py", *(control / n for n in _SOURCES)]:
         digest.update(path.read_bytes())
-    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    path = root / "wheelarm" / f"numba-{digest.hexdigest()[:16]}"
-    try:
+    try:  # (no home directory, a read-only or full disk: compile without a cache)
+        root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+        path = root / "wheelarm" / f"numba-{digest.hexdigest()[:16]}"
         path.mkdir(parents=True, exist_ok=True)
-    except OSError:
+    except (OSError, RuntimeError):
         return None
     return path if os.access(path, os.W_OK) else None
 
