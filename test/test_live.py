@@ -11,6 +11,7 @@ and sets parameters and calls the controller's services, as the Foxglove app doe
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import math
 import os
@@ -207,9 +208,18 @@ def _direct_set(domain: int, name: str, value: float) -> tuple[bool, str, float]
 def test_parameters_set_and_refused_as_ros2_param_set_would(stack):
     async def go():
         client = await _connected(stack["url"])
-        await client.send_json({"op": "getParameters", "parameterNames": [], "id": "all"})
-        assert await client.pump(lambda c: c.reply("parameterValues", "all"), 15.0)
-        listed = {p["name"]: p for p in client.reply("parameterValues", "all")["parameters"]}
+        # the nodes start with the stack: a loaded machine may list the controller's
+        # parameters a few seconds after the simulator's, as the panel fills in for a user
+        deadline = time.monotonic() + 30.0
+        for attempt in itertools.count():
+            rid = f"all{attempt}"
+            await client.send_json({"op": "getParameters", "parameterNames": [], "id": rid})
+            assert await client.pump(lambda c, rid=rid: c.reply("parameterValues", rid), 15.0)
+            replied = client.reply("parameterValues", rid)["parameters"]
+            listed = {p["name"]: p for p in replied}
+            if any(n.startswith("/controller.") for n in listed) or time.monotonic() > deadline:
+                break
+            await client.pump(lambda c: False, 0.5)
         names = ["/controller.k1", "/controller.lambda2"]
         await client.send_json({"op": "getParameters", "parameterNames": names, "id": "g"})
         assert await client.pump(lambda c: c.reply("parameterValues", "g"), 15.0)
