@@ -8,6 +8,9 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/scripts/setup.sh"
 venv="$root/.venv"
 export AMENT_PREFIX_PATH="$venv" ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# .pyc files written and read: set, each worker's collection compiles the sources and
+# rewrites the tests' asserts again (11-12 s, not 5-6 s), and so does every process it starts
+unset PYTHONDONTWRITEBYTECODE
 cd "$root"
 "$venv/bin/ruff" check .
 "$venv/bin/ruff" format --check .

@@ -122,27 +122,37 @@ ROBUSTNESS_JSON = Path(__file__).resolve().parents[1] / "docs/results/robustness
 KERNELS = {"unset": None, "Sandybridge": "Sandybridge"}
 
 
-def study_under_kernel(coretype: str | None) -> dict:
-    """``wheelarm robustness --n 1000 --mismatch 0.1`` in a fresh process on one kernel."""
+def start_study_under_kernel(coretype: str | None) -> subprocess.Popen:
+    """``wheelarm robustness --n 1000 --mismatch 0.1`` started in a fresh process on one
+    kernel. One worker: its four chunks of 250 runs are those of ``--workers 2`` (the
+    result is theirs), run in the process itself, with no pool to start."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("OPENBLAS_")}
     if coretype is not None:
         env["OPENBLAS_CORETYPE"] = coretype
-    argv = ["robustness", "--n", "1000", "--mismatch", "0.1", "--workers", "2", "--json"]
-    proc = subprocess.run(
+    argv = ["robustness", "--n", "1000", "--mismatch", "0.1", "--workers", "1", "--json"]
+    return subprocess.Popen(
         [str(Path(sys.prefix) / "bin/wheelarm"), *argv],
         env=env,
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=600,
-        check=False,
     )
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
 
 
 @pytest.fixture(scope="module")
 def ten_percent_by_kernel() -> dict[str, dict]:
-    return {name: study_under_kernel(coretype) for name, coretype in KERNELS.items()}
+    """The +-10 % study under each kernel, the kernels side by side (a core each)."""
+    procs = {name: start_study_under_kernel(coretype) for name, coretype in KERNELS.items()}
+    try:
+        done = {name: proc.communicate(timeout=600) for name, proc in procs.items()}
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    for name, proc in procs.items():
+        assert proc.returncode == 0, (name, done[name][1])
+    return {name: json.loads(out) for name, (out, _) in done.items()}
 
 
 def test_monte_carlo_at_ten_percent_mismatch(ten_percent_by_kernel):

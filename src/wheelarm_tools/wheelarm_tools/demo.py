@@ -16,7 +16,10 @@ The demo reads the recorder's status file until it has matched the simulator's
 publishers, configures the controller (which creates its publishers), waits for
 those to be matched too, and activates it: the first command releases the plant.
 When the simulator exits (``duration_s`` reached), the recorder gets SIGINT, drains
-what DDS still holds and closes the bag; then the controller is stopped.
+what DDS still holds and closes the bag; then the controller is stopped. The simulator
+waits for each command (``command_timeout_action:=wait``), so that a loaded machine
+(a command later than ``command_timeout_s``) cannot change the run; a controller that
+stops commanding fails it after ``--timeout-s`` plus ten times ``--duration-s`` (wall).
 
 What a run directory holds: ``bag/`` (with the parameter files in ``bag/params/``),
 ``params/`` (the three parameter files of the run), ``transformation.png``,
@@ -524,7 +527,7 @@ def _run(
             "simulator",
             [str(executable("wheelarm_sim", "simulator")), "--ros-args",
              "--params-file", str(files["simulator.yaml"]), "-p", "clock_mode:=lockstep",
-             "-p", f"duration_s:={duration_s}"],
+             "-p", "command_timeout_action:=wait", "-p", f"duration_s:={duration_s}"],
             stdout=sim_out,
         )  # fmt: skip
         start(
