@@ -39,7 +39,11 @@ class FoxgloveClient:
 
     @classmethod
     async def connect(cls, url: str) -> FoxgloveClient:
-        ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None)
+        # close_timeout: the server answers a close frame only once the stream it is
+        # sending ends (a lockstep run: 6 s); websockets would wait 10 s for that answer
+        ws = await websockets.connect(
+            url, subprotocols=[SUBPROTOCOL], max_size=None, close_timeout=1.0
+        )
         client = cls(ws)
         await client.pump(lambda c: bool(c.server_info), 10.0)
         return client
