@@ -170,23 +170,26 @@ SLOW_ELSEWHERE = {
 #: apart, measured): xdist's own order puts the modules with the most tests first, and so
 #: a long module with few tests, such as test_figures.py, near the end.
 LONG_MODULES = (
-    "test_figures.py",
     "test_bag_demo.py",
     "test_video.py",
-    "test_rerun_setups.py",
-    "test_tune.py",
-    "test_bag_recorder.py",
-    "test_live.py",
     "test_tool_errors.py",
+    "test_figures.py",
+    "test_bag_recorder.py",
     "test_ros2_run.py",
-    "test_limits_sweep.py",
-    "test_cli.py",
-    "test_worstcase.py",
-    "test_roa.py",
-    "test_bag_tools.py",
+    "test_live.py",
+    "test_rerun_setups.py",
     "test_study_signals.py",
+    "test_tune.py",
     "test_trajopt.py",
+    "test_bag_player.py",
+    "test_reliability.py",
+    "test_bag_writer.py",
+    "test_standard_streams.py",
+    "test_limits_sweep.py",
+    "test_bag_integrity.py",
     "test_plant.py",
+    "test_effort_path.py",
+    "test_cli.py",
 )
 
 
