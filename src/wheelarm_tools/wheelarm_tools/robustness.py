@@ -396,7 +396,12 @@ def run_study(
     Returns
     -------
     StudyResult
-        Independent of engine, workers and chunk size for a given spec.
+        Independent of the engine for a given spec and chunk plan. The plan is
+        ``max(min(workers, n_runs), ceil(n_runs / chunk_size))`` equal chunks, so more
+        workers than chunks of ``chunk_size`` cut smaller ones, and that can move a run
+        decided within a hair: the LQR rows of a tick are one BLAS product, whose
+        last bit OpenBLAS rounds by its row count (``--n 1000 --mismatch 0.1``: 447
+        successes with 1 to 4 or 8 workers, 446 with 5; chunks of 500: 448).
     """
     w = workers if workers is not None else (os.cpu_count() or 1)
     if not (isinstance(w, int) and w >= 1):
