@@ -5,8 +5,8 @@
 Run it before and after the suite (``bash scripts/test.sh``) to tell a slower tree from a
 slower machine: on a shared host the vCPUs slow down together, and the CPU seconds of a
 run with them (docs/TESTING.md, "The machine's own speed"). Prints each round's CPU time
-of 3,000,000 steps of ``s += i * i`` and their median; 0.37 s was this 2-core machine
-idle, 0.75-0.85 s the same machine in its slow hours.
+of 3,000,000 steps of ``s += i * i`` and their median; 0.18-0.19 s was this 2-core
+machine idle, 0.22-0.28 s the same machine in its slow hours.
 """
 
 from __future__ import annotations

@@ -328,6 +328,21 @@ def params_missing(d: Path) -> Path:
     return d / "controller.yaml"
 
 
+def params_binary(d: Path) -> Path:
+    (d / "controller.yaml").write_bytes(b"\xff\xfe" + noise(510, 2))
+    return d / "controller.yaml"
+
+
+def params_bad_yaml(d: Path) -> Path:
+    (d / "controller.yaml").write_text("/**:\n  ros__parameters: [unclosed\n")
+    return d / "controller.yaml"
+
+
+def params_not_a_mapping(d: Path) -> Path:
+    (d / "controller.yaml").write_text("- lambda1\n- 4.0\n")
+    return d / "controller.yaml"
+
+
 BAD_INPUTS = [
     missing, empty_dir, tiny_file, random_storage, random_storage_listed,
     tiny_storage_listed, random_metadata, text_metadata,

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,7 +24,10 @@ from bag_helpers import (
     env,
     good_bag,
     missing,
+    params_bad_yaml,
+    params_binary,
     params_missing,
+    params_not_a_mapping,
     random_metadata_with_storage,
     snapshot,
     under_a_file,
@@ -118,6 +122,31 @@ def test_the_executable_exits_with_the_code_and_the_line_of_its_main(case, in_pr
     proc = check_case(case, run_tool, tmp_path / "exe")
     ran = check_case(case, in_process, tmp_path / "main")
     assert (proc.returncode, proc.stderr) == (ran.returncode, ran.stderr)
+
+
+@pytest.mark.parametrize(
+    ("build", "why"),
+    [
+        (params_binary, "not a text (UTF-8 YAML) file"),
+        (params_bad_yaml, "invalid YAML at line 3, column 1: "),
+        (params_not_a_mapping, "expected a ROS parameter file (a YAML mapping)"),
+    ],
+)
+def test_the_recorder_names_the_params_file_it_refuses_and_why(build, why, in_process, tmp_path):
+    """The demo refused these files and the recorder kept them in the bag, where rerun and
+    report then failed on them: now the recorder refuses them too, before the bag."""
+    path = build(tmp_path)
+    before = snapshot(tmp_path)
+    # a recorder that took the file would record until stopped: stopped here, it fails
+    guard = threading.Timer(30.0, signal.raise_signal, (signal.SIGINT,))
+    guard.start()
+    try:
+        proc = in_process("recorder", ["-o", "bag", "--params-file", str(path)], tmp_path)
+    finally:
+        guard.cancel()
+    line = assert_one_line_error(proc, "recorder")
+    assert line.startswith(f"recorder: error: {path}: {why}"), line
+    assert snapshot(tmp_path) == before
 
 
 @pytest.fixture

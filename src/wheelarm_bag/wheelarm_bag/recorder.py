@@ -57,6 +57,7 @@ from rosbags.interfaces import (
 )
 
 from wheelarm_control.files import write_text_atomic
+from wheelarm_control.params import read_param_file
 from wheelarm_control.ros.spin import default_executor, make_executor
 
 from .errors import BagError, DiskFullError
@@ -297,7 +298,7 @@ def build_parser() -> OneLineParser:
         action="append",
         type=Path,
         default=[],
-        help="parameter YAML of the run, copied to <bag>/params/ (repeatable)",
+        help="parameter YAML of the run (a YAML mapping), copied to <bag>/params/ (repeatable)",
     )
     p.add_argument("--use-sim-time", action="store_true", help="stamp with /clock time")
     p.add_argument(
@@ -388,6 +389,7 @@ def _record(args: Any, args_all: list[str]) -> int:
     for path in args.params_file:
         if not path.is_file():
             raise BagError(f"params file {path}: not a file")
+        read_param_file(path)  # kept for rerun and report: a YAML mapping, or refused now
     output = args.output or default_output()
     aside = make_room(output, force=args.force)
     writer = BagWriter(

@@ -389,6 +389,16 @@ def _read_yaml(path: str | Path) -> Any:
         raise ParamError(f"{path}: invalid YAML{where}: {what}") from err
 
 
+def read_param_file(path: str | Path) -> dict[str, Any]:
+    """A parameter file's YAML mapping: a ROS parameter file (``/**: ros__parameters:``)
+    or a flat one (``robot.yaml``); ParamError naming the file if it cannot be read or
+    parsed, or is not a mapping. Its values are the loaders' to check."""
+    data = _read_yaml(path)
+    if not isinstance(data, Mapping):
+        raise ParamError(f"{path}: expected a ROS parameter file (a YAML mapping)")
+    return dict(data)
+
+
 def load_robot_params(path: str | Path) -> RobotParams:
     """Load robot parameters from a YAML file (e.g. ``config/robot.yaml``) with the 17 keys
     at the top level; ParamError if it cannot be read or parsed, or a value breaks a rule.

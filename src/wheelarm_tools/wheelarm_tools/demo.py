@@ -94,6 +94,7 @@ from wheelarm_control.params import (
     ControllerParams,
     load_controller_params,
     load_robot_params,
+    read_param_file,
 )
 from wheelarm_sim.robot_markers import ESTIMATE_MATCHED_LINE
 from wheelarm_sim.sim_params import PHYSICS
@@ -311,21 +312,6 @@ def check_arguments(duration_s: float, domain_id: int, timeout_s: float) -> None
         raise ParamError(f"--timeout-s {timeout_s:g}: must be > 0 s")
 
 
-def read_param_file(path: Path) -> dict[str, Any]:
-    """A parameter file's YAML mapping; ParamError naming the file if it is not one."""
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ParamError(f"{path}: not a text (UTF-8 YAML) file") from None
-    except OSError as err:
-        raise ParamError(f"{path}: cannot read: {err.strerror}") from None
-    except yaml.YAMLError as err:
-        raise ParamError(f"{path}: invalid YAML: {' '.join(str(err).split())}") from None
-    if not isinstance(data, dict):
-        raise ParamError(f"{path}: expected a ROS parameter file (a YAML mapping)")
-    return data
-
-
 def ros_parameters(data: dict[str, Any]) -> dict[str, Any]:
     """The parameters of a ROS parameter file: every node entry's ``ros__parameters``
     merged in file order (``/**`` and named nodes alike); a flat mapping is the
@@ -382,19 +368,7 @@ def check_param_files(
     for name, path in sources.items():
         if name in (merged or {}):
             continue
-        try:
-            if name in loaders:
-                loaders[name](path)
-                continue
-            data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except UnicodeDecodeError:
-            raise ParamError(f"{path}: not a text (UTF-8 YAML) file") from None
-        except OSError as err:
-            raise ParamError(f"{path}: cannot read: {err.strerror}") from None
-        except yaml.YAMLError as err:
-            raise ParamError(f"{path}: invalid YAML: {' '.join(str(err).split())}") from None
-        if not isinstance(data, dict):
-            raise ParamError(f"{path}: expected a ROS parameter file (a YAML mapping)")
+        loaders.get(name, read_param_file)(path)
 
 
 def run_demo(
