@@ -8,6 +8,7 @@ about ten times faster than real time.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -75,16 +76,31 @@ def test_seeded_sensor_models_are_reproducible(ros):
         "gyro_bias_rad_s": 0.002,
         "encoder_counts_per_rev": 40960,
     }
-    sim1, _c1, u1 = run_loop(ros, 3.0, sim_params=params)
-    x1 = sim1.x
-    for node in list(ros.nodes):
-        ros.executor.remove_node(node)
-        node.destroy_node()
-    ros.nodes.clear()
-    sim2, _c2, u2 = run_loop(ros, 3.0, sim_params=params)
+    # the held plant idles one period per wall period until the first command comes: a
+    # machine that delays that command past 0.9 periods releases the plant a period later,
+    # with the noise drawn in between. Two runs released at the same tick are compared.
+    runs = []
+    for _attempt in range(3):
+        for node in list(ros.nodes):
+            ros.executor.remove_node(node)
+            node.destroy_node()
+        ros.nodes.clear()
+        sim, _ctrl, u = run_loop(ros, 3.0, sim_params=params)
+        runs.append((sim.release_t_s, sim.x, u))
+        released = [r[0] for r in runs]
+        if len(set(released)) < len(released):
+            break
+    else:
+        pytest.fail(f"no two runs released the plant at the same tick: {released}")
+    if len(runs) > 2:
+        warnings.warn(
+            f"lockstep runs released at {released} s; compared the equal ones", stacklevel=1
+        )
+    t_release = next(t for t in released if released.count(t) > 1)
+    (_, x1, u1), (_, x2, u2) = [r for r in runs if r[0] == t_release][:2]
     assert len(u1) == len(u2)
     np.testing.assert_array_equal(u1, u2)
-    assert sim2.x == x1
+    assert x2 == x1
     # and the noise did reach the controller: a noiseless run commands differently
     assert not np.allclose(u1, core_pipeline(len(u1)), atol=1e-6)
 

@@ -71,11 +71,12 @@ def stack(tmp_path_factory):
         start(
             "simulator",
             [str(LIB / "wheelarm_sim" / "simulator"), "--ros-args",
-             "-p", "clock_mode:=lockstep", "-p", "duration_s:=30.0"],
+             "-p", "clock_mode:=lockstep", "-p", "duration_s:=300.0"],
         )  # fmt: skip
-        # 30 s of plant time from ~/start: about 3 s of wall time at the lockstep pace, so
-        # the state stream outlasts the live server's best-effort match (a 6 s run, 0.7 s
-        # of wall time, sent no state to the client in a loaded run)
+        # 300 s of plant time from ~/start: 50 s of wall time or more at the lockstep pace,
+        # so the state stream outlasts the live server's match of its new subscription
+        # under load (a 6 s run sent no state to the client in a loaded run, and a 30 s
+        # one, 5 s of wall time, none in a CI run); the module's end stops it
         start(
             "controller",
             [str(LIB / "wheelarm_control" / "controller"), "--ros-args",
@@ -311,7 +312,7 @@ def test_a_client_cannot_advertise_by_default_and_nothing_reaches_motor_command(
 
 
 def test_services_start_and_reset_called_from_the_client(stack):
-    """Last in the module: ~/start runs the transformation (the simulator then ends).
+    """Last in the module: ~/start runs the transformation (the module's end stops it).
 
     The controller is configured first (as ``ros2 lifecycle set`` would), and the client
     subscribes to the state that the configure advertises before it calls ~/start: the

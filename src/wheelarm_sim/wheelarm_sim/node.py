@@ -150,6 +150,8 @@ class SimulatorNode(Node):
         self.realtime_late = 0
         self.realtime_overruns = 0
         self._wall_live: float | None = None
+        #: plant time [s] of the first command, which released the plant (None: held)
+        self.release_t_s: float | None = None
         self._last_imu: tuple[int, float, float] | None = None
         self._diverged_logged = False
         self._fell_logged = False
@@ -356,6 +358,7 @@ class SimulatorNode(Node):
     def _go_live(self) -> None:
         self._run.release()
         self._wall_live = time.monotonic()
+        self.release_t_s = self.t_s
         self.get_logger().info(f"first command at t = {self.t_s:.3f} s: plant released")
 
     def _on_watchdog(self) -> None:
