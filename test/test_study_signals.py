@@ -97,6 +97,38 @@ def test_a_stopped_study_ends_its_workers(tmp_path, engine, stop):
     assert left, f"left running: {group_members(proc.pid)}"
 
 
+def test_a_stop_while_the_local_cluster_starts_ends_it_with_no_traceback_at_exit(
+    monkeypatch, robot, ctrl
+):
+    """The race a CI run hit: SIGTERM while LocalCluster() still waited for a worker. No
+    cluster came back to close, and dask's own close at exit printed a traceback (an
+    assertion on the worker still starting). Now the clusters started are ended at once,
+    and that close at exit is dropped."""
+    import atexit
+    import multiprocessing
+
+    import distributed
+    from distributed.deploy.spec import SpecCluster, close_clusters
+
+    from wheelarm_tools.robustness import StudySpec, run_study
+
+    real_cluster, unregister = distributed.LocalCluster, atexit.unregister
+    started, dropped = [], []
+
+    def start_then_stop(*args, **kwargs):
+        started.append(real_cluster(*args, **kwargs))  # dask knows it; its worker is up
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(distributed, "LocalCluster", start_then_stop)
+    monkeypatch.setattr(atexit, "unregister", lambda fn: (dropped.append(fn), unregister(fn)))
+    with pytest.raises(KeyboardInterrupt):
+        run_study(StudySpec(robot, ctrl, n_runs=2, duration_s=0.1), engine="dask", workers=1)
+    assert len(started) == 1 and started[0] in SpecCluster._instances
+    assert started[0].status.name == "closed"
+    assert close_clusters in dropped
+    assert not multiprocessing.active_children()
+
+
 def test_a_stop_while_a_worker_starts_still_ends_that_worker(monkeypatch):
     """The race CI once hit: SIGTERM lands inside Process.start(), after the forkserver
     forked the worker and before the pool had its pid. The pool must still know the

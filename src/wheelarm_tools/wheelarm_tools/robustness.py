@@ -448,12 +448,16 @@ def _run_dask(
                 client.cancel(futures)
                 raise
     with sigint_ignored_by_children():
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=processes,
-            dashboard_address=None,
-        )
+        try:
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=processes,
+                dashboard_address=":0",  # None binds 8787: a second study warned
+            )
+        except KeyboardInterrupt:  # a stop while its workers start: none returned to close
+            close_starting_clusters()
+            raise
     stopped = False
     try:
         with Client(cluster) as client:
@@ -502,6 +506,19 @@ def close_stopped_cluster(cluster: Any) -> None:
     atexit.unregister(close_clusters)
     with contextlib.suppress(AssertionError, OSError, RuntimeError, TimeoutError):
         cluster.close(timeout=2)
+
+
+def close_starting_clusters() -> None:
+    """After a stop inside ``LocalCluster()``: end the clusters this process started.
+
+    No cluster was returned to close, and dask's own close at exit fails (a traceback)
+    on a worker still starting; so their workers are ended and they are closed here.
+    """
+    from distributed.deploy.spec import SpecCluster
+
+    for cluster in list(SpecCluster._instances):
+        end_local_dask_workers(cluster)
+        close_stopped_cluster(cluster)
 
 
 def quiet_dask_shutdown() -> None:

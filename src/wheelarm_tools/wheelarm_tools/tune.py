@@ -215,7 +215,7 @@ class ChunkRunner:
                         n_workers=self.workers,
                         threads_per_worker=1,
                         processes=True,
-                        dashboard_address=None,
+                        dashboard_address=":0",  # None binds 8787: a second study warned
                     )
                     self._closers.append(cluster)
                     self._pool = Client(cluster)
