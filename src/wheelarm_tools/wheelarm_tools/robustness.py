@@ -433,7 +433,7 @@ def _run_dask(
 ) -> list[ChunkResult]:
     """Map the chunks over a dask.distributed cluster (existing or local)."""
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError as err:
         raise WheelarmError(
             "engine 'dask' needs the optional dependency dask[distributed]"
@@ -448,16 +448,7 @@ def _run_dask(
                 client.cancel(futures)
                 raise
     with sigint_ignored_by_children():
-        try:
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=processes,
-                dashboard_address=":0",  # None binds 8787: a second study warned
-            )
-        except KeyboardInterrupt:  # a stop while its workers start: none returned to close
-            close_starting_clusters()
-            raise
+        cluster = start_local_cluster(workers, processes)
     stopped = False
     try:
         with Client(cluster) as client:
@@ -506,6 +497,24 @@ def close_stopped_cluster(cluster: Any) -> None:
     atexit.unregister(close_clusters)
     with contextlib.suppress(AssertionError, OSError, RuntimeError, TimeoutError):
         cluster.close(timeout=2)
+
+
+def start_local_cluster(workers: int, processes: bool = True) -> Any:
+    """A dask LocalCluster of ``workers`` one-thread workers on a free HTTP port
+    (``dashboard_address=None`` binds 8787, and a second study warned). A stop while its
+    workers start ends the clusters started (:func:`close_starting_clusters`)."""
+    from distributed import LocalCluster
+
+    try:
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=processes,
+            dashboard_address=":0",
+        )
+    except KeyboardInterrupt:  # none returned to close
+        close_starting_clusters()
+        raise
 
 
 def close_starting_clusters() -> None:

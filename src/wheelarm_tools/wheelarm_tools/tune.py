@@ -45,7 +45,15 @@ from wheelarm_sim.closed_loop import simulate
 from wheelarm_sim.plant import initial_state
 
 from .optimise import Iteration, OptimiseResult, minimise
-from .robustness import CHUNK_RUNS, DEFAULT_SENSORS, ChunkResult, StudyResult, StudySpec, run_chunk
+from .robustness import (
+    CHUNK_RUNS,
+    DEFAULT_SENSORS,
+    ChunkResult,
+    StudyResult,
+    StudySpec,
+    run_chunk,
+    start_local_cluster,
+)
 from .tune_space import Dimension, changed_values, controller_at, start_point
 
 __all__ = [
@@ -204,19 +212,14 @@ class ChunkRunner:
             self._closers.append(self._pool)
         elif self.engine == "dask":
             try:
-                from distributed import Client, LocalCluster
+                from distributed import Client
             except ImportError as err:
                 raise WheelarmError(
                     "engine 'dask' needs the optional dependency dask[distributed]"
                 ) from err
             try:
                 if self.scheduler is None:
-                    cluster = LocalCluster(
-                        n_workers=self.workers,
-                        threads_per_worker=1,
-                        processes=True,
-                        dashboard_address=":0",  # None binds 8787: a second study warned
-                    )
+                    cluster = start_local_cluster(self.workers)
                     self._closers.append(cluster)
                     self._pool = Client(cluster)
                 else:
