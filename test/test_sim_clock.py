@@ -74,3 +74,48 @@ def test_a_stalled_simulator(ros, use_sim_time):
     else:
         # on wall time the stall is a robot whose drivers stopped: stale sensors, FAULT
         assert st.mode == 3 and "stale" in st.fault_reason, (st.mode, st.fault_reason)
+
+
+def _set_clock(node, t_ns: int) -> None:
+    from rclpy.time import Time
+
+    clock = node.get_clock()
+    clock._set_ros_time_is_active(True)
+    clock.set_ros_time_override(Time(nanoseconds=t_ns, clock_type=clock.clock_type))
+
+
+def _dispatch(node) -> None:
+    """What an executor does with a due timer: rcl's call (moves the next call), then ours."""
+    with node._timer.handle:
+        node._timer.handle.call_timer()
+    node._on_tick()
+
+
+def test_a_timer_dispatched_twice_at_one_clock_reading_keeps_the_next_period(ros):
+    """rclpy's EventsExecutor can call a due timer twice before /clock moves on (a CI run's
+    lockstep stall: ticks at 3.140 s twice, none at 3.150 s, until the clock watch faulted).
+    The repeat is no period: it makes no step, and the next period is still due."""
+    from rclpy.parameter import Parameter
+
+    from wheelarm_control.ros.node import ControllerNode
+
+    ctrl = ros.add(
+        ControllerNode(
+            context=ros.context, parameter_overrides=[Parameter("use_sim_time", value=True)]
+        )
+    )
+    assert ctrl.lifecycle_state() == "active", ctrl.start_failure
+    period_ns = ctrl.runtime.tick.period_ns
+    t_ns = 2_000_000_000
+    _set_clock(ctrl, t_ns)
+    assert ctrl._timer.is_ready()
+    _dispatch(ctrl)
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (1, 0)
+    _dispatch(ctrl)  # the executor's repeat, at the same clock reading
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (1, 1)
+    assert not ctrl._timer.is_ready()
+    _set_clock(ctrl, t_ns + period_ns)
+    # before the fix rcl's next call was two periods on: the lockstep simulator waited forever
+    assert ctrl._timer.is_ready(), ctrl._timer.time_until_next_call()
+    _dispatch(ctrl)
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (2, 1)

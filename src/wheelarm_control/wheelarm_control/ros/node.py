@@ -127,6 +127,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         self._diag_pub: Any = None
         self._subs: dict[str, Any] = {}  # sensor topic -> subscription
         self._timer: Any = None
+        self._last_tick_ns: int | None = None  # the clock reading of the timer's last period
         self._clock = self.get_clock()
         drop_builtin_event_handlers(self)  # /parameter_events, /clock: fewer waitables per spin
 
@@ -234,6 +235,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             raise RuntimeError("not configured")
         self._reset_run()
         self._sim_time = bool(self.get_parameter("use_sim_time").value)  # fixed while active
+        self._last_tick_ns = None
         self._timer = self.create_timer(self._rt.tick.period_ns * 1e-9, self._on_tick)
         self.get_logger().info(
             f"active at {self._rt.cfg.ctrl.rate_hz:g} Hz on "
@@ -394,6 +396,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         # counters (diagnostics, controller/state)
         self._ticks = 0
         self._saturated_ticks = 0
+        self.repeated_timer_calls = 0
         self._compute_max_s = 0.0
         self._run_log.reset()
 
@@ -412,18 +415,39 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
 
     def _on_tick(self) -> None:
         """Timer callback: one control period. Never raises."""
+        now_ns = self._clock.now().nanoseconds
+        if now_ns == self._last_tick_ns and self._timer is not None:
+            self._repeated_call(now_ns)
+            return
+        self._last_tick_ns = now_ns
         with self._period_watch.lock:  # (the watch acts between steps, never within one)
             try:
-                self._tick()
+                self._tick(now_ns)
             except Exception as err:
                 st = self._state
                 sup = fault(st.sup, f"internal error in the control step: {err!r}")
                 self._state = dataclasses.replace(st, sup=sup)
                 self.send_zero(Mode.FAULT)
 
-    def _tick(self) -> None:
+    def _repeated_call(self, now_ns: int) -> None:
+        """The timer called again at the clock reading of its last period: not a period.
+
+        An executor can dispatch a due timer twice before /clock moves on: a CI run's
+        lockstep controller ticked at t = 3.140 s, then not at 3.150 s but at 3.160 s, as
+        after two rcl calls at 3.140 s (each moves the next call a period on). The
+        simulator waited for 3.150 s until the clock watch faulted. The repeat makes no
+        step and re-arms the timer for now + one period.
+        """
+        self._timer.reset()
+        self.repeated_timer_calls += 1
+        self.get_logger().info(
+            f"control timer called twice at t = {now_ns * 1e-9:.3f} s (the executor's "
+            "repeat): the repeat is skipped and the next period kept",
+            throttle_duration_sec=10.0,
+        )
+
+    def _tick(self, now_ns: int) -> None:
         w0 = time.perf_counter()
-        now_ns = self._clock.now().nanoseconds
         rt = self._rt
         if rt is None:
             return
