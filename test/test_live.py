@@ -438,18 +438,31 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
         AMENT_PREFIX_PATH=sys.prefix,
         PYTHONUNBUFFERED="1",
     )
-    quiet = {"env": env, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    logs = {name: tmp_path / f"{name}.log" for name in ("live", "controller", "simulator")}
+    files = {name: path.open("w") for name, path in logs.items()}
+
+    def log_to(name: str) -> dict:
+        return {"env": env, "stdout": files[name], "stderr": subprocess.STDOUT}
+
     live = [str(LIVE), "--use-sim-time", "--port", "0", "--status-file", str(tmp_path / "s"),
             "--backlog", "16"]  # fmt: skip
     controller = [str(LIB / "wheelarm_control" / "controller"), "--ros-args",
                   "-p", "use_sim_time:=true", "-p", "autostart:=false"]  # fmt: skip
     simulator = [str(LIB / "wheelarm_sim" / "simulator"), "--ros-args",
                  "-p", "clock_mode:=lockstep", "-p", "duration_s:=8.0"]  # fmt: skip
-    procs = [subprocess.Popen(live, **quiet), subprocess.Popen(controller, **quiet)]
+    procs = [subprocess.Popen(live, **log_to("live")),
+             subprocess.Popen(controller, **log_to("controller"))]  # fmt: skip
     sim = subprocess.Popen(
-        simulator, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+        simulator, env=env, stdout=subprocess.PIPE, stderr=files["simulator"], text=True
     )
     procs.append(sim)
+
+    def logs_tail() -> str:  # (a run that did not end: the three logs say where it stopped)
+        return "".join(
+            f"\n--- {name}.log:\n" + "".join(path.read_text().splitlines(True)[-12:])
+            for name, path in logs.items()
+        )
+
     empty = serialize_message(Trigger.Request())
     try:
         url = _address(tmp_path / "s", procs)
@@ -460,7 +473,10 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
             await stalled.subscribe(sorted(stalled.topics()))
             await stalled.call_service("/controller/start", 1, empty)
             # from here on it reads nothing while the run goes
-            out, _ = await asyncio.to_thread(sim.communicate, timeout=240)
+            try:
+                out, _ = await asyncio.to_thread(sim.communicate, timeout=240)
+            except subprocess.TimeoutExpired:
+                raise AssertionError(f"the 8 s run did not end in 240 s{logs_tail()}") from None
             fresh = await FoxgloveClient.connect(url)  # the server still answers
             await fresh.close()
             stalled.ws.transport.abort()
@@ -470,6 +486,8 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
     finally:
         for p in reversed(procs):
             stop(p)
+        for f in files.values():
+            f.close()
     summary = json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
-    assert summary["upright"] is True, summary["verdict"]
+    assert summary["upright"] is True, (summary["verdict"], logs_tail())
     assert fresh.server_info["name"] == "wheelarm live"
