@@ -5,7 +5,8 @@ lockstep) with the robot's sensors set up another way, told to the controller by
 parameters, which the bag stores (the simulator publishes gyro/data in every case;
 the combined IMU's case drops it, as that robot has none). The re-run of the
 recorded sensors through the pure decoding and tick must give the recorded commands
-exactly (max |du| = 0), and the decoded series must give the controller's recorded q1.
+exactly (max |du| = 0) at every tick whose samples reached the node in time, and the
+decoded series must give the controller's recorded q1.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import yaml
 from ros_helpers import demo_failure
 
 from conftest import next_domain_id
-from wheelarm_bag.rerun import analyse
+from wheelarm_bag.rerun import analyse, rerun
 from wheelarm_bag.series import BagRun, load_run, run_params, run_robot, sensor_series
 from wheelarm_control.controller_config import make_config
 from wheelarm_control.node_params import sensor_setup
@@ -100,15 +101,34 @@ def _recorded_part(run: BagRun) -> BagRun:
     return run._replace(state=state, sensors=sensors)
 
 
+#: Of a run's live ticks, the share at most whose sample of some sensor reached the node
+#: after the tick, or never (its sensor subscriptions are best effort; the recorder's are
+#: reliable and have it): the node used the sample before, the re-run uses the bag's. The
+#: node's estimate then differs at that tick and, from positions, at the next one. A run
+#: beside a busy suite (3 workers on 2 cores) had such ticks; a decoding that differs from
+#: the node's differs at every tick.
+LATE_SAMPLE_TICKS = 0.02
+
+
 def test_rerun_reproduces_the_recorded_commands_exactly(recorded):
+    """Exactly the recorded command at every tick whose samples the node had in time (its
+    estimate, recorded on controller/state, is the re-run's to the last bit)."""
     case, run = recorded
     result = analyse(run, {})
     pipe = result["pipeline"]
     assert pipe["ticks"] > 0.5 * DURATION_S * 100, case
-    assert pipe["max_abs_du_arm_a"] == 0.0, case
-    assert pipe["max_abs_du_wheel_a"] == 0.0, case
     assert pipe["mode_agreement"] == 1.0, case
     assert result["rerun_switch_time_s"] == result["recorded_switch_time_s"], case
+    ctrl, node = run_params(run)
+    setup = sensor_setup(node)
+    tc = tick_config(make_config(run_robot(run), ctrl), setup.use_encoder_velocities)
+    state = run.state
+    base = rerun(tc, setup, run.sensors, state.stamp_ns, int(state.stamp_ns[0]))
+    live = state.mode != 0
+    same = live & np.all(base.x == np.column_stack([state.q, state.dq]), axis=1)
+    late = np.count_nonzero(live & ~same)
+    assert late <= LATE_SAMPLE_TICKS * np.count_nonzero(live), (case, late)
+    np.testing.assert_array_equal(base.u[same], state.u[same], err_msg=case)
 
 
 def test_the_series_decodes_the_q1_the_controller_used(recorded):
@@ -123,8 +143,11 @@ def test_the_series_decodes_the_q1_the_controller_used(recorded):
     state = run.state
     live = np.flatnonzero(state.mode != 0)
     i = np.searchsorted(series.imu_stamp_ns, state.stamp_ns[live], side="right") - 1
-    assert np.all(i >= 0)
-    np.testing.assert_array_equal(series.q1[i], state.q[live, 0], err_msg=case)
+    assert np.all(i >= 1)
+    newest = series.q1[i] == state.q[live, 0]
+    # a tick whose newest sample reached the node late used the one before it
+    assert np.all(newest | (series.q1[i - 1] == state.q[live, 0])), case
+    assert np.count_nonzero(~newest) <= LATE_SAMPLE_TICKS * live.size, case
     if setup.use_encoder_velocities:
         assert np.all(np.isfinite(series.joint_vel))
     # near upright at the end: the decoded pitch is the body's, whatever the mounting
