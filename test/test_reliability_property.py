@@ -92,7 +92,8 @@ joints = st.tuples(
     st.sampled_from(["ok", "ok", "ok", "missing", "twice", "short", "extra"]),
     st.sampled_from([0, 0, 0, -1, 10**12]),
 )
-tick = st.tuples(st.just("tick"), st.sampled_from([1, 1, 1, 1, 2, 5, 30]))
+# periods on; 0: the executor calling the timer again at the same clock reading
+tick = st.tuples(st.just("tick"), st.sampled_from([0, 1, 1, 1, 1, 2, 5, 30]))
 # a period of good data: the three sensors near the four-wheeled pose, then a tick
 good = st.tuples(
     st.just("good"),
