@@ -415,13 +415,13 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
 
     def _on_tick(self) -> None:
         """Timer callback: one control period. Never raises."""
-        now_ns = self._clock.now().nanoseconds
-        if now_ns == self._last_tick_ns and self._timer is not None:
-            self._repeated_call(now_ns)
-            return
-        self._last_tick_ns = now_ns
         with self._period_watch.lock:  # (the watch acts between steps, never within one)
             try:
+                now_ns = self._clock.now().nanoseconds
+                if now_ns == self._last_tick_ns and self._timer is not None:
+                    self._repeated_call(now_ns)
+                    return
+                self._last_tick_ns = now_ns
                 self._tick(now_ns)
             except Exception as err:
                 st = self._state
