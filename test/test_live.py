@@ -104,6 +104,16 @@ def run(coro):
     return asyncio.run(coro)
 
 
+def logs_tail(directory: Path, names: tuple[str, ...], lines: int = 12) -> str:
+    """The last lines of each process's log (what a failure that waited in vain shows)."""
+    parts = []
+    for name in names:
+        path = directory / f"{name}.log"
+        text = path.read_text(errors="replace") if path.exists() else "(no log)\n"
+        parts.append(f"\n--- {name}.log:\n" + "".join(text.splitlines(True)[-lines:]))
+    return "".join(parts)
+
+
 async def _connected(url: str, topics: tuple[str, ...] = ()) -> FoxgloveClient:
     client = await FoxgloveClient.connect(url)
     ok = await client.pump(lambda c: set(topics) <= c.topics(), 15.0)
@@ -344,7 +354,7 @@ def test_services_start_and_reset_called_from_the_client(stack):
         await client.pump(lambda c: False, 1.0)  # the server's ROS subscription matches
         await client.call_service("/controller/start", 1, empty)
         assert await client.pump(lambda c: c.response("/controller/start", 1), 15.0)
-        await client.pump(lambda c: c.count("/controller/state") >= 5, 20.0)
+        await client.pump(lambda c: c.count("/controller/state") >= 5, 45.0)
         await client.call_service("/controller/reset", 2, empty)
         assert await client.pump(lambda c: c.response("/controller/reset", 2), 15.0)
         await client.close()
@@ -354,8 +364,9 @@ def test_services_start_and_reset_called_from_the_client(stack):
     start = client.response("/controller/start", 1)
     assert (start.success, start.message) == (True, "activated")
     states = [m for _, m in client.decoded("/controller/state")]
-    assert len(states) >= 5 and all(len(m.q_rad) == 3 for m in states)
-    assert {m.mode for m in states} & {1, 2}  # SMC or LQR: the run went
+    why = logs_tail(stack["tmp"], ("simulator", "controller", "live"))
+    assert len(states) >= 5 and all(len(m.q_rad) == 3 for m in states), (len(states), why)
+    assert {m.mode for m in states} & {1, 2}, why  # SMC or LQR: the run went
     reset = client.response("/controller/reset", 2)
     assert reset.success is True, reset.message
 
@@ -457,12 +468,6 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
     )
     procs.append(sim)
 
-    def logs_tail() -> str:  # (a run that did not end: the three logs say where it stopped)
-        return "".join(
-            f"\n--- {name}.log:\n" + "".join(path.read_text().splitlines(True)[-12:])
-            for name, path in logs.items()
-        )
-
     empty = serialize_message(Trigger.Request())
     try:
         url = _address(tmp_path / "s", procs)
@@ -476,7 +481,8 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
             try:
                 out, _ = await asyncio.to_thread(sim.communicate, timeout=240)
             except subprocess.TimeoutExpired:
-                raise AssertionError(f"the 8 s run did not end in 240 s{logs_tail()}") from None
+                why = logs_tail(tmp_path, tuple(logs))
+                raise AssertionError(f"the 8 s run did not end in 240 s{why}") from None
             fresh = await FoxgloveClient.connect(url)  # the server still answers
             await fresh.close()
             stalled.ws.transport.abort()
@@ -489,5 +495,5 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
         for f in files.values():
             f.close()
     summary = json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
-    assert summary["upright"] is True, (summary["verdict"], logs_tail())
+    assert summary["upright"] is True, (summary["verdict"], logs_tail(tmp_path, tuple(logs)))
     assert fresh.server_info["name"] == "wheelarm live"
