@@ -273,7 +273,15 @@ def run_loop(ros, duration_s=10.0, sim_params=None, ctrl_params=None):
             f"{_stamp_ns(commands[-1]) if commands else None} ns"
         ),
     )
-    live = [(c.arm_current_a, c.wheel_current_a) for c in commands if c.mode in (1, 2)]
+    # the commands the plant ran on, from the one that released it: until then the held
+    # simulator moves on by itself after 0.9 periods, so a first SMC command that came later
+    # was not taken, and the next tick commanded the same resting plant again
+    released_ns = math.inf if sim.release_t_s is None else round(sim.release_t_s * 1e9)
+    live = [
+        (c.arm_current_a, c.wheel_current_a)
+        for c in commands
+        if c.mode in (1, 2) and _stamp_ns(c) >= released_ns
+    ]
     return sim, ctrl, np.array(live)
 
 
