@@ -93,8 +93,8 @@ def _dispatch(node) -> None:
 
 def test_a_timer_dispatched_twice_at_one_clock_reading_keeps_the_next_period(ros):
     """rclpy's EventsExecutor can call a due timer twice before /clock moves on (a CI run's
-    lockstep stall: ticks at 3.140 s twice, none at 3.150 s, until the clock watch faulted).
-    The repeat is no period: it makes no step, and the next period is still due."""
+    lockstep stall: a tick at 3.140 s, none at 3.150 s, one at 3.160 s, as after two calls
+    at 3.140 s). The repeat is no period: it makes no step, and the next period is due."""
     from rclpy.parameter import Parameter
 
     from wheelarm_control.ros.node import ControllerNode
