@@ -13,6 +13,7 @@ import json
 import math
 import os
 import subprocess
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -321,10 +322,17 @@ def demo_failure(out: subprocess.CompletedProcess, runs_dir: Path, lines: int = 
         text += [summary["verdict"]["line"], f"faults: {summary.get('faults')}"]
     except (ValueError, KeyError, TypeError):
         text.append(out.stdout.decode(errors="replace")[-2000:])
-    for log in sorted(Path(runs_dir).glob("*/logs/*.log")):
-        tail = log.read_text(errors="replace").splitlines()[-lines:]
-        text += [f"--- {log.name}:", *tail]
+    text.append(logs_tail(sorted(Path(runs_dir).glob("*/logs/*.log")), lines))
     return "\n".join(text)
+
+
+def logs_tail(logs: Iterable[Path], lines: int = 15) -> str:
+    """The last lines of each log (what a failure that waited in vain shows)."""
+    parts = []
+    for log in logs:
+        text = log.read_text(errors="replace") if log.exists() else "(no log)"
+        parts += [f"--- {log.name}:", *text.splitlines()[-lines:]]
+    return "\n".join(parts)
 
 
 #: The scheduling priority (nice) of the stack's processes in the tests. A real-time loop is

@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 import websockets
 from foxglove_client import SUBPROTOCOL, FoxgloveClient
+from ros_helpers import logs_tail
 
 from wheelarm_tools.demo import stop
 
@@ -102,16 +103,6 @@ def stack(tmp_path_factory):
 
 def run(coro):
     return asyncio.run(coro)
-
-
-def logs_tail(directory: Path, names: tuple[str, ...], lines: int = 12) -> str:
-    """The last lines of each process's log (what a failure that waited in vain shows)."""
-    parts = []
-    for name in names:
-        path = directory / f"{name}.log"
-        text = path.read_text(errors="replace") if path.exists() else "(no log)\n"
-        parts.append(f"\n--- {name}.log:\n" + "".join(text.splitlines(True)[-lines:]))
-    return "".join(parts)
 
 
 async def _connected(url: str, topics: tuple[str, ...] = ()) -> FoxgloveClient:
@@ -364,7 +355,7 @@ def test_services_start_and_reset_called_from_the_client(stack):
     start = client.response("/controller/start", 1)
     assert (start.success, start.message) == (True, "activated")
     states = [m for _, m in client.decoded("/controller/state")]
-    why = logs_tail(stack["tmp"], ("simulator", "controller", "live"))
+    why = logs_tail(stack["tmp"] / f"{name}.log" for name in ("simulator", "controller", "live"))
     assert len(states) >= 5 and all(len(m.q_rad) == 3 for m in states), (len(states), why)
     assert {m.mode for m in states} & {1, 2}, why  # SMC or LQR: the run went
     reset = client.response("/controller/reset", 2)
@@ -449,11 +440,11 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
         AMENT_PREFIX_PATH=sys.prefix,
         PYTHONUNBUFFERED="1",
     )
-    logs = {name: tmp_path / f"{name}.log" for name in ("live", "controller", "simulator")}
-    files = {name: path.open("w") for name, path in logs.items()}
+    logs = [tmp_path / f"{name}.log" for name in ("live", "controller", "simulator")]
 
-    def log_to(name: str) -> dict:
-        return {"env": env, "stdout": files[name], "stderr": subprocess.STDOUT}
+    def start(cmd: list[str], log: Path, **kw) -> subprocess.Popen:
+        with log.open("w") as f:  # the child keeps its own fd
+            return subprocess.Popen(cmd, env=env, stdout=kw.pop("stdout", f), stderr=f, **kw)
 
     live = [str(LIVE), "--use-sim-time", "--port", "0", "--status-file", str(tmp_path / "s"),
             "--backlog", "16"]  # fmt: skip
@@ -461,11 +452,8 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
                   "-p", "use_sim_time:=true", "-p", "autostart:=false"]  # fmt: skip
     simulator = [str(LIB / "wheelarm_sim" / "simulator"), "--ros-args",
                  "-p", "clock_mode:=lockstep", "-p", "duration_s:=8.0"]  # fmt: skip
-    procs = [subprocess.Popen(live, **log_to("live")),
-             subprocess.Popen(controller, **log_to("controller"))]  # fmt: skip
-    sim = subprocess.Popen(
-        simulator, env=env, stdout=subprocess.PIPE, stderr=files["simulator"], text=True
-    )
+    procs = [start(live, logs[0]), start(controller, logs[1])]
+    sim = start(simulator, logs[2], stdout=subprocess.PIPE, text=True)
     procs.append(sim)
 
     empty = serialize_message(Trigger.Request())
@@ -481,7 +469,7 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
             try:
                 out, _ = await asyncio.to_thread(sim.communicate, timeout=240)
             except subprocess.TimeoutExpired:
-                why = logs_tail(tmp_path, tuple(logs))
+                why = logs_tail(logs)
                 raise AssertionError(f"the 8 s run did not end in 240 s{why}") from None
             fresh = await FoxgloveClient.connect(url)  # the server still answers
             await fresh.close()
@@ -492,8 +480,6 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
     finally:
         for p in reversed(procs):
             stop(p)
-        for f in files.values():
-            f.close()
     summary = json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
-    assert summary["upright"] is True, (summary["verdict"], logs_tail(tmp_path, tuple(logs)))
+    assert summary["upright"] is True, (summary["verdict"], logs_tail(logs))
     assert fresh.server_info["name"] == "wheelarm live"
