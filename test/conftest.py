@@ -150,6 +150,32 @@ class RosWorld:
             self.executor.spin_once(timeout_sec=min(0.01, left))
 
 
+#: The quick-discovery profile (wheelarm_tools.dds) this session made, to remove at its end.
+_DDS_PROFILE_DIR: list[Path] = []
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The tests start their processes together, as the main job does: they get the main
+    job's Fast DDS start-up profile (unless the environment names one), in-process
+    contexts and children alike (xdist's workers inherit it from the controller)."""
+    import tempfile
+
+    from wheelarm_tools.dds import quick_discovery_env
+
+    directory = Path(tempfile.mkdtemp(prefix="wheelarm-dds-"))
+    if quick_discovery_env(os.environ, directory) is None:
+        directory.rmdir()
+    else:
+        _DDS_PROFILE_DIR.append(directory)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    import shutil
+
+    for directory in _DDS_PROFILE_DIR:
+        shutil.rmtree(directory, ignore_errors=True)
+
+
 # ------------------------------------------------------------ the slow tests
 
 #: Slow tests of modules that carry no marks of their own (test_figures.py holds the README's

@@ -27,6 +27,7 @@ import pytest
 from bag_helpers import BAD_INPUTS, a_file, env, good_bag, snapshot
 
 from conftest import REPO_ROOT, Ran, next_domain_id
+from wheelarm_tools.dds import PROFILES_VARIABLE, QUICK_START_PROFILE
 
 TOOLS = {
     "wheelarm": Path(sys.prefix) / "lib" / "wheelarm_tools" / "wheelarm",
@@ -285,12 +286,13 @@ CASES: dict[str, Case] = {
 
 
 def run_tool(
-    tool: str, args: list[str], cwd: Path, timeout: float = 120
+    tool: str, args: list[str], cwd: Path, timeout: float = 120, environ: dict | None = None
 ) -> subprocess.CompletedProcess:
     """The tool's executable as a user runs it (a fresh interpreter: the exit path)."""
     return subprocess.run(
-        [str(TOOLS[tool]), *args], cwd=cwd, env=env(), capture_output=True, timeout=timeout
-    )
+        [str(TOOLS[tool]), *args], cwd=cwd, env=environ or env(), capture_output=True,
+        timeout=timeout,
+    )  # fmt: skip
 
 
 def case_args(case: str, path: object) -> list[str]:
@@ -417,9 +419,13 @@ def listing(root: Path) -> dict[str, tuple[int, ...]]:
 
 @pytest.fixture(scope="module")
 def recorded_bag(tmp_path_factory):
-    """A real run's bag: the main job for 2 s of sim time."""
+    """A real run's bag: the main job for 2 s of sim time, in a user's environment (no
+    Fast DDS profile named: the demo gives its children its own, in the run's params/)."""
     runs = tmp_path_factory.mktemp("recorded")
-    proc = run_tool("demo", ["--duration-s", "2", "--runs-dir", str(runs), "--json"], runs, 240)
+    user = env()
+    user.pop(PROFILES_VARIABLE, None)
+    args = ["--duration-s", "2", "--runs-dir", str(runs), "--json"]
+    proc = run_tool("demo", args, runs, 240, environ=user)
     # 2 s is a whole run but too short to end upright: the demo says so in its exit code
     assert proc.returncode == NOT_UPRIGHT, proc.stderr.decode()[-3000:]
     return Path(json.loads(proc.stdout)["files"]["bag"])
@@ -620,6 +626,10 @@ def test_the_run_directory_holds_what_the_readme_says(recorded_bag):
     assert sorted(p.name for p in (run / "logs").iterdir()) == [
         "controller.log", "estimate_markers.log", "recorder.log", "simulator.log",
     ]  # fmt: skip
+    assert sorted(p.name for p in (run / "params").iterdir()) == [
+        "controller.yaml", "fastdds_profile.xml", "robot.yaml", "simulator.yaml",
+    ]  # fmt: skip
+    assert (run / "params" / "fastdds_profile.xml").read_text() == QUICK_START_PROFILE
 
 
 @pytest.mark.slow  # the main job's processes

@@ -9,7 +9,8 @@ installed console scripts, on a fresh ``ROS_DOMAIN_ID`` with loopback discovery,
 
 Order, so that the bag holds the whole transformation: a lockstep run goes several
 times faster than real time, and discovery between two processes takes up to about
-a second, so the recorder must have matched every publisher before the run starts.
+a second (3 s with Fast DDS's own start-up announcements: :mod:`.dds`), so the recorder
+must have matched every publisher before the run starts.
 The controller is started unconfigured (``autostart:=false``); the simulator then
 idles (one period per wall period, sensors and ``/clock`` published, plant held).
 The demo reads the recorder's status file until it has matched the simulator's
@@ -22,7 +23,9 @@ waits for each command (``command_timeout_action:=wait``), so that a loaded mach
 stops commanding fails it after ``--timeout-s`` plus ten times ``--duration-s`` (wall).
 
 What a run directory holds: ``bag/`` (with the parameter files in ``bag/params/``),
-``params/`` (the three parameter files of the run), ``transformation.png``,
+``params/`` (the three parameter files of the run, and ``fastdds_profile.xml``, the
+quick discovery of :mod:`.dds` the children used, where the RMW is Fast DDS and no profile
+file of the user's is set), ``transformation.png``,
 ``summary.json``, ``summary.md`` (the report, :func:`report_cli.make_report`),
 ``run.json`` (the summary with paths, message counts and speed), ``simulator.json``
 (the simulator's own summary line), ``recorder_status.json`` and ``logs/`` (each
@@ -100,6 +103,7 @@ from wheelarm_sim.robot_markers import ESTIMATE_MATCHED_LINE
 from wheelarm_sim.sim_params import PHYSICS
 
 from . import preflight
+from .dds import quick_discovery_env
 from .report_cli import make_report
 
 PROG = "demo"
@@ -453,6 +457,7 @@ def _run(
     logs = run / "logs"
     logs.mkdir()
     env = child_env(domain_id)
+    quick_discovery_env(env, params)  # the four children start together
     bag = run / "bag"
     status = run / "recorder_status.json"
     procs: dict[str, subprocess.Popen] = {}
@@ -469,6 +474,8 @@ def _run(
     went_through = False
     lifecycle: Lifecycle | None = None
     try:
+        # up before the children: each of them, coming up later, is found at once
+        lifecycle = Lifecycle(domain_id)
         if live is not None:
             live_status = run / "live_status.json"
             start(
@@ -525,7 +532,6 @@ def _run(
             procs,
             logs,
         )
-        lifecycle = Lifecycle(domain_id)
         lifecycle.change(Transition.TRANSITION_CONFIGURE)
         wait_for(
             "the recorder and estimate_markers to match the controller",
