@@ -22,9 +22,11 @@ from wheelarm_sim.sweep import process_pool
 WHEELARM = Path(sys.prefix) / "lib" / "wheelarm_tools" / "wheelarm"
 
 
-def group_members(pgid: int) -> list[int]:
-    """Live (not zombie) processes of the process group ``pgid`` (a /proc scan)."""
-    out = []
+def group_cpu_s(pgid: int) -> dict[int, float]:
+    """CPU seconds (user + system) of each live (not zombie) process of the process group
+    ``pgid``, by pid (a /proc scan)."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK")
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
@@ -35,8 +37,20 @@ def group_members(pgid: int) -> list[int]:
         fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
         state, group = fields[0], int(fields[2])
         if group == pgid and state != "Z":
-            out.append(int(entry))
+            out[int(entry)] = (int(fields[11]) + int(fields[12])) / tick
     return out
+
+
+def group_members(pgid: int) -> list[int]:
+    """Live (not zombie) processes of the process group ``pgid``."""
+    return list(group_cpu_s(pgid))
+
+
+def workers_computing(pgid: int, workers: int = 2, cpu_s: float = 2.0) -> bool:
+    """The group's ``workers`` busiest processes besides the study itself have each used
+    ``cpu_s``: past their start (about 1 CPU-s of imports), they compute tasks."""
+    busy = sorted((s for p, s in group_cpu_s(pgid).items() if p != pgid), reverse=True)
+    return len(busy) >= workers and busy[workers - 1] >= cpu_s
 
 
 def wait_for(predicate, timeout_s: float) -> bool:
@@ -81,8 +95,8 @@ def test_a_stopped_study_ends_its_workers(tmp_path, engine, stop):
         # dask: main and the local cluster's two worker processes (and its tracker)
         want = 5 if engine == "process" else 4
         assert wait_for(lambda: len(group_members(proc.pid)) >= want, 60), "no workers"
-        if engine == "dask":
-            time.sleep(5)  # (settling, not asserted) the cluster is up and the tasks run
+        if engine == "dask":  # the cluster is up and its workers run tasks
+            assert wait_for(lambda: workers_computing(proc.pid), 60), group_cpu_s(proc.pid)
         (os.killpg if to_group else os.kill)(proc.pid, signum)
         _, err = proc.communicate(timeout=60)
     finally:

@@ -235,19 +235,33 @@ def run_tiny(out: Path, capsys, *extra: str) -> tuple[str, str]:
     return cap.out, cap.err
 
 
-def test_tiny_tuning_run_is_reproducible_loadable_and_changes_only_the_searched(tmp_path, capsys):
-    out, err = run_tiny(tmp_path / "a", capsys)
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> tuple[Path, str, str]:
+    """One tiny tuning run for the tests that read it: (its --out, stdout, stderr)."""
+    import contextlib
+    import io
+
+    out, stdout, stderr = tmp_path_factory.mktemp("tiny") / "a", io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        assert cli.main([*TINY, "--out", str(out)]) == 0, stderr.getvalue()
+    return out, stdout.getvalue(), stderr.getvalue()
+
+
+def test_tiny_tuning_run_is_reproducible_loadable_and_changes_only_the_searched(
+    tiny_run, tmp_path, capsys
+):
+    a_dir, out, err = tiny_run
     assert "start: " in out and "tuned: " in out
     lines = [ln for ln in err.splitlines() if ln.startswith("tune: iteration")]
     assert [ln.split()[2] for ln in lines] == ["0/2", "1/2", "2/2"]
     assert all("best objective" in ln and "success" in ln and "elapsed" in ln for ln in lines)
     run_tiny(tmp_path / "b", capsys)
-    a = (tmp_path / "a" / "controller_tuned.yaml").read_text()
+    a = (a_dir / "controller_tuned.yaml").read_text()
     assert a == (tmp_path / "b" / "controller_tuned.yaml").read_text()
     assert a.count("/**:") == 1 and "ros__parameters:" in a
 
     start = load_controller_params(CONFIG_DIR / "controller.yaml").to_mapping()
-    tuned = load_controller_params(tmp_path / "a" / "controller_tuned.yaml").to_mapping()
+    tuned = load_controller_params(a_dir / "controller_tuned.yaml").to_mapping()
     differs = {k for k, v in start.items() if tuned[k] != pytest.approx(v)}
     assert differs <= {"lambda1", "q_lq"}
     assert [tuned["q_lq"][i] for i in (0, 2, 3, 4, 5)] == [
@@ -255,7 +269,7 @@ def test_tiny_tuning_run_is_reproducible_loadable_and_changes_only_the_searched(
     ]
     assert 2.0 <= tuned["lambda1"] <= 8.0 and 1.0 <= tuned["q_lq"][1] <= 20.0
 
-    report = json.loads((tmp_path / "a" / "tune.json").read_text())
+    report = json.loads((a_dir / "tune.json").read_text())
     assert [r["iteration"] for r in report["iterations"]] == [0, 1, 2]
     assert report["settings"]["seed"] != report["final"]["holdout_seed"]
     weights = {k: v for k, v in report["objective"].items() if k != "formula"}
@@ -263,11 +277,11 @@ def test_tiny_tuning_run_is_reproducible_loadable_and_changes_only_the_searched(
     for design in ("start", "tuned"):
         fin = report["final"][design]
         assert fin["runs"] == 16 and len(fin["ci95_wilson"]) == 2
-    assert (tmp_path / "a" / "tune.png").stat().st_size > 10_000
-    assert "| tuned |" in (tmp_path / "a" / "tune.md").read_text()
+    assert (a_dir / "tune.png").stat().st_size > 10_000
+    assert "| tuned |" in (a_dir / "tune.md").read_text()
 
     # the tuned file is a controller file for the other commands too
-    tuned_file = str(tmp_path / "a" / "controller_tuned.yaml")
+    tuned_file = str(a_dir / "controller_tuned.yaml")
     argv = ["stability", "--robot", CONFIG_ARGS[1], "--controller", tuned_file, "--json"]
     assert cli.main(argv) == 0
     assert "proposition1_margin" in json.loads(capsys.readouterr().out)
@@ -417,12 +431,12 @@ def test_a_worse_tuned_design_is_said_in_one_line_and_not_written(tmp_path, caps
     assert 0.001 <= tuned.k1 <= 0.002
 
 
-def test_a_tuned_design_not_worse_exits_0_and_writes_its_file(tmp_path, capsys):
+def test_a_tuned_design_not_worse_exits_0_and_writes_its_file(tiny_run):
     # the tiny run's deadline of 1 s: no design stands up, so start and tuned are equal
-    _, err = run_tiny(tmp_path, capsys)
+    out_dir, _, err = tiny_run
     assert "WORSE" not in err
-    assert json.loads((tmp_path / "tune.json").read_text())["final"]["worse_than_start"] is False
-    assert (tmp_path / "controller_tuned.yaml").is_file()
+    assert json.loads((out_dir / "tune.json").read_text())["final"]["worse_than_start"] is False
+    assert (out_dir / "controller_tuned.yaml").is_file()
 
 
 def test_the_help_says_what_n_final_and_keep_worse_do(capsys):

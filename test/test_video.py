@@ -245,8 +245,11 @@ def test_report_video_without_egl_is_one_line_and_the_report(mujoco_run, tmp_pat
 
 
 def test_the_main_job_without_egl_says_so_in_one_line_and_goes_on(tmp_path):
-    out = _demo(tmp_path, "--duration-s", "8", "--physics", "mujoco_ideal", env=NO_EGL)
-    assert out.returncode == 0, demo_failure(out, tmp_path)  # upright, as with the video
+    from wheelarm_control.metrics import EXIT_CODES
+
+    # 2 s: the run goes to its end and is reported (too short to stand up: mujoco_run does)
+    out = _demo(tmp_path, "--duration-s", "2", "--physics", "mujoco_ideal", env=NO_EGL)
+    assert out.returncode == EXIT_CODES["not upright"], demo_failure(out, tmp_path)
     lines = out.stderr.decode().splitlines()
     assert len(lines) == 1 and lines[0].startswith("demo: no video: no offscreen OpenGL"), lines
     summary = json.loads(out.stdout)
@@ -256,6 +259,7 @@ def test_the_main_job_without_egl_says_so_in_one_line_and_goes_on(tmp_path):
     for key in ("figure", "json", "markdown", "bag"):
         assert Path(summary["files"][key]).exists(), key
     assert summary["physics"] == "mujoco_ideal"
+    assert summary["verdict"]["outcome"] == "not upright"  # judged at its end, 2 s
 
 
 def test_the_video_starts_before_an_arm_lift_so_rest_is_on_four_wheels():

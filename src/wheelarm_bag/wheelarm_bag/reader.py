@@ -131,17 +131,22 @@ def iter_raw(
         The bag is missing, has no readable metadata.yaml, or a file is damaged
         (``recover`` repairs a bag left by a killed recorder).
     """
-    wanted = None if topics is None else {_norm(t) for t in topics}
     path = check_bag_intact(bag) if check else check_bag_dir(bag)
     try:
         with Reader(path) as reader:
-            conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-            if not conns:
-                return
-            for conn, timestamp, data in reader.messages(connections=conns):
-                yield RawRecord(conn.topic, conn.msgtype, timestamp, bytes(data))
+            yield from _records(reader, topics)
     except Exception as err:  # a foreign file: whatever rosbags raises is a bag error
         raise _bag_error(bag, err) from None
+
+
+def _records(reader: Reader, topics: Iterable[str] | None) -> Iterator[RawRecord]:
+    """The raw records of an open reader (all topics, or those named)."""
+    wanted = None if topics is None else {_norm(t) for t in topics}
+    conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+    if not conns:
+        return
+    for conn, timestamp, data in reader.messages(connections=conns):
+        yield RawRecord(conn.topic, conn.msgtype, timestamp, bytes(data))
 
 
 def decode(typestore: Typestore, record: RawRecord) -> Any:
@@ -158,20 +163,30 @@ def read_messages(
 ) -> dict[str, list[tuple[int, Any]]]:
     """Topic -> [(timestamp_ns, decoded message)] for the topics named (or all).
 
-    ``check``: as for :func:`iter_raw` (without a ``typestore``, ``topic_types`` checks).
+    ``check``: as for :func:`iter_raw`; without a ``typestore`` the bag is always checked,
+    and the typestore is made for its topics' types (the bag opened once: rosbags parses
+    the metadata and each topic's QoS again at every open).
     """
-    if typestore is None:
-        typestore, check = make_typestore(tuple(topic_types(bag).values())), False
-    ts = typestore
+    path = check_bag_intact(bag) if check or typestore is None else check_bag_dir(bag)
     out: dict[str, list[tuple[int, Any]]] = {}
-    for rec in iter_raw(bag, topics, check=check):
-        try:
-            msg = decode(ts, rec)
-        except (SerdeError, ValueError, IndexError, struct.error) as err:
-            # a bag without CRCs (written before them) can hide a damaged message
-            raise BagError(
-                f"{bag}: a {rec.topic} message at {rec.timestamp_ns} ns cannot be decoded "
-                f"({type(err).__name__}): the bag is damaged; `recover {bag}` checks it"
-            ) from None
-        out.setdefault(rec.topic, []).append((rec.timestamp_ns, msg))
+    try:
+        with Reader(path) as reader:
+            ts = typestore or make_typestore(tuple(c.msgtype for c in reader.connections))
+            for rec in _records(reader, topics):
+                out.setdefault(rec.topic, []).append((rec.timestamp_ns, _decoded(bag, ts, rec)))
+    except BagError:
+        raise
+    except Exception as err:  # a foreign file: whatever rosbags raises is a bag error
+        raise _bag_error(bag, err) from None
     return out
+
+
+def _decoded(bag: Path | str, typestore: Typestore, rec: RawRecord) -> Any:
+    try:
+        return decode(typestore, rec)
+    except (SerdeError, ValueError, IndexError, struct.error) as err:
+        # a bag without CRCs (written before them) can hide a damaged message
+        raise BagError(
+            f"{bag}: a {rec.topic} message at {rec.timestamp_ns} ns cannot be decoded "
+            f"({type(err).__name__}): the bag is damaged; `recover {bag}` checks it"
+        ) from None

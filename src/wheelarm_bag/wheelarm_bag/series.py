@@ -26,8 +26,7 @@ from wheelarm_control.tick import Samples, TickConfig
 
 from .errors import BagError
 from .metadata import read_metadata
-from .reader import read_messages, topic_types
-from .typestore import make_typestore
+from .reader import read_messages
 
 F = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -236,13 +235,8 @@ def load_run(bag: Path | str) -> BagRun:
         The bag cannot be read.
     """
     bag = Path(bag)
-    types = topic_types(bag)
-    wanted = [
-        t
-        for t in (STATE_TOPIC, COMMAND_TOPIC, TRUE_TOPIC, IMU_TOPIC, GYRO_TOPIC, JOINT_TOPIC)
-        if t in types
-    ]
-    msgs = read_messages(bag, wanted, make_typestore(tuple(types.values())), check=False)
+    wanted = (STATE_TOPIC, COMMAND_TOPIC, TRUE_TOPIC, IMU_TOPIC, GYRO_TOPIC, JOINT_TOPIC)
+    msgs = read_messages(bag, wanted)
     for topic in msgs:  # by stamp (arrival order may differ slightly)
         msgs[topic].sort(key=lambda tm: _ns(tm[1].header.stamp))
     if msgs.get(STATE_TOPIC):
