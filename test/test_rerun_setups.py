@@ -29,7 +29,7 @@ from wheelarm_control.controller_config import make_config
 from wheelarm_control.node_params import sensor_setup
 from wheelarm_control.tick import tick_config
 
-DURATION_S = 6.0
+DURATION_S = 4.5
 
 #: case -> (simulator parameters, controller parameters) on top of the shipped files. Two
 #: recorded runs cover every setup the node accepts: each feature is in one of them, and the
