@@ -203,6 +203,7 @@ LONG_MODULES = (
     "test_bag_recorder.py",
     "test_ros2_run.py",
     "test_live.py",
+    "test_live_main_job.py",
     "test_rerun_setups.py",
     "test_study_signals.py",
     "test_tune.py",

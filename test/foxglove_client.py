@@ -13,7 +13,10 @@ from __future__ import annotations
 import asyncio
 import json
 import struct
+import subprocess
+import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import websockets
@@ -163,3 +166,30 @@ class FoxgloveClient:
                     schema["schemaName"]
                 ](data)
         return None
+
+
+def run(coro: Any) -> Any:
+    """Run a coroutine to its end (a test's client session)."""
+    return asyncio.run(coro)
+
+
+async def connected(url: str, topics: tuple[str, ...] = ()) -> FoxgloveClient:
+    """A client connected to ``url`` once the server has advertised ``topics``."""
+    client = await FoxgloveClient.connect(url)
+    ok = await client.pump(lambda c: set(topics) <= c.topics(), 15.0)
+    assert ok, f"not advertised: {set(topics) - client.topics()}"
+    return client
+
+
+def server_address(status: Path, procs: list[subprocess.Popen], timeout_s: float = 30.0) -> str:
+    """The address a live server wrote to its status file; fails if one of ``procs`` dies."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            return json.loads(status.read_text())["address"]
+        except (OSError, ValueError, KeyError):
+            pass
+        for p in procs:
+            assert p.poll() is None, f"{p.args[0]} exited {p.returncode}"
+        time.sleep(0.1)
+    raise AssertionError(f"{status}: no address within {timeout_s} s")
