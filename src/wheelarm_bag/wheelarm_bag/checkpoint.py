@@ -20,10 +20,9 @@ from collections.abc import Mapping, Sequence
 from contextlib import suppress
 from pathlib import Path
 
-import yaml
 from rosbags.interfaces import Connection
 
-from .metadata import FileInfo, TopicSpec, bag_metadata
+from .metadata import FileInfo, TopicSpec, bag_metadata, dump_yaml
 from .storage import McapStorage, RosbagWriter, Sqlite3Storage
 
 __all__ = ["RESERVE_NAME", "DiskReserve", "OpenFile", "file_info", "is_disk_full"]
@@ -112,7 +111,7 @@ class OpenFile:
             list(zip(topics, self.cp_counts, strict=True)),
             custom_data,
         )["rosbag2_bagfile_information"]
-        return yaml.safe_dump(meta, sort_keys=False).strip()
+        return dump_yaml(meta).strip()
 
 
 class DiskReserve:
