@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from bag_helpers import env as child_env
 from foxglove_client import FoxgloveClient, connected, run, server_address
 from ros_helpers import logs_tail
 
@@ -92,15 +92,7 @@ def test_a_stalled_client_never_holds_the_loop_back(tmp_path):
     from rclpy.serialization import serialize_message
     from std_srvs.srv import Trigger
 
-    from conftest import next_domain_id
-
-    env = dict(os.environ)
-    env.update(
-        ROS_DOMAIN_ID=str(next_domain_id()),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        AMENT_PREFIX_PATH=sys.prefix,
-        PYTHONUNBUFFERED="1",
-    )
+    env = child_env()  # a domain of its own
     logs = [tmp_path / f"{name}.log" for name in ("live", "controller", "simulator")]
 
     def start(cmd: list[str], log: Path, **kw) -> subprocess.Popen:
