@@ -48,6 +48,7 @@ from .plant import (
     rk4_batch_step,
     steps_per_period,
 )
+from .plant_kernel import held_forces
 from .sensors import BatchSensorChain, SensorParams
 
 __all__ = [
@@ -142,8 +143,9 @@ def run(
     for i in range(n + 1):
         t = i * dt
         if park_nonfinite:
-            bad = ~np.isfinite(x).all(axis=0)
-            if np.any(bad):
+            finite = np.isfinite(x)
+            if not finite.all():  # (one reduction in the common case: every run finite)
+                bad = ~finite.all(axis=0)
                 nonfinite |= bad
                 x[:, bad] = 0.0
         if sensors is not None:
@@ -167,7 +169,8 @@ def run(
             x = np.stack(floor_rows(K, list(_rk4_feedback(acc, x.T.copy(), dt).T.copy())))
             continue
         if forces is None or tau != tau_held:
-            forces = plant.forces(K, u, tau)
+            # held until the next tick or push: laid out once, not at every step
+            forces = held_forces(plant.forces(K, u, tau), N)
             tau_held = tau
         x = rk4_batch_step(K, x, forces, dt)
     final = x.T.copy()

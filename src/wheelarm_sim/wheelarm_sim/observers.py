@@ -97,7 +97,7 @@ class OutcomeStats:
         q1 = np.abs(rows[0])
         self.lifted |= q1 < FLOOR_Q1_RAD - LIFT_OFF_RAD
         down = self.lifted & (q1 >= FLOOR_Q1_RAD - 1e-9) & np.isnan(self.fell_time_s)
-        if np.any(down):
+        if down.any():
             self.fell_time_s[down] = t_s
         if tick:
             self.clipped += saturated

@@ -35,7 +35,7 @@ from wheelarm_control.errors import WheelarmError
 from wheelarm_control.floor import FLOOR_Q1_RAD
 from wheelarm_control.model import ModelConstants
 
-__all__ = ["constants_matrix", "rk4_floor_rows"]
+__all__ = ["constants_matrix", "held_forces", "rk4_floor_rows"]
 
 Array = NDArray[np.float64]
 
@@ -142,6 +142,27 @@ def _compile() -> Callable[..., None]:
     return step
 
 
+def held_forces(f: Sequence[Any], n: int) -> Array:
+    """The forces (Q1 - Q3, Q2, Q3) of n runs as the (3, n) array the kernel reads.
+
+    ``f``: 3 floats or (n,) arrays. A loop that holds its forces for several steps lays
+    them out once and hands the array to :func:`rk4_floor_rows`.
+    """
+    forces = np.empty((3, n))
+    for row, value in zip(forces, f, strict=True):
+        row[:] = value  # a float or one per run
+    return forces
+
+
+def _is_laid_out(f: Any, n: int) -> bool:
+    return (
+        isinstance(f, np.ndarray)
+        and f.shape == (3, n)
+        and f.dtype == np.float64
+        and f.flags.c_contiguous
+    )
+
+
 def rk4_floor_rows(kmat: Array, x: Sequence[Array], f: Sequence[Any], h: float) -> Array:
     """One RK4 step and the floor of every run (unchecked): the rows path, compiled.
 
@@ -151,8 +172,9 @@ def rk4_floor_rows(kmat: Array, x: Sequence[Array], f: Sequence[Any], h: float) 
         :func:`constants_matrix` of the plant.
     x : ndarray (6, N) or sequence of 6 ndarray (N,)
         The rows [q1, q2, q3] rad, [dq1, dq2, dq3] rad/s.
-    f : sequence of 3 floats or ndarray (N,)
-        The held forces (Q1 - Q3, Q2, Q3) [N m].
+    f : sequence of 3 floats or ndarray (N,), or ndarray (3, N)
+        The held forces (Q1 - Q3, Q2, Q3) [N m]; as (3, N) (:func:`held_forces`) they
+        are read as they are.
     h : float
         Step [s].
 
@@ -165,9 +187,7 @@ def rk4_floor_rows(kmat: Array, x: Sequence[Array], f: Sequence[Any], h: float) 
     if _kernel is None:
         _kernel = _compile()
     xs = np.ascontiguousarray(x, dtype=np.float64)  # (6, N) already: no copy
-    forces = np.empty((3, xs.shape[1]))
-    for row, value in zip(forces, f, strict=True):
-        row[:] = value  # a float or one per run
+    forces = f if _is_laid_out(f, xs.shape[1]) else held_forces(f, xs.shape[1])
     out = np.empty_like(xs)
     _kernel(kmat, xs, forces, float(h), out)
     return out
