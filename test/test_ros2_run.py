@@ -367,6 +367,10 @@ def test_two_robots_under_r1_and_r2_on_one_domain(ros, procs, tmp_path):
         assert "clock mismatch" not in procs.log(name) and "still waiting" not in procs.log(name)
 
 
+#: Plant time of each lockstep robot [s]: upright (within the band to the end) from 6.29 s.
+LOCKSTEP_S = 8.0
+
+
 def test_two_lockstep_robots_on_one_domain_each_on_its_own_clock(ros, procs, tmp_path):
     """Lockstep needs /clock per robot: remapped to /rN/clock for all of its nodes."""
     outs = {}
@@ -379,7 +383,7 @@ def test_two_lockstep_robots_on_one_domain_each_on_its_own_clock(ros, procs, tmp
         with open(outs[name], "wb") as out, open(tmp_path / f"{name}.log", "wb") as log:
             procs.procs[name] = subprocess.Popen(
                 [str(SIMULATOR), "--ros-args", "-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock",
-                 "-p", "clock_mode:=lockstep", "-p", "duration_s:=10.0"],
+                 "-p", "clock_mode:=lockstep", "-p", f"duration_s:={LOCKSTEP_S}"],
                 env=procs.env, stdout=out, stderr=log, stdin=subprocess.DEVNULL,
             )  # fmt: skip
     sims = [procs.procs["sim1"], procs.procs["sim2"]]
@@ -395,5 +399,5 @@ def test_two_lockstep_robots_on_one_domain_each_on_its_own_clock(ros, procs, tmp
         assert procs.procs[name].returncode == 0, procs.logs()
         summary = json.loads(path.read_text().strip().splitlines()[-1])
         assert summary["upright"], (name, summary)
-        assert summary["plant_time_s"] == pytest.approx(10.0)
+        assert summary["plant_time_s"] == pytest.approx(LOCKSTEP_S)
     assert "/clock" not in seen and seen <= GLOBAL_TOPICS, seen
