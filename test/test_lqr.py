@@ -64,3 +64,17 @@ def test_lqr_shape_errors(robot):
         lqr.lqr(A_bar, B_bar, Q_LQ, [[1.0, 2.0], [0.0, 1.0]])
     with pytest.raises(ShapeError, match=r"B: expected \(6, m\)"):
         lqr.lqr(A_bar, B_bar[:3], Q_LQ, R_LQ)
+
+
+@pytest.mark.parametrize("q_scale", [1e300, 1e155, 1e100])
+def test_an_absurd_but_finite_weight_fails_with_no_warning(robot, q_scale):
+    """Q = 1e100 I and more overflows inside scipy's balancing, which warned on a NaN cast
+    ("invalid value encountered in cast", a stray line on a node's stderr) before it
+    failed: the failure is the whole answer (node_params makes it a ParamError)."""
+    import warnings
+
+    A, B = lqr.linearize(robot)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises((np.linalg.LinAlgError, ValueError)):
+            lqr.lqr(A, B, q_scale * np.eye(6), np.eye(2))

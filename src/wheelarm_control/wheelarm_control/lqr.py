@@ -106,6 +106,9 @@ def lqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> LqrResult:
     ------
     ShapeError
         If a matrix has the wrong shape, is not finite or not symmetric.
+    numpy.linalg.LinAlgError, ValueError
+        The Riccati equation has no finite stabilising solution (scipy's errors; no
+        warning is printed for a Q or R whose scale overflows inside it).
 
     See Also
     --------
@@ -123,7 +126,12 @@ def lqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> LqrResult:
     R = _square("R", R, m)
     import scipy.linalg  # here: a process that never solves one (the simulator) skips 0.2 s
 
-    S = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    # a finite but absurd Q or R (1e300) overflows inside scipy's balancing, which then
+    # warns on a NaN cast before it fails: the failure is the answer, the warning noise
+    with np.errstate(all="ignore"):
+        S = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    if not np.all(np.isfinite(S)):
+        raise np.linalg.LinAlgError("Failed to find a finite solution.")
     K = np.linalg.solve(R, B.T @ S)
     return LqrResult(K, S, np.linalg.eigvals(A - B @ K))
 
