@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParamError
@@ -214,5 +213,7 @@ def confidence_interval(
         raise ParamError(f"k, n = {k!r}, {n!r}: need integers 0 <= k <= n, n >= 1")
     if method not in ("wilson", "exact"):
         raise ParamError(f"method = {method!r}: must be 'wilson' or 'exact'")
+    import scipy.stats  # here: 1.5 CPU-s to import, and only a study's summary needs it
+
     ci = scipy.stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method=method)
     return float(ci.low), float(ci.high)
