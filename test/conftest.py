@@ -31,7 +31,8 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 # One OpenBLAS thread per process, read when numpy loads (here, in each worker, and in every
 # process the tests start): the suite's two workers and their stacks already fill the cores,
 # and OpenBLAS's own threads spin beside them. A quarter of a study's CPU time on two cores,
-# with the same results (the +-10 % study of test_figures runs on OpenBLAS's own default).
+# with the same results (test_figures' +-10 % study, which compares the kernels and the
+# committed figure, runs on OpenBLAS's own thread count).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 #: The ROS domain ids the tests may use, "FIRST-LAST" (e.g. 150-179): keeps the suite off
