@@ -3,10 +3,16 @@ it has a say, and loaded by Fast DDS without a parser error."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
-from wheelarm_tools.dds import PROFILES_VARIABLE, QUICK_START_PROFILE, quick_discovery_env
+from wheelarm_tools.dds import (
+    PROFILES_VARIABLE,
+    QUICK_START_PROFILE,
+    quick_discovery_env,
+    this_process_too,
+)
 
 NODE = "import rclpy; rclpy.init(); rclpy.create_node('probe').destroy_node(); rclpy.shutdown()"
 
@@ -51,3 +57,36 @@ def test_fast_dds_parses_the_profile(tmp_path, ros_env):
     bad.write_text(QUICK_START_PROFILE.replace("count>", "cont>"))
     env[PROFILES_VARIABLE] = str(bad)
     assert "XMLPARSER" in _node_output(env)
+
+
+def test_the_main_jobs_own_client_reads_the_profile_it_names_and_puts_the_variable_back(
+    tmp_path, ros_env
+):
+    """this_process_too: Fast DDS reads the named file for a participant made in the block
+    (a bad file shows it: its parser error), and the variable is unset again after it."""
+    bad = tmp_path / "bad.xml"
+    bad.write_text(QUICK_START_PROFILE.replace("count>", "cont>"))
+    env = ros_env(0)
+    env.pop(PROFILES_VARIABLE, None)
+    env.pop("RMW_IMPLEMENTATION", None)
+    code = (
+        "import os, rclpy; from wheelarm_tools.dds import this_process_too\n"
+        f"with this_process_too({{{PROFILES_VARIABLE!r}: {str(bad)!r}}}):\n"
+        f"    {NODE}\n"
+        f"print('after:', os.environ.get({PROFILES_VARIABLE!r}))"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "XMLPARSER" in proc.stdout + proc.stderr
+    assert "after: None" in proc.stdout
+
+
+def test_a_profile_this_process_names_already_is_kept(monkeypatch):
+    monkeypatch.setenv(PROFILES_VARIABLE, "/etc/mine.xml")
+    with this_process_too({PROFILES_VARIABLE: "/tmp/run/fastdds_profile.xml"}):
+        assert os.environ[PROFILES_VARIABLE] == "/etc/mine.xml"
+    monkeypatch.delenv(PROFILES_VARIABLE)
+    with this_process_too({}):  # the children got none (another RMW): nor does this one
+        assert PROFILES_VARIABLE not in os.environ

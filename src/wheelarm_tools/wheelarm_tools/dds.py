@@ -16,13 +16,14 @@ named a profile file of their own (``FASTRTPS_DEFAULT_PROFILES_FILE``).
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import MutableMapping
+from collections.abc import Iterator, Mapping, MutableMapping
 from pathlib import Path
 
 from wheelarm_control.files import write_text_atomic
 
-__all__ = ["PROFILES_VARIABLE", "QUICK_START_PROFILE", "quick_discovery_env"]
+__all__ = ["PROFILES_VARIABLE", "QUICK_START_PROFILE", "quick_discovery_env", "this_process_too"]
 
 #: The variable Fast DDS 2.x (ROS 2 Jazzy) reads its XML profiles from.
 PROFILES_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
@@ -61,3 +62,25 @@ def quick_discovery_env(env: MutableMapping[str, str], directory: Path) -> Path 
     path = write_text_atomic(Path(directory) / "fastdds_profile.xml", QUICK_START_PROFILE)
     env[PROFILES_VARIABLE] = os.fspath(path)
     return path
+
+
+@contextlib.contextmanager
+def this_process_too(env: Mapping[str, str]) -> Iterator[None]:
+    """The profile ``env`` names for the participants made in this block, in this process.
+
+    Fast DDS reads the variable when a process makes its first participant. The main job's
+    own lifecycle client is made just before its children: with Fast DDS's default (5
+    announcements, then every 3 s) it had stopped announcing itself by the time the
+    controller came up, and the controller found it only 3 s later, in half of the runs.
+    The variable is put back as it was afterwards. Where this process already names a
+    profile, or ``env`` names none, nothing changes.
+    """
+    path = env.get(PROFILES_VARIABLE)
+    if not path or os.environ.get(PROFILES_VARIABLE):
+        yield
+        return
+    os.environ[PROFILES_VARIABLE] = path
+    try:
+        yield
+    finally:
+        os.environ.pop(PROFILES_VARIABLE, None)

@@ -103,7 +103,7 @@ from wheelarm_sim.robot_markers import ESTIMATE_MATCHED_LINE
 from wheelarm_sim.sim_params import PHYSICS
 
 from . import preflight
-from .dds import quick_discovery_env
+from .dds import quick_discovery_env, this_process_too
 from .report_cli import make_report
 
 PROG = "demo"
@@ -474,8 +474,9 @@ def _run(
     went_through = False
     lifecycle: Lifecycle | None = None
     try:
-        # up before the children: each of them, coming up later, is found at once
-        lifecycle = Lifecycle(domain_id)
+        # up before the children, announcing itself as they do: each is found at once
+        with this_process_too(env):
+            lifecycle = Lifecycle(domain_id)
         if live is not None:
             live_status = run / "live_status.json"
             start(
