@@ -3,6 +3,7 @@ the publishers' QoS in metadata.yaml; a full disk; a start that fails leaves not
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -220,6 +221,14 @@ def test_disk_full_stops_the_recorder_with_one_line_and_a_readable_bag(ros, ros_
         print(f"disk full after {i} steps published: kept {kept} messages; {lines[0]}")
 
 
+def _written(status: Path) -> int:
+    """Messages the recorder's status file says are written (0 before its first)."""
+    try:
+        return int(json.loads(status.read_text())["messages"])
+    except (OSError, ValueError, KeyError):
+        return 0
+
+
 def test_a_stalled_recorder_loses_nothing_of_a_burst_the_stack_publishes(ros, ros_env, tmp_path):
     """The stack's publishers keep the history a lagging recorder needs (qos.SENSOR_PUB_QOS):
     a lockstep run publishes far faster than real time, and with a depth of 10 a loaded CI
@@ -232,8 +241,8 @@ def test_a_stalled_recorder_loses_nothing_of_a_burst_the_stack_publishes(ros, ro
 
     n = 900
     assert n < RECORDED_HISTORY_DEPTH
-    bag = tmp_path / "bag"
-    proc = start_recorder(ros, ros_env, bag, "--topics", "/imu/data")
+    bag, status = tmp_path / "bag", tmp_path / "status.json"
+    proc = start_recorder(ros, ros_env, bag, "--topics", "/imu/data", "--status-file", str(status))
     try:
         node = ros.add(Node("burst_pub", context=ros.context))
         pub = node.create_publisher(
@@ -246,7 +255,9 @@ def test_a_stalled_recorder_loses_nothing_of_a_burst_the_stack_publishes(ros, ro
             pub.publish(message("sensor_msgs/msg/Imu", i))
         ros.spin_until(lambda: False, 0.5)
         proc.send_signal(signal.SIGCONT)
-        ros.spin_until(lambda: False, 5.0)  # resent from its history at its next heartbeat (3 s)
+        # resent from its history at its next heartbeat (3 s); the recorder's status file says
+        # when all are written (the bag below is the check)
+        ros.spin_until(lambda: _written(status) >= n, 10.0)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=30) == 0, proc.stderr.read().decode()
     finally:
