@@ -36,7 +36,8 @@ def demo_run(tmp_path_factory):
 
     out = subprocess.run(
         [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "demo"), "--duration-s", str(DURATION_S),
-         "--runs-dir", str(runs), "--domain-id", str(next_domain_id()), "--json"],
+         "--runs-dir", str(runs), "--domain-id", str(next_domain_id()), "--json",
+         "--keep-failed"],
         capture_output=True, timeout=240, check=False,
     )  # fmt: skip
     assert out.returncode == 0, demo_failure(out, runs)
@@ -281,7 +282,7 @@ def test_demo_with_the_robust_design_and_a_mismatched_simulator(tmp_path):
     out = subprocess.run(
         [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "demo"), "--duration-s", "15",
          "--runs-dir", str(tmp_path), "--domain-id", str(next_domain_id()), "--json",
-         "--params-file", str(controller), "--sim-params-file", str(simulator)],
+         "--keep-failed", "--params-file", str(controller), "--sim-params-file", str(simulator)],
         capture_output=True, timeout=240, check=False,
     )  # fmt: skip
     assert out.returncode == 0, demo_failure(out, tmp_path)

@@ -34,7 +34,7 @@ def test_main_job_live_serves_the_whole_run_and_stays_up_until_ctrl_c(tmp_path):
     cmd = [
         str(LIB / "wheelarm_tools" / "demo"), "--duration-s", "8", "--runs-dir", str(tmp_path),
         "--domain-id", str(next_domain_id()), "--json", "--live", "--live-port", "0",
-        "--live-wait-s", "120",
+        "--live-wait-s", "120", "--keep-failed",
     ]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err_lines: list[str] = []

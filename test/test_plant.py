@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from conftest import random_states
 from wheelarm_control import controller_config, model, model_lean
@@ -132,6 +131,8 @@ def test_simulate_runs_the_baseline(cfg) -> None:
 
 
 def test_rk4_fourth_order_against_solve_ivp(robot: RobotParams) -> None:
+    from scipy.integrate import solve_ivp  # here: 0.6 s of every worker's collection
+
     # off the floor (q1 stays within 46..67 deg): the free model, which solve_ivp integrates
     x0 = plant.initial_state(math.radians(-120.0))
     x0[0] = 0.8

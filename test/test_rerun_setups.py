@@ -67,7 +67,7 @@ def recorded(request, tmp_path_factory):
     d = tmp_path_factory.mktemp("setup")
     cmd = [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "demo"),
            "--duration-s", str(DURATION_S), "--runs-dir", str(d / "runs"),
-           "--domain-id", str(next_domain_id()), "--json",
+           "--domain-id", str(next_domain_id()), "--json", "--keep-failed",
            "--sim-params-file", str(_params_file(d / "sim.yaml", sim))]  # fmt: skip
     if ctrl:
         cmd += ["--params-file", str(_params_file(d / "ctl.yaml", ctrl))]

@@ -181,7 +181,7 @@ def _demo(runs: Path, *args: str, env: dict[str, str] | None = None) -> subproce
 
     return subprocess.run(
         [str(Path(sys.prefix) / "lib" / "wheelarm_tools" / "demo"), "--runs-dir", str(runs),
-         "--domain-id", str(next_domain_id()), "--json", *args],
+         "--domain-id", str(next_domain_id()), "--json", "--keep-failed", *args],
         capture_output=True, timeout=300, check=False, env={**os.environ, **(env or {})},
     )  # fmt: skip
 
@@ -224,7 +224,9 @@ def test_report_video_again_without_ffmpeg_is_a_gif(mujoco_run, tmp_path, monkey
     from wheelarm_tools.report_cli import make_report
 
     monkeypatch.setattr(video, "ffmpeg_exe", lambda: None)
-    summary, paths = make_report(Path(mujoco_run["files"]["bag"]), tmp_path, video=True)
+    # to 1 s after the first command: the GIF path whole (the run's whole video is the mp4's)
+    bag = Path(mujoco_run["files"]["bag"])
+    summary, paths = make_report(bag, tmp_path, video=True, end_s=1.0)
     assert paths["video"] == tmp_path / "video.gif"
     with Image.open(paths["video"]) as im:
         assert im.n_frames == summary["video"]["frames"] and im.size == video.VIDEO_SIZE
