@@ -30,7 +30,7 @@ CONFIG_DIR = REPO_ROOT / "config"
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 # One OpenBLAS thread per process, read when numpy loads (here, in each worker, and in every
 # process the tests start): the suite's two workers and their stacks already fill the cores,
-# and OpenBLAS's own threads spin beside them. A quarter of a study's CPU time on two cores,
+# and OpenBLAS's own threads spin beside them: a fifth of a study's CPU time on two cores,
 # with the same results (test_figures' +-10 % study, which compares the kernels and the
 # committed figure, runs on OpenBLAS's own thread count).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
