@@ -38,6 +38,9 @@ class FoxgloveClient:
         self.times: list[int] = []  # server time broadcasts [ns]
         self.responses: list[tuple[int, int, str, bytes]] = []  # service call responses
         self._subs: dict[int, int] = {}  # subscription id -> channel id
+        self._sub_topics: dict[int, str] = {}  # subscription id -> topic
+        self._wanted: set[str] = set()  # the topics subscribed to, by name
+        self._resubscribe: list[str] = []  # re-advertised under a new id: subscribe again
         self._next = 1
 
     @classmethod
@@ -63,6 +66,10 @@ class FoxgloveClient:
             elif op == "advertise":
                 for ch in msg["channels"]:
                     self.channels[ch["id"]] = ch
+                    # as Foxglove's app does: a topic withdrawn and advertised again (a new
+                    # channel id) is subscribed to again
+                    if ch["topic"] in self._wanted and ch["id"] not in self._subs.values():
+                        self._resubscribe.append(ch["topic"])
             elif op == "unadvertise":
                 for cid in msg["channelIds"]:
                     self.channels.pop(cid, None)
@@ -88,6 +95,9 @@ class FoxgloveClient:
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         while not until(self):
+            if self._resubscribe:
+                topics, self._resubscribe = self._resubscribe, []
+                await self.subscribe(topics)
             left = deadline - loop.time()
             if left <= 0:
                 return False
@@ -112,6 +122,8 @@ class FoxgloveClient:
             sid = self._next
             self._next += 1
             self._subs[sid] = ch["id"]
+            self._sub_topics[sid] = topic
+            self._wanted.add(topic)
             subs.append({"id": sid, "channelId": ch["id"]})
             out[topic] = sid
         await self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
@@ -122,10 +134,7 @@ class FoxgloveClient:
 
     def count(self, topic: str) -> int:
         """How many messages arrived on ``topic`` (cheap: for :meth:`pump`'s conditions)."""
-        ch = self.channel(topic)
-        if ch is None:
-            return 0
-        return sum(1 for sid, _, _ in self.messages if self._subs.get(sid) == ch["id"])
+        return sum(1 for sid, _, _ in self.messages if self._sub_topics.get(sid) == topic)
 
     def decoded(self, topic: str) -> list[tuple[int, Any]]:
         """(log time, message) of every message received on ``topic``, decoded from the
@@ -134,7 +143,9 @@ class FoxgloveClient:
         assert ch is not None and ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
         decode = generate_dynamic(ch["schemaName"], ch["schema"])[ch["schemaName"]]
         return [
-            (t, decode(data)) for sid, t, data in self.messages if self._subs.get(sid) == ch["id"]
+            (t, decode(data))
+            for sid, t, data in self.messages
+            if self._sub_topics.get(sid) == topic
         ]
 
     async def send_json(self, msg: dict[str, Any]) -> None:
