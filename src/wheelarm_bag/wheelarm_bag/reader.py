@@ -7,6 +7,7 @@ file it lists must pass its CRCs (:mod:`wheelarm_bag.integrity`); a damaged bag 
 
 from __future__ import annotations
 
+import contextlib
 import struct
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -104,14 +105,23 @@ def _bag_error(bag: Path | str, err: BaseException) -> BagError:
     return BagError(f"{bag}: {text} (a bag left by a killed recorder: `recover {bag}`)")
 
 
-def topic_types(bag: Path | str) -> dict[str, str]:
-    """Topic -> message type of every topic in ``bag``."""
-    path = check_bag_intact(bag)
+@contextlib.contextmanager
+def _opened(bag: Path | str, path: Path) -> Iterator[Reader]:
+    """rosbags' Reader of ``path`` (``bag``, checked); whatever rosbags raises in the block
+    is a BagError naming ``bag`` (a foreign file), and a BagError passes as it is."""
     try:
         with Reader(path) as reader:
-            return {c.topic: c.msgtype for c in reader.connections}
-    except Exception as err:  # a foreign file: whatever rosbags raises is a bag error
+            yield reader
+    except BagError:
+        raise
+    except Exception as err:
         raise _bag_error(bag, err) from None
+
+
+def topic_types(bag: Path | str) -> dict[str, str]:
+    """Topic -> message type of every topic in ``bag``."""
+    with _opened(bag, check_bag_intact(bag)) as reader:
+        return {c.topic: c.msgtype for c in reader.connections}
 
 
 def iter_raw(
@@ -131,12 +141,8 @@ def iter_raw(
         The bag is missing, has no readable metadata.yaml, or a file is damaged
         (``recover`` repairs a bag left by a killed recorder).
     """
-    path = check_bag_intact(bag) if check else check_bag_dir(bag)
-    try:
-        with Reader(path) as reader:
-            yield from _records(reader, topics)
-    except Exception as err:  # a foreign file: whatever rosbags raises is a bag error
-        raise _bag_error(bag, err) from None
+    with _opened(bag, check_bag_intact(bag) if check else check_bag_dir(bag)) as reader:
+        yield from _records(reader, topics)
 
 
 def _records(reader: Reader, topics: Iterable[str] | None) -> Iterator[RawRecord]:
@@ -169,15 +175,10 @@ def read_messages(
     """
     path = check_bag_intact(bag) if check or typestore is None else check_bag_dir(bag)
     out: dict[str, list[tuple[int, Any]]] = {}
-    try:
-        with Reader(path) as reader:
-            ts = typestore or make_typestore(tuple(c.msgtype for c in reader.connections))
-            for rec in _records(reader, topics):
-                out.setdefault(rec.topic, []).append((rec.timestamp_ns, _decoded(bag, ts, rec)))
-    except BagError:
-        raise
-    except Exception as err:  # a foreign file: whatever rosbags raises is a bag error
-        raise _bag_error(bag, err) from None
+    with _opened(bag, path) as reader:
+        ts = typestore or make_typestore(tuple(c.msgtype for c in reader.connections))
+        for rec in _records(reader, topics):
+            out.setdefault(rec.topic, []).append((rec.timestamp_ns, _decoded(bag, ts, rec)))
     return out
 
 
