@@ -210,11 +210,8 @@ class FakeController:
         self.pub.publish(m)
 
     def release(self, sim, arm=0.0, wheel=0.0) -> int:
-        """Send SMC commands stamped with the latest /clock until the plant is released.
-
-        While held, the simulator also advances on its own each wall period, so a
-        command may miss its period; return the clock time once the plant is live.
-        """
+        """Send SMC commands stamped with the latest /clock until the plant is released;
+        return the clock time once the plant is live."""
         while not sim.live:
             t = self.now_ns()
             if t >= 0:

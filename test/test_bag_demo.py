@@ -97,6 +97,45 @@ def test_report_agrees_with_the_core_simulation(demo_run):
     assert rep["final_q3_deg"] == pytest.approx(core["final_q3_deg"], abs=0.05)
 
 
+def test_the_stack_over_dds_is_the_lockstep_loop_without_ros(demo_run):
+    """Three processes over DDS make the commands of run_lockstep, the nodes' loop in one
+    process, from the release on: the same mode and current every period. The plant's
+    release once hung on the machine's load (a hold that ran on beside the controller's
+    first commands: a loaded run switched at 3.32 s, 3 periods late)."""
+    import yaml
+
+    from wheelarm_control.controller_config import make_config
+    from wheelarm_control.params import ros_parameters
+    from wheelarm_control.supervisor import Mode
+    from wheelarm_sim.lockstep import run_lockstep
+    from wheelarm_sim.sim_params import SimulatorParams
+    from wheelarm_sim.sim_run import SimConfig
+
+    run = load_run(Path(demo_run["files"]["bag"]))
+    robot = run_robot(run)
+    ctrl, _ = run_params(run)
+    values = SimulatorParams.defaults().to_mapping()
+    for key, value in ros_parameters(yaml.safe_load(run.params["simulator.yaml"])).items():
+        nested = value if isinstance(value, dict) else {}  # plant_scale: as ROS flattens it
+        values.update({f"{key}.{k}": v for k, v in nested.items()} if nested else {key: value})
+    values.update(clock_mode="lockstep", duration_s=DURATION_S)  # the demo's -p overrides
+    sim = SimConfig.from_params(SimulatorParams.from_mapping(values), robot)
+    twin: list[tuple[int, float, float]] = []
+    _, info = run_lockstep(
+        sim, make_config(robot, ctrl), on_period=lambda _r, o: twin.append((o.mode, *o.u_a))
+    )
+    live = (int(Mode.SMC), int(Mode.LQR))
+    tw = np.array(twin)
+    tw = tw[np.isin(tw[:, 0], live).argmax() :]
+    cmd = run.command
+    first = np.isin(cmd.mode, live).argmax()
+    modes, u = cmd.mode[first:], cmd.u[first:]
+    assert len(modes) == len(tw) == round(DURATION_S * 100)
+    assert np.array_equal(modes, tw[:, 0].astype(np.int64))
+    assert np.abs(u - tw[:, 1:]).max() <= 1e-9  # (t - epoch) rounds apart: 1e-13 A
+    assert demo_run["switch_time_s"] == pytest.approx(info["switch_time_s"], abs=1e-9)
+
+
 def test_rerun_is_deterministic_and_changed_gains_differ(demo_run):
     run = load_run(Path(demo_run["files"]["bag"]))
     result = analyse(run, {"lambda1": 3.0, "k1": 4.0}, closed_loop=True)

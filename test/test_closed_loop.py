@@ -76,9 +76,9 @@ def test_seeded_sensor_models_are_reproducible(ros):
         "gyro_bias_rad_s": 0.002,
         "encoder_counts_per_rev": 40960,
     }
-    # the held plant idles one period per wall period until the first command comes: a
-    # machine that delays that command past 0.9 periods releases the plant a period later,
-    # with the noise drawn in between. Two runs released at the same tick are compared.
+    # the held plant idles one period per wall period until the controller's publisher is
+    # matched, which the machine times: a later match releases the plant later, with the
+    # noise drawn in between. Two runs released at the same tick are compared.
     runs = []
     for _attempt in range(3):
         for node in list(ros.nodes):

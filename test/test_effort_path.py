@@ -234,13 +234,16 @@ def test_controller_sends_zero_efforts_on_fault_deactivate_and_shutdown(ros):
 
     # shutdown from active: zero efforts again
     assert ctrl.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    # on sim time, activating ticks once at the clock's reading: no sample yet, zero efforts
+    ros.wait_for(lambda: len(efforts) == n + 2, 5.0, "the efforts of the activation's tick")
+    assert list(efforts[-1].data) == [0.0] * 4
     for _ in range(2):
         st = sim.tick(t)
         t += PERIOD_NS
-    ros.wait_for(lambda: len(efforts) == n + 1 + 2, 5.0, "the efforts after re-activation")
+    ros.wait_for(lambda: len(efforts) == n + 2 + 2, 5.0, "the efforts after re-activation")
     assert st.mode == 1 and any(v != 0.0 for v in efforts[-1].data)
     assert ctrl.trigger_shutdown() == TransitionCallbackReturn.SUCCESS
-    ros.wait_for(lambda: len(efforts) == n + 4, 5.0, "the zero efforts of shutdown")
+    ros.wait_for(lambda: len(efforts) == n + 5, 5.0, "the zero efforts of shutdown")
     assert list(efforts[-1].data) == [0.0] * 4
 
 

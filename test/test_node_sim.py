@@ -34,16 +34,33 @@ def lockstep(ros):
     return sim, ctrl
 
 
+def test_a_held_plant_runs_on_by_itself_until_a_controller_can_command(ros):
+    """Nothing publishes motor_command: the held plant's clock advances one period per
+    wall period (the arm lift, the sensors and /clock run before a controller is up)."""
+    from rosgraph_msgs.msg import Clock
+
+    probe = ros.add(__import__("rclpy").create_node("clock_probe", context=ros.context))
+    clock: list = []
+    probe.create_subscription(Clock, "/clock", clock.append, 100)
+    sim = make_sim(ros, command_timeout_s=30.0)
+    assert ros.spin_until(lambda: len({stamp_ns(m.clock) for m in clock}) >= 3, timeout_s=10.0)
+    assert sim._cmd_sub.get_publisher_count() == 0 and not sim.live
+
+
 def test_held_until_a_live_command_then_one_period_per_command(ros, lockstep):
     sim, ctrl = lockstep
-    # without commands the held plant advances one period per wall period
-    ctrl.wait_clock(2 * PERIOD_NS)
-    assert not sim.live and sim.x == sim.cfg.x0
-    # an IDLE command advances the clock, the plant stays held
+    # a controller that can command paces the held plant: no command, no period (a hold
+    # that ran on beside its commands let the machine's load pick the release period);
+    # its /clock is sent again meanwhile, for a controller that has none yet
+    ctrl.wait_clock(0)
     t = ctrl.now_ns()
+    periods = sim.periods
+    ros.spin_until(lambda: False, timeout_s=0.3)
+    assert sim.periods == periods and ctrl.now_ns() == t and not sim.live
+    # an IDLE command advances the clock one period, the plant stays held
     ctrl.send(t, 1.0, 1.0, mode=0)
     ctrl.wait_clock(t + PERIOD_NS)
-    assert not sim.live and sim.x == sim.cfg.x0
+    assert sim.periods == periods + 1 and not sim.live and sim.x == sim.cfg.x0
     # the first SMC command releases the plant; exactly one period per command
     t = ctrl.release(sim, 0.5, 2.0)
     assert sim.live and sim.x != sim.cfg.x0

@@ -105,17 +105,18 @@ def test_a_timer_dispatched_twice_at_one_clock_reading_keeps_the_next_period(ros
         )
     )
     assert ctrl.lifecycle_state() == "active", ctrl.start_failure
+    assert ctrl._ticks == 1  # on sim time, activating ticks once, at the clock's reading
     period_ns = ctrl.runtime.tick.period_ns
     t_ns = 2_000_000_000
     _set_clock(ctrl, t_ns)
     assert ctrl._timer.is_ready()
     _dispatch(ctrl)
-    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (1, 0)
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (2, 0)
     _dispatch(ctrl)  # the executor's repeat, at the same clock reading
-    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (1, 1)
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (2, 1)
     assert not ctrl._timer.is_ready()
     _set_clock(ctrl, t_ns + period_ns)
     # before the fix rcl's next call was two periods on: the lockstep simulator waited forever
     assert ctrl._timer.is_ready(), ctrl._timer.time_until_next_call()
     _dispatch(ctrl)
-    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (2, 1)
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (3, 1)

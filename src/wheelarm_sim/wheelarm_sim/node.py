@@ -25,11 +25,16 @@ Clocks (``clock_mode``):
   (stamped with their sample times), then ``/clock`` at the period's end, and waits
   for the command stamped with that time before advancing again. Run the controller
   with ``use_sim_time:=true``: the loop is then deterministic and runs as fast as the
-  machine allows. Before the first command (discovery, configure) it advances one
-  period per wall period. A command that has not arrived within ``command_timeout_s``
-  (wall) is reported (throttled log, counter) and then, per ``command_timeout_action``,
-  the period is run with zero current (``zero``) or the sensors and clock are sent
-  again and it keeps waiting (``wait``), never silently forever.
+  machine allows. Until a controller can command (a ``motor_command`` publisher is
+  matched; efforts: until they flow) the plant is held and the clock advances one period
+  per wall period; from then on only commands advance it, IDLE ones too, so the period
+  of the plant's release is the controller's first SMC tick, whatever the machine's
+  load (``/clock`` is sent again while it waits). A held plant's clock moves on after
+  ``command_timeout_s`` without a command. Once live, a command that has not arrived
+  within ``command_timeout_s`` (wall) is reported (throttled log, counter) and then, per
+  ``command_timeout_action``, the period is run with zero current (``zero``) or the
+  sensors and clock are sent again and it keeps waiting (``wait``), never silently
+  forever.
 * ``realtime``: a wall timer; the plant follows the steady clock, the command is applied
   when it arrives, and stamps count from the node's clock (system time) at start. With
   ``publish_clock`` (the default) the plant's time goes out on ``/clock`` at each
@@ -361,6 +366,13 @@ class SimulatorNode(Node):
         self.release_t_s = self.t_s
         self.get_logger().info(f"first command at t = {self.t_s:.3f} s: plant released")
 
+    def _commanded(self) -> bool:
+        """Lockstep, plant held: a controller can command (efforts: once they flow, as they
+        carry no stamp that tells a late one from the next period's)."""
+        if self.cfg.effort is not None:
+            return self._effort_seen
+        return self._cmd_sub.get_publisher_count() > 0
+
     def _on_watchdog(self) -> None:
         """Lockstep: advance while the plant is held; report a command that is late."""
         try:
@@ -369,11 +381,15 @@ class SimulatorNode(Node):
             cfg = self.cfg
             waited = time.monotonic() - self._waiting_since
             if not self._run.live:
-                # effort input (no stamps): once commands flow, they pace the clock alone, so
-                # that a late one is never taken for the next period
-                hold_s = cfg.command_timeout_s if self._effort_seen else 0.9 * cfg.period_s
-                if waited >= hold_s:
+                # once a controller can command, only its commands pace the held plant's
+                # clock (command_timeout_s at most): a hold that ran on beside them let a
+                # loaded machine decide which period the plant was released in. The clock
+                # is sent again meanwhile, for a controller that has none yet.
+                commanded = self._commanded()
+                if waited >= (cfg.command_timeout_s if commanded else 0.9 * cfg.period_s):
                     self._advance_period()
+                elif commanded and waited >= 0.9 * cfg.period_s:
+                    self._publish_clock()
                 return
             if waited < cfg.command_timeout_s:
                 return

@@ -12,7 +12,8 @@ times faster than real time, and discovery between two processes takes up to abo
 a second (3 s with Fast DDS's own start-up announcements: :mod:`.dds`), so the recorder
 must have matched every publisher before the run starts.
 The controller is started unconfigured (``autostart:=false``); the simulator then
-idles (one period per wall period, sensors and ``/clock`` published, plant held).
+idles (one period per wall period, sensors and ``/clock`` published, plant held), and
+from configure on waits for the controller's commands (or ``command_timeout_s``).
 The demo reads the recorder's status file until it has matched the simulator's
 publishers, configures the controller (which creates its publishers), waits for
 those to be matched too, and activates it: the first command releases the plant.

@@ -227,6 +227,10 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             self._stop_timer()
             return self._start_failed("activate", err)
         self.start_failure = ""
+        if self._sim_time and result == TransitionCallbackReturn.SUCCESS:
+            # the first period is the clock's reading now: a lockstep simulator waits for
+            # its command before it moves /clock on (the timer's first call is a period on)
+            self._on_tick()
         return result
 
     def _activate(self, state: LifecycleState) -> TransitionCallbackReturn:
