@@ -77,3 +77,27 @@ def test_rclpy_applies_the_files_under_a_namespace_and_another_name(ros, tmp_pat
     assert c.lifecycle_state() == "unconfigured"
     assert s.get_fully_qualified_name() == "/r7/sim7"
     assert (s.params.initial_q3_deg, s.params.seed) == (-111.0, 7)
+
+
+def test_one_home_unwraps_a_parameter_file_for_the_node_the_demo_and_tune():
+    from wheelarm_control.params import (
+        merge_parameters,
+        merged_ros_parameters,
+        parameters_entry,
+        ros_parameters,
+    )
+
+    one = {"controller": {"ros__parameters": {"k1": 2.0}}}
+    assert parameters_entry(one) == ("controller", {"k1": 2.0})
+    assert ros_parameters(one) == {"k1": 2.0}
+    assert parameters_entry({"k1": 2.0}) == ("/**", {"k1": 2.0})  # a flat file
+    two = {"/**": {"ros__parameters": {"k1": 1.0, "plant_scale": {"m1": 1.0, "m2": 1.0}}},
+           "/r1": {"simulator": {"ros__parameters": {"plant_scale": {"m2": 1.2}}}}}  # fmt: skip
+    assert ros_parameters(two) is two  # two sections: no one node's, the caller refuses
+    # the demo merges a file's sections in file order, nested mappings key by key
+    assert merged_ros_parameters(two) == {"k1": 1.0, "plant_scale": {"m1": 1.0, "m2": 1.2}}
+    assert merged_ros_parameters({"k1": 3.0}) == {"k1": 3.0}
+    assert merge_parameters({"a": {"b": 1, "c": 2}}, {"a": {"c": 3}, "d": 4}) == {
+        "a": {"b": 1, "c": 3},
+        "d": 4,
+    }

@@ -42,6 +42,9 @@ __all__ = [
     "RobotParams",
     "load_controller_params",
     "load_robot_params",
+    "merge_parameters",
+    "merged_ros_parameters",
+    "parameters_entry",
     "params_file_sections",
     "ros_parameters",
 ]
@@ -423,15 +426,44 @@ def load_controller_params(path: str | Path) -> ControllerParams:
     return ControllerParams.from_mapping({k: v for k, v in data.items() if k not in NODE_ONLY_KEYS})
 
 
-def ros_parameters(data: Any) -> Any:
-    """The parameters of a parameter file's YAML: the ``ros__parameters`` of its one node
-    entry (``{"/**": {"ros__parameters": {...}}}``), else the data as it is (a flat
-    mapping of parameters, or something a caller refuses)."""
+def parameters_entry(data: Any) -> tuple[str, Any]:
+    """(node key, parameters) of a parameter file's YAML: its one node entry
+    (``{"/**": {"ros__parameters": {...}}}``), else ``"/**"`` and the data as it is (a
+    flat mapping of parameters, or something a caller refuses)."""
     if isinstance(data, Mapping) and len(data) == 1:
-        (inner,) = data.values()
+        ((key, inner),) = data.items()
         if isinstance(inner, Mapping) and "ros__parameters" in inner:
-            return inner["ros__parameters"]
-    return data
+            return str(key), inner["ros__parameters"]
+    return "/**", data
+
+
+def ros_parameters(data: Any) -> Any:
+    """The parameters of a parameter file's YAML (:func:`parameters_entry`)."""
+    return parameters_entry(data)[1]
+
+
+def merged_ros_parameters(data: Mapping[str, Any]) -> dict[str, Any]:
+    """Every node section's ``ros__parameters`` of a parameter file's YAML merged in file
+    order (``/**`` and named nodes alike, :func:`merge_parameters`); a mapping without
+    sections is the parameters themselves."""
+    sections = [p for _, p in params_file_sections(data)]
+    if not sections:
+        return dict(data)
+    out: dict[str, Any] = {}
+    for params in sections:
+        out = merge_parameters(out, params or {})
+    return out
+
+
+def merge_parameters(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``, nested mappings (``plant_scale:``) key by key."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge_parameters(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def params_file_sections(data: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:

@@ -98,6 +98,8 @@ from wheelarm_control.params import (
     ControllerParams,
     load_controller_params,
     load_robot_params,
+    merge_parameters,
+    merged_ros_parameters,
     read_param_file,
 )
 from wheelarm_sim.robot_markers import ESTIMATE_MATCHED_LINE
@@ -317,30 +319,6 @@ def check_arguments(duration_s: float, domain_id: int, timeout_s: float) -> None
         raise ParamError(f"--timeout-s {timeout_s:g}: must be > 0 s")
 
 
-def ros_parameters(data: dict[str, Any]) -> dict[str, Any]:
-    """The parameters of a ROS parameter file: every node entry's ``ros__parameters``
-    merged in file order (``/**`` and named nodes alike); a flat mapping is the
-    parameters themselves."""
-    nodes = [v for v in data.values() if isinstance(v, dict) and "ros__parameters" in v]
-    if not nodes:
-        return dict(data)
-    out: dict[str, Any] = {}
-    for node in nodes:
-        out = _merge(out, node["ros__parameters"] or {})
-    return out
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``over`` on top of ``base``, nested mappings (``plant_scale:``) key by key."""
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
 def merged_params(base: Path, partial: Path) -> dict[str, Any]:
     """The shipped file ``base`` with the (possibly partial) file ``partial`` on top.
 
@@ -349,7 +327,8 @@ def merged_params(base: Path, partial: Path) -> dict[str, Any]:
     dict
         ``{"/**": {"ros__parameters": {...}}}``: the complete file the node is given.
     """
-    params = _merge(ros_parameters(read_param_file(base)), ros_parameters(read_param_file(partial)))
+    base_params = merged_ros_parameters(read_param_file(base))
+    params = merge_parameters(base_params, merged_ros_parameters(read_param_file(partial)))
     return {"/**": {"ros__parameters": params}}
 
 
@@ -409,7 +388,9 @@ def run_demo(
         merged[name] = merged_params(sources[name], Path(path))
     if physics is not None:  # in the run's simulator.yaml, as a partial file would be
         sim = merged.get("simulator.yaml") or {
-            "/**": {"ros__parameters": ros_parameters(read_param_file(sources["simulator.yaml"]))}
+            "/**": {
+                "ros__parameters": merged_ros_parameters(read_param_file(sources["simulator.yaml"]))
+            }
         }
         sim["/**"]["ros__parameters"]["physics"] = physics
         merged["simulator.yaml"] = sim
@@ -579,7 +560,7 @@ def _run(
     summary, paths = make_report(bag, run, video=video)
     rec = read_status(status)
     summary["run_dir"] = str(run)
-    summary["physics"] = ros_parameters(read_param_file(files["simulator.yaml"])).get(
+    summary["physics"] = merged_ros_parameters(read_param_file(files["simulator.yaml"])).get(
         "physics", "model"
     )
     summary["files"] = {k: str(v) for k, v in paths.items()} | {"bag": str(bag)}

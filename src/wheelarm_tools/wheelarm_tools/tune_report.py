@@ -18,19 +18,12 @@ from typing import Any
 
 import yaml
 
+from wheelarm_control.params import parameters_entry
+
 from .robustness import StudyResult
 from .tune import TuneResult
 
 __all__ = ["final_json", "markdown", "params_file_text", "summary"]
-
-
-def _ros_parameters(source: Any) -> tuple[str, dict[str, Any]]:
-    """The node key and the parameters of a controller file (flat or ROS form)."""
-    if isinstance(source, Mapping) and len(source) == 1:
-        ((key, inner),) = source.items()
-        if isinstance(inner, Mapping) and "ros__parameters" in inner:
-            return str(key), dict(inner["ros__parameters"])
-    return "/**", dict(source)
 
 
 def final_json(res: StudyResult) -> dict[str, Any]:
@@ -60,8 +53,8 @@ def _percent(res: StudyResult) -> str:
 
 def params_file_text(source: Any, result: TuneResult, start_name: str) -> str:
     """The tuned params file: ``source`` (the starting file's YAML) with the changes."""
-    key, params = _ros_parameters(source)
-    params.update(result.changes)
+    key, found = parameters_entry(source)
+    params = {**found, **result.changes}
     s = result.settings
     labels = textwrap.wrap("Searched: " + ", ".join(d.label for d in result.space) + ".", 86)
     header = [
