@@ -108,10 +108,9 @@ class FoxgloveClient:
         return True
 
     def channel(self, topic: str) -> dict[str, Any] | None:
-        for ch in self.channels.values():
-            if ch["topic"] == topic:
-                return ch
-        return None
+        """The newest advertised channel of ``topic`` (a withdrawn one may not be gone yet)."""
+        found = [ch for ch in self.channels.values() if ch["topic"] == topic]
+        return max(found, key=lambda ch: ch["id"]) if found else None
 
     async def subscribe(self, topics: list[str]) -> dict[str, int]:
         """Subscribe to each advertised topic of ``topics``; topic -> subscription id."""

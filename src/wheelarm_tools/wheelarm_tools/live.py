@@ -229,6 +229,12 @@ class LiveServer:
             if len(types) == 1
         }
         for topic in [t for t in self._channels if graph.get(t) != self._types[t]]:
+            # one line each: a client that subscribed just before sees its channel go
+            now = graph.get(topic)
+            self.node.get_logger().info(
+                f"live: {topic} withdrawn: "
+                + ("not in the ROS graph" if now is None else f"its type is now {now}")
+            )
             self._withdraw(topic)
         for topic, msgtype in graph.items():
             if topic in self._channels or topic in self._skipped:
