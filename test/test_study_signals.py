@@ -175,6 +175,22 @@ def test_a_stop_while_a_worker_starts_still_ends_that_worker(monkeypatch):
     assert not worker.is_alive()
 
 
+def test_a_terminated_pool_leaves_pythons_exit_hook_no_pipe_to_race_on():
+    """Python 3.11's exit hook writes to each pool manager's wakeup pipe without the lock
+    the manager closes it under: a stopped study printed 'OSError: Bad file descriptor'
+    from threading._shutdown (a 3-worker suite run). terminate() returns once the manager
+    has ended and closed its pipe, which the hook then skips."""
+    from concurrent.futures import process as cf_process
+
+    pool = process_pool(1)
+    pool.submit(time.sleep, 5)  # the manager thread starts with the first task
+    manager = pool._executor_manager_thread
+    wakeup = cf_process._threads_wakeups[manager]
+    pool.terminate()
+    assert not manager.is_alive()
+    assert wakeup._closed
+
+
 def start_a_worker() -> None:
     pool = process_pool(1)
     try:

@@ -251,6 +251,7 @@ class StoppablePool(ProcessPoolExecutor):
         """Cancel what is queued and end every worker (SIGTERM, then SIGKILL after
         ``timeout_s``); never raises."""
         procs = list((getattr(self, "_processes", None) or {}).values())
+        manager = getattr(self, "_executor_manager_thread", None)
         self.shutdown(wait=False, cancel_futures=True)
         for p in procs:
             with contextlib.suppress(OSError, ValueError, AttributeError):
@@ -262,6 +263,12 @@ class StoppablePool(ProcessPoolExecutor):
                 if p.is_alive():
                     p.kill()
                     p.join(timeout_s)
+        if manager is not None:
+            # Python's exit hook writes to the manager's wakeup pipe without the lock the
+            # manager closes it under (3.11): a stopped study printed 'OSError: Bad file
+            # descriptor' from threading._shutdown. Once the manager is done, the hook
+            # sees the pipe closed.
+            manager.join(timeout_s)
 
 
 def process_pool(max_workers: int) -> StoppablePool:
