@@ -25,6 +25,7 @@ from pathlib import Path
 
 import pytest
 from bag_helpers import BAD_INPUTS, a_file, env, good_bag, snapshot
+from ros_helpers import demo_failure
 
 from conftest import REPO_ROOT, Ran, next_domain_id
 from wheelarm_tools.dds import PROFILES_VARIABLE, QUICK_START_PROFILE
@@ -424,10 +425,10 @@ def recorded_bag(tmp_path_factory):
     runs = tmp_path_factory.mktemp("recorded")
     user = env()
     user.pop(PROFILES_VARIABLE, None)
-    args = ["--duration-s", "2", "--runs-dir", str(runs), "--json"]
+    args = ["--duration-s", "2", "--runs-dir", str(runs), "--json", "--keep-failed"]
     proc = run_tool("demo", args, runs, 240, environ=user)
     # 2 s is a whole run but too short to end upright: the demo says so in its exit code
-    assert proc.returncode == NOT_UPRIGHT, proc.stderr.decode()[-3000:]
+    assert proc.returncode == NOT_UPRIGHT, demo_failure(proc, runs, lines=40)
     return Path(json.loads(proc.stdout)["files"]["bag"])
 
 

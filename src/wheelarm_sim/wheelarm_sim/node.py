@@ -151,6 +151,7 @@ class SimulatorNode(Node):
         self.periods = 0
         self.command_timeouts = 0
         self.late_commands = 0
+        self._last_late_ns: int | None = None  # the stamp of the last command not taken
         self.bad_commands = 0
         self.realtime_late = 0
         self.realtime_overruns = 0
@@ -309,6 +310,7 @@ class SimulatorNode(Node):
                 return
             if stamp_ns(msg.header.stamp) != run.now_ns or self.done:
                 self.late_commands += 1
+                self._last_late_ns = stamp_ns(msg.header.stamp)
                 return
             if not run.live and msg.mode in _LIVE_MODES:
                 self._go_live()
@@ -394,10 +396,12 @@ class SimulatorNode(Node):
             if waited < cfg.command_timeout_s:
                 return
             self.command_timeouts += 1
+            late = self._last_late_ns
             self.get_logger().warn(
                 f"no command for t = {self.t_s:.3f} s within {cfg.command_timeout_s:g} s "
                 f"(wall); {'advancing with zero current' if cfg.timeout_zero else 'waiting'}"
-                f" ({self.command_timeouts} timeouts)",
+                f" ({self.command_timeouts} timeouts; {self.late_commands} command(s) not "
+                "taken" + ("" if late is None else f", the last stamped {late * 1e-9:.3f} s") + ")",
                 throttle_duration_sec=1.0,
             )
             if cfg.timeout_zero:

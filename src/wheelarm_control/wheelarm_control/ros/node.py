@@ -386,7 +386,19 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         if topic:
             self._flooded.add(topic)
         self.get_logger().error(f"FAULT: {reason}")
+        self.get_logger().info(self._timer_state())
         self.send_zero(Mode.FAULT)
+
+    def _timer_state(self) -> str:
+        """The control timer against the clock: what a lost period is looked into with."""
+        last = "none" if self._last_tick_ns is None else f"{self._last_tick_ns * 1e-9:.3f} s"
+        left = self._timer.time_until_next_call()  # ns of the clock; None: canceled
+        return (
+            f"control timer: clock reads {self._clock.now().nanoseconds * 1e-9:.3f} s, last "
+            f"step at {last}, next call "
+            + ("never (canceled)" if left is None else f"in {left * 1e-6:.1f} ms of the clock")
+            + f", {self.repeated_timer_calls} repeat(s) skipped"
+        )
 
     def _reset_run(self) -> None:
         """Forget the measurements and restart the estimator and supervisor."""
@@ -446,7 +458,7 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
         self.repeated_timer_calls += 1
         self.get_logger().info(
             f"control timer called twice at t = {now_ns * 1e-9:.3f} s (the executor's "
-            "repeat): the repeat is skipped and the next period kept",
+            "repeat): the repeat is skipped and the next period kept; " + self._timer_state(),
             throttle_duration_sec=10.0,
         )
 
