@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The test command: sets up (venv, wheels, colcon build) if needed, lints, runs pytest.
-# Extra arguments go to pytest (e.g. scripts/test.sh -k bag). The tests run on two
+# Extra arguments go to pytest (e.g. scripts/test.sh -k bag). The tests run on three
 # pytest-xdist workers, a test module each at a time (WHEELARM_TEST_WORKERS=0: in one
-# process; conftest gives each worker its own ROS domain ids).
+# process; conftest gives each worker its own ROS domain ids). Three on two cores: the
+# third fills the real-time waits (recorders, players, watch timeouts) of the other two.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/scripts/setup.sh"
@@ -14,7 +15,7 @@ unset PYTHONDONTWRITEBYTECODE
 cd "$root"
 "$venv/bin/ruff" check .
 "$venv/bin/ruff" format --check .
-workers=${WHEELARM_TEST_WORKERS:-2}
+workers=${WHEELARM_TEST_WORKERS:-3}
 xdist=()
 if [ "$workers" != 0 ]; then
     # the modules in conftest's order (LONG_MODULES first), not xdist's (the most tests first)
