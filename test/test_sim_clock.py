@@ -105,18 +105,53 @@ def test_a_timer_dispatched_twice_at_one_clock_reading_keeps_the_next_period(ros
         )
     )
     assert ctrl.lifecycle_state() == "active", ctrl.start_failure
-    assert ctrl._ticks == 1  # on sim time, activating ticks once, at the clock's reading
+    assert ctrl._ticks == 0  # activated before any /clock: no tick at time 0
     period_ns = ctrl.runtime.tick.period_ns
     t_ns = 2_000_000_000
     _set_clock(ctrl, t_ns)
     assert ctrl._timer.is_ready()
     _dispatch(ctrl)
-    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (2, 0)
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (1, 0)
     _dispatch(ctrl)  # the executor's repeat, at the same clock reading
-    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (2, 1)
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (1, 1)
     assert not ctrl._timer.is_ready()
     _set_clock(ctrl, t_ns + period_ns)
     # before the fix rcl's next call was two periods on: the lockstep simulator waited forever
     assert ctrl._timer.is_ready(), ctrl._timer.time_until_next_call()
     _dispatch(ctrl)
-    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (3, 1)
+    assert (ctrl._ticks, ctrl.repeated_timer_calls) == (2, 1)
+
+
+def test_activating_on_sim_time_ticks_once_at_the_clocks_reading(ros):
+    """A lockstep simulator waits for the command of its current period before it moves
+    /clock on; the timer's first call is a period later. So activation ticks once, at the
+    clock's reading: no sample yet, IDLE, zero current, stamped with that reading."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    from wheelarm_control.ros.node import ControllerNode
+    from wheelarm_msgs.msg import MotorCommand
+
+    ctrl = ros.add(
+        ControllerNode(
+            context=ros.context,
+            parameter_overrides=[
+                Parameter("use_sim_time", value=True),
+                Parameter("autostart", value=False),
+            ],
+        )
+    )
+    sink = ros.add(__import__("rclpy").create_node("command_sink", context=ros.context))
+    got: list = []
+    sink.create_subscription(MotorCommand, "motor_command", got.append, 10)
+    assert ctrl.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    ros.wait_for(lambda: ctrl.count_subscribers("motor_command") == 1, 10.0, "the sink")
+    t_ns = 3_140_000_000
+    _set_clock(ctrl, t_ns)
+    assert ctrl.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    assert ctrl._ticks == 1 and ctrl._last_tick_ns == t_ns
+    ros.wait_for(lambda: len(got) == 1, 5.0, "the activation's command")
+    cmd = got[0]
+    assert (cmd.header.stamp.sec, cmd.header.stamp.nanosec) == (3, 140_000_000)
+    assert (cmd.mode, cmd.arm_current_a, cmd.wheel_current_a) == (MotorCommand.MODE_IDLE, 0, 0)
+    assert not ctrl._timer.is_ready()  # the timer's first call is a period on

@@ -227,7 +227,11 @@ class ControllerNode(ParameterCallbacks, SensorInputs, TriggerServices, Lifecycl
             self._stop_timer()
             return self._start_failed("activate", err)
         self.start_failure = ""
-        if self._sim_time and result == TransitionCallbackReturn.SUCCESS:
+        if (
+            self._sim_time
+            and result == TransitionCallbackReturn.SUCCESS
+            and self._clock.now().nanoseconds > 0  # a /clock has come (0: none yet)
+        ):
             # the first period is the clock's reading now: a lockstep simulator waits for
             # its command before it moves /clock on (the timer's first call is a period on)
             self._on_tick()
