@@ -24,6 +24,13 @@ from mcap_ros2._dynamic import generate_dynamic
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 
+#: How long after a channel's advertisement the client waits before subscribing to it [s].
+#: foxglove-sdk 0.30's server can refuse a subscribe that follows a new channel's
+#: advertisement at once ("attempted to subscribe to unknown channel: 11", no withdrawal
+#: logged: test_live's '0 states' flake, 1 in 10 runs beside two busy loops). The app
+#: subscribes on a user's action, long after.
+SETTLE_S = 0.5
+
 
 class FoxgloveClient:
     """One connection; :meth:`pump` reads frames into the lists until a condition holds."""
@@ -41,6 +48,7 @@ class FoxgloveClient:
         self._sub_topics: dict[int, str] = {}  # subscription id -> topic
         self._wanted: set[str] = set()  # the topics subscribed to, by name
         self._resubscribe: list[str] = []  # re-advertised under a new id: subscribe again
+        self._advertised_at: dict[int, float] = {}  # channel id -> when it came [monotonic s]
         self._next = 1
 
     @classmethod
@@ -66,6 +74,7 @@ class FoxgloveClient:
             elif op == "advertise":
                 for ch in msg["channels"]:
                     self.channels[ch["id"]] = ch
+                    self._advertised_at[ch["id"]] = time.monotonic()
                     # as Foxglove's app does: a topic withdrawn and advertised again (a new
                     # channel id) is subscribed to again
                     if ch["topic"] in self._wanted and ch["id"] not in self._subs.values():
@@ -114,6 +123,12 @@ class FoxgloveClient:
 
     async def subscribe(self, topics: list[str]) -> dict[str, int]:
         """Subscribe to each advertised topic of ``topics``; topic -> subscription id."""
+        newest = max(
+            (self._advertised_at.get(ch["id"], 0.0) for t in topics if (ch := self.channel(t))),
+            default=0.0,
+        )
+        if (wait := newest + SETTLE_S - time.monotonic()) > 0:
+            await self.pump(lambda c: False, wait)
         subs, out = [], {}
         for topic in topics:
             ch = self.channel(topic)
