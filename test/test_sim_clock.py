@@ -127,20 +127,11 @@ def test_activating_on_sim_time_ticks_once_at_the_clocks_reading(ros):
     /clock on; the timer's first call is a period later. So activation ticks once, at the
     clock's reading: no sample yet, IDLE, zero current, stamped with that reading."""
     from rclpy.lifecycle import TransitionCallbackReturn
-    from rclpy.parameter import Parameter
+    from ros_helpers import make_controller
 
-    from wheelarm_control.ros.node import ControllerNode
     from wheelarm_msgs.msg import MotorCommand
 
-    ctrl = ros.add(
-        ControllerNode(
-            context=ros.context,
-            parameter_overrides=[
-                Parameter("use_sim_time", value=True),
-                Parameter("autostart", value=False),
-            ],
-        )
-    )
+    ctrl = make_controller(ros, autostart=False)  # on use_sim_time
     sink = ros.add(__import__("rclpy").create_node("command_sink", context=ros.context))
     got: list = []
     sink.create_subscription(MotorCommand, "motor_command", got.append, 10)
