@@ -75,6 +75,22 @@ def test_held_until_a_live_command_then_one_period_per_command(ros, lockstep):
     assert sim.plant_time_s == pytest.approx(0.02)
 
 
+def test_a_silent_publisher_holds_the_plant_a_timeout_per_period_and_is_named(ros, capfd):
+    """A motor_command publisher that sends nothing the loop can take (a second node, a
+    controller left inactive): the held plant's clock moves on one period per
+    command_timeout_s, with a WARN that says so, never silently."""
+    ctrl = FakeController(ros)
+    sim = make_sim(ros, command_timeout_s=0.2)
+    assert ros.spin_until(lambda: sim._cmd_sub.get_publisher_count() > 0)
+    ctrl.send(-PERIOD_NS, 0.0, 0.0, mode=0)  # a stamp no period has: not taken
+    periods, t0 = sim.periods, time.monotonic()
+    assert ros.spin_until(lambda: sim.periods >= periods + 2, timeout_s=10.0)
+    assert time.monotonic() - t0 >= 0.2 and not sim.live
+    assert ros.spin_until(lambda: sim.late_commands == 1, timeout_s=5.0)
+    err = capfd.readouterr().err
+    assert "plant held: no command for t =" in err and "the clock moves on one period" in err
+
+
 def test_sensors_follow_the_controller_conventions(ros, lockstep):
     sim, ctrl = lockstep
     # drive the plant for 20 periods with a current that lifts the body off the floor

@@ -389,6 +389,14 @@ class SimulatorNode(Node):
                 # is sent again meanwhile, for a controller that has none yet.
                 commanded = self._commanded()
                 if waited >= (cfg.command_timeout_s if commanded else 0.9 * cfg.period_s):
+                    if commanded:  # a publisher that sends nothing the loop can take
+                        self.get_logger().warn(
+                            f"plant held: no command for t = {self.t_s:.3f} s within "
+                            f"{cfg.command_timeout_s:g} s (wall) from the "
+                            f"{self._cmd_sub.topic_name} publisher(s); the clock moves on "
+                            f"one period ({self.late_commands} command(s) not taken)",
+                            throttle_duration_sec=10.0,
+                        )
                     self._advance_period()
                 elif commanded and waited >= 0.9 * cfg.period_s:
                     self._publish_clock()
