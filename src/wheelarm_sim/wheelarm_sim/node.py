@@ -376,7 +376,9 @@ class SimulatorNode(Node):
         return self._cmd_sub.get_publisher_count() > 0
 
     def _on_watchdog(self) -> None:
-        """Lockstep: advance while the plant is held; report a command that is late."""
+        """Lockstep: advance a held plant (by itself until a controller can command, then
+        after ``command_timeout_s`` without a command, named); report a command that is
+        late once live."""
         try:
             if self.done:
                 return
